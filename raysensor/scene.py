@@ -1,0 +1,266 @@
+"""MjModel -> geometry tables (which geoms a ray can hit); MjData -> poses; casting."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+import warp as wp
+
+from .cast import METHODS, PRECISIONS, launch_sliced, ray_kernel
+
+GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+NGROUP = mujoco.mjNGROUP  # 6
+
+
+class RayHits(NamedTuple):
+    """Result of a cast, shaped like the rays (the last axis of ``vec`` dropped).
+
+    dist: distance in units of |vec| (as mj_ray), -1 on a miss.
+    geomid: int32 geom id, -1 on a miss.
+    normal: unit world-frame normal at the hit (sphere: centre to hit point; plane: local +z),
+      zeros on a miss.
+    """
+
+    dist: np.ndarray
+    geomid: np.ndarray
+    normal: np.ndarray
+
+
+def geom_mask(model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1) -> np.ndarray:
+    """Boolean mask over geoms that mj_ray would test with these filters (any geom type)."""
+    matid = model.geom_matid
+    alpha = np.where(matid < 0, model.geom_rgba[:, 3], model.mat_rgba[np.maximum(matid, 0), 3] if model.nmat else 0)
+    mask = alpha != 0
+    if geomgroup is not None:
+        group = np.clip(model.geom_group, 0, NGROUP - 1)
+        mask &= geomgroup[group] != 0
+    if not flg_static:
+        mask &= model.body_weldid[model.geom_bodyid] != 0
+    mask &= model.geom_bodyid != bodyexclude
+    return mask
+
+
+def _check_geomgroup(geomgroup) -> np.ndarray | None:
+    if geomgroup is None:
+        return None
+    try:
+        arr = np.asarray(geomgroup)
+    except Exception as err:  # noqa: BLE001 - any conversion failure is a type error for the user
+        raise TypeError(f"geomgroup must be None or a sequence of {NGROUP} flags, got {type(geomgroup).__name__}") from err
+    if arr.shape != (NGROUP,) or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise ValueError(f"geomgroup must be None or {NGROUP} numeric flags, got shape {arr.shape} dtype {arr.dtype}")
+    return arr.astype(np.uint8) if arr.dtype == bool else (arr != 0).astype(np.uint8)
+
+
+def _check_bodyexclude(model: mujoco.MjModel, bodyexclude) -> int:
+    if isinstance(bodyexclude, (bool, np.bool_)) or not isinstance(bodyexclude, (int, np.integer)):
+        raise TypeError(f"bodyexclude must be an int body id or -1, got {type(bodyexclude).__name__}")
+    if not -1 <= bodyexclude < model.nbody:
+        raise ValueError(f"bodyexclude must be -1 or a body id in [0, {model.nbody - 1}], got {bodyexclude}")
+    return int(bodyexclude)
+
+
+def check_device(device) -> wp.Device:
+    try:
+        return wp.get_device(device)
+    except Exception as err:  # noqa: BLE001 - Warp raises several types for unknown devices
+        names = [d.alias for d in wp.get_devices()]
+        raise ValueError(f"device must be one of {names}, got {device!r}") from err
+
+
+def check_precision(precision) -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    return precision
+
+
+def _as_float_array(name: str, value) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from err
+    return arr
+
+
+class Scene:
+    """The sphere and plane geoms of a model that rays can hit, with poses for one or many worlds.
+
+    Build once per model and filter set; call :meth:`update` each step, then :meth:`cast` as often
+    as needed. The filters (``geomgroup``, ``flg_static``, ``bodyexclude``) and the geoms' visibility
+    (rgba / material alpha) are read from the model here, once, with mj_ray's rules.
+
+    Geoms of other types are not cast against: a warning names how many of each type are skipped,
+    and ``strict=True`` raises ``ValueError`` instead.
+    """
+
+    def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
+                 *, precision: str = "float32", device: str = "cpu", method: str = "stable",
+                 strict: bool = False) -> None:
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+        self.model = model
+        self.precision = check_precision(precision)
+        self.device = check_device(device)
+        self.method = method
+        self.geomgroup = _check_geomgroup(geomgroup)
+        self.flg_static = bool(flg_static)
+        self.bodyexclude = _check_bodyexclude(model, bodyexclude)
+
+        mask = geom_mask(model, self.geomgroup, self.flg_static, self.bodyexclude)
+        types = model.geom_type
+        self.sphere_ids = np.flatnonzero(mask & (types == GEOM_SPHERE)).astype(np.int32)
+        self.plane_ids = np.flatnonzero(mask & (types == GEOM_PLANE)).astype(np.int32)
+        skipped = mask & (types != GEOM_SPHERE) & (types != GEOM_PLANE)
+        self.skipped = {mujoco.mjtGeom(t).name.removeprefix("mjGEOM_").lower(): int(n)
+                        for t, n in zip(*np.unique(types[skipped], return_counts=True))}
+        if self.skipped:
+            what = ", ".join(f"{n} {t}" for t, n in self.skipped.items())
+            msg = f"raysensor casts against spheres and planes only; skipping {what} geom(s) that mj_ray would hit"
+            if strict:
+                raise ValueError(msg)
+            warnings.warn(msg, stacklevel=2)
+
+        self._scalar, self._np_dtype = PRECISIONS[self.precision]
+        self._kernel = ray_kernel(self.precision, len(self.sphere_ids), len(self.plane_ids), method)
+        # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
+        self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
+        dev = self.device
+        vec2 = wp.types.vector(2, self._scalar)
+        self._sphere_radius = wp.array(model.geom_size[self.sphere_ids, 0], dtype=self._scalar, device=dev)
+        self._sphere_geomid = wp.array(self.sphere_ids, dtype=wp.int32, device=dev)
+        self._plane_size = wp.array(model.geom_size[self.plane_ids, :2], dtype=vec2, device=dev)
+        self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
+        self.nworld = 0
+        self.batched = False
+
+    @property
+    def nsphere(self) -> int:
+        return len(self.sphere_ids)
+
+    @property
+    def nplane(self) -> int:
+        return len(self.plane_ids)
+
+    def _check_data(self, data) -> None:
+        if not isinstance(data, mujoco.MjData):
+            raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
+        if data.model is not self.model and (data.model.ngeom != self.model.ngeom
+                                              or data.model.nbody != self.model.nbody
+                                              or not np.array_equal(data.model.geom_type, self.model.geom_type)):
+            raise ValueError("data belongs to another model (geoms differ from the Scene's model)")
+
+    def update(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> None:
+        """Read geom poses (``geom_xpos``, ``geom_xmat``) from one MjData or a sequence (a batch of worlds).
+
+        The caller has run ``mj_forward`` or ``mj_kinematics`` on each.
+        """
+        batched = not isinstance(data, mujoco.MjData)
+        worlds = list(data) if batched else [data]
+        if batched and not worlds:
+            raise ValueError("data must hold at least one MjData")
+        for d in worlds:
+            self._check_data(d)
+        xpos = np.stack([d.geom_xpos for d in worlds])  # (W, ngeom, 3)
+        xmat = np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
+        dev, s = self.device, self._scalar
+        sp, pl = self.sphere_ids, self.plane_ids
+        self._sphere_pos = wp.array(xpos[:, sp], dtype=wp.types.vector(3, s), device=dev)
+        self._plane_pos = wp.array(xpos[:, pl], dtype=wp.types.vector(3, s), device=dev)
+        # geom_xmat's columns are the local axes; store them as rows
+        self._plane_axes = wp.array(np.swapaxes(xmat[:, pl], -1, -2), dtype=wp.types.matrix((3, 3), s), device=dev)
+        self.nworld = len(worlds)
+        self.batched = batched
+
+    def cast(self, pnt, vec, *, threads: int | None = None) -> RayHits:
+        """Cast rays ``pnt + x * vec`` (x >= 0) in the world frame; see :class:`RayHits`.
+
+        One world: ``pnt`` (3,) or (N, 3), ``vec`` (N, 3) or (3,) -> (N,) or ().
+        A batch of W worlds: ``vec`` (W, N, 3) or (N, 3) shared by every world; ``pnt`` anything that
+        broadcasts to (W, N, 3): (3,), (N, 3), (W, 1, 3) or (W, N, 3) -> (W, N).
+        """
+        if self.nworld == 0:
+            raise RuntimeError("call Scene.update(data) before Scene.cast")
+        pnt = _as_float_array("pnt", pnt)
+        vec = _as_float_array("vec", vec)
+        W = self.nworld
+        if self.batched:
+            if vec.ndim not in (2, 3) or vec.shape[-1] != 3 or (vec.ndim == 3 and vec.shape[0] != W):
+                raise ValueError(f"vec must have shape (N, 3) or ({W}, N, 3) for {W} worlds, got {vec.shape}")
+            out_shape = (W, vec.shape[-2])
+        else:
+            if vec.ndim not in (1, 2) or vec.shape[-1] != 3:
+                raise ValueError(f"vec must have shape (N, 3) or (3,), got {vec.shape}")
+            out_shape = vec.shape[:-1]
+        N = vec.shape[-2] if vec.ndim >= 2 else 1
+        _check_directions(vec)
+        if not np.all(np.isfinite(pnt)):
+            raise ValueError("pnt must be finite")
+        try:
+            pnt_b = np.broadcast_to(pnt, (W, N, 3) if self.batched else (N, 3) if vec.ndim == 2 else (3,))
+        except ValueError:
+            raise ValueError(f"pnt of shape {pnt.shape} does not broadcast against vec of shape {vec.shape}") from None
+        pnt_b = pnt_b.reshape(W, N, 3)
+        # Keep only the distinct origins: one per world, one per ray, or one in all.
+        per_ray = pnt_b.strides[1] != 0 and N > 1
+        per_world = pnt_b.strides[0] != 0 and W > 1
+        origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
+        pnt_nstride = 1 if per_ray else 0
+        pnt_wstride = origins.shape[1] if per_world else 0
+        vec_wstride = N if (self.batched and vec.ndim == 3) else 0
+
+        R = W * N
+        dt = self._np_dtype
+        dist = np.empty(R, dt)
+        geomid = np.empty(R, np.int32)
+        normal = np.empty((R, 3), dt)
+        if R:
+            self._launch(origins.reshape(-1, 3), pnt_wstride, pnt_nstride, vec.reshape(-1, 3), vec_wstride, N,
+                         dist, geomid, normal, threads)
+        return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
+
+    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, nray, dist, geomid, normal, threads):
+        dev, s, dt = self.device, self._scalar, self._np_dtype
+        vec3 = wp.types.vector(3, s)
+        on_cpu = dev.is_cpu
+
+        def out(a, dtype):
+            return wp.array(a, dtype=dtype, device=dev, copy=False) if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
+
+        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3)]
+        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid,
+                  self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
+                  wp.array(np.ascontiguousarray(origins, dt), dtype=vec3, device=dev), pnt_wstride, pnt_nstride,
+                  wp.array(np.ascontiguousarray(dirs, dt), dtype=vec3, device=dev), vec_wstride, nray]
+        launch_sliced(self._kernel, len(dist), inputs, outs, dev, threads)
+        if not on_cpu:
+            for host, arr in zip((dist, geomid, normal), outs):
+                host[...] = arr.numpy()
+
+
+def _check_directions(vec: np.ndarray) -> None:
+    """mj_ray aborts the process on |vec| < mjMINVAL; we refuse such rays (and NaN/inf) up front."""
+    norm = np.linalg.norm(vec.reshape(-1, 3), axis=1)
+    bad = ~(np.isfinite(norm) & (norm >= mujoco.mjMINVAL))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"vec must be finite with length >= {mujoco.mjMINVAL}: {int(bad.sum())} ray(s) are not "
+                         f"(first at flat index {k}: {vec.reshape(-1, 3)[k].tolist()})")
+
+
+def ray(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
+        bodyexclude: int = -1, *, precision: str = "float32", device: str = "cpu") -> RayHits:
+    """Vectorised ``mj_ray``: cast rays ``pnt + x * vec`` against the model's spheres and planes.
+
+    ``pnt``: (3,) shared origin or (N, 3); ``vec``: (N, 3), any non-zero length. Distances are in
+    units of |vec|. Filters follow mj_ray. For repeated casts, build a :class:`Scene` once instead.
+    """
+    scene = Scene(model, geomgroup, flg_static, bodyexclude, precision=precision, device=device)
+    scene.update(data)
+    return scene.cast(pnt, vec)

@@ -1,0 +1,235 @@
+"""raysensor.ray / Scene against mj_ray: random scenes, every filter, batches, bad input."""
+
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+from scenes import random_rays, random_scene, supported_only
+
+import raysensor as rs
+from raysensor.check import compare, mj_ray_reference
+
+SEEDS = range(24)
+RAYS_PER_FILTER = 1500  # 24 scenes x 3 filter sets x 1500 = 108k rays
+
+
+def filters(model, rng):
+    yield dict()
+    yield dict(geomgroup=rng.integers(0, 2, 6).astype(np.uint8), flg_static=False)
+    yield dict(geomgroup=[1, 0, 1, 0, 1, 1], bodyexclude=int(rng.integers(0, model.nbody)))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_matches_mj_ray_float32(seed):
+    model, data = random_scene(seed)
+    supported_only(model)
+    rng = np.random.default_rng(1000 + seed)
+    for f in filters(model, rng):
+        pnt, vec, kind = random_rays(model, data, rng, RAYS_PER_FILTER)
+        ref = mj_ray_reference(model, data, pnt, vec, **f)
+        hits = rs.ray(model, data, pnt, vec, **f)
+        cmp = compare(model, data, pnt, vec, hits, ref, "float32")
+        if not f:
+            assert (ref.geomid >= 0).mean() > 0.3  # the rays do hit things
+        assert cmp.ok, f"{f}: {cmp.summary()}; first failures {cmp.failures[:5]}"
+        # rays that neither start on a surface nor graze a silhouette agree outright
+        clear = (kind != 2) & (kind != 3)
+        assert (cmp.status[clear] == 0).mean() > 0.995, cmp.summary()
+        agree = (cmp.status == 0) & (ref.geomid >= 0)
+        np.testing.assert_allclose(hits.normal[agree], ref.normal[agree], atol=2e-3)
+        assert np.all(hits.normal[hits.geomid < 0] == 0) and np.all(hits.dist[hits.geomid < 0] == -1)
+
+
+@pytest.mark.parametrize("seed", SEEDS[:8])
+def test_matches_mj_ray_float64(seed):
+    model, data = random_scene(seed)
+    supported_only(model)
+    rng = np.random.default_rng(2000 + seed)
+    for f in filters(model, rng):
+        pnt, vec, kind = random_rays(model, data, rng, RAYS_PER_FILTER)
+        ref = mj_ray_reference(model, data, pnt, vec, **f)
+        hits = rs.ray(model, data, pnt, vec, **f, precision="float64")
+        assert hits.dist.dtype == np.float64
+        cmp = compare(model, data, pnt, vec, hits, ref, "float64")
+        assert cmp.ok, cmp.summary()
+        clear = (kind != 2) & (kind != 3)
+        assert (cmp.status[clear] == 0).mean() > 0.999, cmp.summary()
+        agree = (cmp.status == 0) & (ref.geomid >= 0)
+        rel = np.abs(hits.dist[agree] - ref.dist[agree]) / np.maximum(ref.dist[agree], 1e-3)
+        assert rel.max() < 1e-9
+        np.testing.assert_allclose(hits.normal[agree], ref.normal[agree], atol=1e-9)
+
+
+ONE = """<mujoco><worldbody>
+  <geom name="floor" type="plane" size="0 0 1"/>
+  <geom name="a" type="sphere" size="1" pos="0 0 5"/>
+  <geom name="b" type="sphere" size="1" pos="0 0 5"/>
+  <geom name="edge" type="plane" size="1 2 1" pos="5 0 1"/>
+  <body name="ball" pos="2 0 1"><freejoint/><geom name="c" size="0.5"/></body>
+</worldbody></mujoco>"""
+
+
+@pytest.fixture(scope="module")
+def one():
+    model = mujoco.MjModel.from_xml_string(ONE)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def cast_one(model, data, pnt, vec, **kw):
+    h = rs.ray(model, data, np.asarray(pnt, float), np.asarray([vec], float), **kw)
+    return float(h.dist[0]), int(h.geomid[0])
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_exact_rules(one, precision):
+    model, data = one
+    kw = dict(precision=precision)
+    assert cast_one(model, data, [1, -3, 5], [0, 1, 0], **kw) == (3.0, 1)  # tangent hits; tie -> lower id
+    assert cast_one(model, data, [0, 0, 4], [0, 0, 1], **kw) == (0.0, 1)  # origin on the surface
+    assert cast_one(model, data, [0, 0, 4], [0, 0, -1], **kw) == (0.0, 1)
+    assert cast_one(model, data, [0, 0, 5.5], [0, 0, 1], **kw) == (0.5, 1)  # inside: exit root
+    assert cast_one(model, data, [0, 0, 10], [0, 0, -2], **kw) == (2.0, 1)  # units of |vec|
+    assert cast_one(model, data, [20, 0, -1], [0, 0, 1], **kw) == (-1.0, -1)  # plane is one-sided
+    assert cast_one(model, data, [6, 2, 3], [0, 0, -1], **kw) == (2.0, 3)  # finite plane edge is inclusive
+    assert cast_one(model, data, [6, 2.0001, 3], [0, 0, -1], **kw) == (3.0, 0)
+    assert cast_one(model, data, [0, 0, 10], [0, 0, -1], bodyexclude=0, **kw) == (-1.0, -1)
+    assert cast_one(model, data, [2, 0, 10], [0, 0, -1], flg_static=False, **kw) == (8.5, 4)
+
+
+def test_matches_mj_ray_exact_rules(one):
+    model, data = one
+    pnt = np.array([[1, -3, 5], [0, 0, 4], [0, 0, 5.5], [6, 2, 3], [6, 2.0001, 3], [20, 0, -1.0]])
+    vec = np.array([[0, 1, 0], [0, 0, -1], [0, 0, 1], [0, 0, -1], [0, 0, -1], [0, 0, 1.0]])
+    ref = mj_ray_reference(model, data, pnt, vec)
+    for precision in ("float32", "float64"):
+        hits = rs.ray(model, data, pnt, vec, precision=precision)
+        np.testing.assert_array_equal(hits.geomid, ref.geomid)
+        np.testing.assert_array_equal(hits.dist, ref.dist)
+
+
+def test_batch_equals_one_world_at_a_time():
+    model, data = random_scene(7)
+    supported_only(model)
+    worlds = []
+    for k in range(4):
+        d = mujoco.MjData(model)
+        d.qpos[:] = np.random.default_rng(k).normal(size=model.nq)
+        mujoco.mj_forward(model, d)
+        worlds.append(d)
+    rng = np.random.default_rng(0)
+    pnt, vec, _ = random_rays(model, data, rng, 20000)
+    scene = rs.Scene(model)
+    scene.update(worlds)
+    shared = scene.cast(pnt, vec)  # (N, 3) shared by every world
+    per_world = scene.cast(pnt[None].repeat(4, 0), vec[None].repeat(4, 0))
+    assert shared.dist.shape == (4, 20000) and shared.normal.shape == (4, 20000, 3)
+    for k, d in enumerate(worlds):
+        single = rs.ray(model, d, pnt, vec)
+        for a, b in zip(single, shared):
+            np.testing.assert_array_equal(a, b[k])
+        for a, b in zip(single, per_world):
+            np.testing.assert_array_equal(a, b[k])
+    # one origin per world, shape (W, 1, 3)
+    origins = rng.uniform(-1, 1, (4, 1, 3))
+    per_origin = scene.cast(origins, vec)
+    for k, d in enumerate(worlds):
+        np.testing.assert_array_equal(rs.ray(model, d, origins[k, 0], vec).dist, per_origin.dist[k])
+
+
+def test_threads_do_not_change_results():
+    model, data = random_scene(3)
+    supported_only(model)
+    pnt, vec, _ = random_rays(model, data, np.random.default_rng(1), 50000)
+    scene = rs.Scene(model)
+    scene.update(data)
+    a, b = scene.cast(pnt, vec, threads=1), scene.cast(pnt, vec, threads=2)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_scene_reuses_kernel_and_reads_new_poses(one):
+    model, data = one
+    scene = rs.Scene(model)
+    scene.update(data)
+    before = scene.cast([2, 0, 10], [[0, 0, -1]]).dist[0]
+    d2 = mujoco.MjData(model)
+    d2.qpos[:3] = [2, 0, 3]
+    mujoco.mj_forward(model, d2)
+    kernel = scene._kernel
+    scene.update(d2)
+    assert scene._kernel is kernel
+    assert before == 8.5 and scene.cast([2, 0, 10], [[0, 0, -1]]).dist[0] == 6.5
+
+
+def test_empty_and_no_geoms(one):
+    model, data = one
+    hits = rs.ray(model, data, [0, 0, 0], np.zeros((0, 3)))
+    assert hits.dist.shape == (0,) and hits.normal.shape == (0, 3)
+    box = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom type="box" size="1 1 1"/></worldbody></mujoco>')
+    bd = mujoco.MjData(box)
+    mujoco.mj_forward(box, bd)
+    with pytest.warns(UserWarning, match="skipping 1 box"):
+        hits = rs.ray(box, bd, [0, 0, 5], [[0, 0, -1]])
+    assert hits.geomid[0] == -1 and hits.dist[0] == -1
+    with pytest.raises(ValueError, match="skipping 1 box"):
+        rs.Scene(box, strict=True)
+
+
+def test_invisible_geoms_do_not_warn():
+    xml = '<mujoco><worldbody><geom type="box" size="1 1 1" rgba="1 1 1 0"/><geom size="1"/></worldbody></mujoco>'
+    model = mujoco.MjModel.from_xml_string(xml)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rs.Scene(model)
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        (dict(vec=[[0, 0, 0]]), ValueError, "vec must be finite with length"),
+        (dict(vec=[[np.nan, 0, 1]]), ValueError, "vec must be finite"),
+        (dict(vec=[[np.inf, 0, 1]]), ValueError, "vec must be finite"),
+        (dict(vec=[[1e-16, 0, 0]]), ValueError, "vec must be finite with length"),
+        (dict(pnt=[np.nan, 0, 0]), ValueError, "pnt must be finite"),
+        (dict(pnt=[0, np.inf, 0]), ValueError, "pnt must be finite"),
+        (dict(vec=[[0, 0, 1, 0]]), ValueError, "vec must have shape"),
+        (dict(vec=np.ones((2, 2, 3))), ValueError, "vec must have shape"),
+        (dict(pnt=np.zeros((3, 3)), vec=np.ones((2, 3))), ValueError, "pnt of shape"),
+        (dict(pnt=[0, 0]), ValueError, "pnt of shape"),
+        (dict(vec="up"), TypeError, "vec must be a numeric array"),
+        (dict(geomgroup=[1, 1, 1]), ValueError, "geomgroup must be"),
+        (dict(geomgroup="abcdef"), ValueError, "geomgroup must be"),
+        (dict(precision="float16"), ValueError, "precision must be one of"),
+        (dict(device="tpu"), ValueError, "device must be one of"),
+        (dict(bodyexclude=99), ValueError, "bodyexclude must be -1 or a body id"),
+        (dict(bodyexclude=-2), ValueError, "bodyexclude must be -1 or a body id"),
+        (dict(bodyexclude=1.5), TypeError, "bodyexclude must be an int"),
+    ],
+)
+def test_bad_input(one, kwargs, exc, match):
+    model, data = one
+    args = dict(pnt=[0, 0, 10], vec=[[0, 0, -1]]) | kwargs
+    with pytest.raises(exc, match=match):
+        rs.ray(model, data, **args)
+
+
+def test_bad_data(one):
+    model, _ = one
+    other = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+    with pytest.raises(ValueError, match="data belongs to another model"):
+        rs.ray(model, mujoco.MjData(other), [0, 0, 10], [[0, 0, -1]])
+    with pytest.raises(TypeError, match="data must be a mujoco.MjData"):
+        rs.ray(model, "data", [0, 0, 10], [[0, 0, -1]])
+    with pytest.raises(TypeError, match="model must be a mujoco.MjModel"):
+        rs.Scene("model")
+    scene = rs.Scene(model)
+    with pytest.raises(RuntimeError, match="update"):
+        scene.cast([0, 0, 1], [[0, 0, 1]])
+    with pytest.raises(ValueError, match="at least one MjData"):
+        scene.update([])
+    scene.update([mujoco.MjData(model)] * 2)
+    with pytest.raises(ValueError, match=r"\(2, N, 3\)"):
+        scene.cast([0, 0, 1], np.ones((3, 5, 3)))
