@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import METHODS, PRECISIONS, launch_sliced, ray_kernel
+from .cast import METHODS, PRECISIONS, launch_sliced, ray_kernel, tile_count
 
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -128,7 +128,7 @@ class Scene:
             warnings.warn(msg, stacklevel=2)
 
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._kernel = ray_kernel(self.precision, len(self.sphere_ids), len(self.plane_ids), method)
+        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method)
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device
@@ -238,7 +238,7 @@ class Scene:
                   self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
                   wp.array(np.ascontiguousarray(origins, dt), dtype=vec3, device=dev), pnt_wstride, pnt_nstride,
                   wp.array(np.ascontiguousarray(dirs, dt), dtype=vec3, device=dev), vec_wstride, nray]
-        launch_sliced(self._kernel, len(dist), inputs, outs, dev, threads)
+        launch_sliced(self._kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()
