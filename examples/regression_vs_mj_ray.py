@@ -1,0 +1,79 @@
+"""A regression test of your own model against MuJoCo's mj_ray, to copy into your test suite.
+
+Run directly:   python examples/regression_vs_mj_ray.py [MODEL.xml]
+or with pytest: RAYSENSOR_MODEL=MODEL.xml python -m pytest -q examples/regression_vs_mj_ray.py
+
+Without a model it uses raysensor's built-in demo scene. raysensor casts only spheres and planes, so
+the tests first make every other geom type invisible (alpha 0) in their copy of the model: mj_ray
+then answers the same question. Each test casts with raysensor and with mj_ray and judges the
+difference with raysensor's tolerance model (``raysensor.check.compare``): float32 rounding is
+allowed, nothing else.
+"""
+
+import os
+import sys
+
+import mujoco
+import numpy as np
+
+import raysensor as rs
+from raysensor.check import check
+from raysensor.models import DEMO_XML
+
+
+def load() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The model under test, posed with mj_forward; other geom types made invisible to mj_ray."""
+    path = os.environ.get("RAYSENSOR_MODEL")
+    model = mujoco.MjModel.from_xml_path(path) if path else mujoco.MjModel.from_xml_string(DEMO_XML)
+    other = ~np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE])
+    model.geom_rgba[other, 3] = 0
+    model.geom_matid[other] = -1
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_random_rays_match_mj_ray():
+    model, data = load()
+    rng = np.random.default_rng(0)
+    pnt = rng.uniform(-3, 3, (2000, 3)) + data.xpos.mean(axis=0)
+    vec = rng.normal(size=(2000, 3))
+    result = check(model, data, pnt, vec)
+    assert result.ok, result.summary()
+
+
+def test_every_site_lidar_matches_mj_ray():
+    model, data = load()
+    pattern = rs.patterns.spinning(channels=8, vertical_fov=(-30, 10), horizontal_samples=180)
+    for site in range(model.nsite):
+        lidar = rs.Lidar(model, site, pattern)
+        scan = lidar.scan(data)
+        R = data.site_xmat[site].reshape(3, 3)
+        vec = pattern.directions @ R.T
+        result = check(model, data, data.site_xpos[site], vec, bodyexclude=lidar.bodyexclude)
+        assert result.ok, f"site {model.site(site).name}: {result.summary()}"
+        # the lidar's ranges are the checked distances (no-return rays read +inf)
+        hits = rs.ray(model, data, data.site_xpos[site], vec, bodyexclude=lidar.bodyexclude)
+        np.testing.assert_array_equal(scan.range, np.where(hits.geomid >= 0, hits.dist, np.inf))
+
+
+def test_rangefinder_sensors_match_sensordata():
+    model, data = load()
+    rf = rs.Rangefinders(model)
+    np.testing.assert_allclose(rf(data), data.sensordata[rf.sensordata_index], rtol=1e-5, atol=1e-5)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1:
+        os.environ["RAYSENSOR_MODEL"] = sys.argv[1]
+    tests = [(name, fn) for name, fn in list(globals().items()) if name.startswith("test_") and callable(fn)]
+    failed = 0
+    for name, fn in tests:
+        try:
+            fn()
+            print(f"PASS {name}")
+        except AssertionError as err:
+            failed += 1
+            print(f"FAIL {name}: {err}")
+    print(f"{len(tests) - failed} passed, {failed} failed")
+    sys.exit(1 if failed else 0)

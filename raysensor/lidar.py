@@ -1,0 +1,144 @@
+"""Lidar: a scan pattern attached to a MuJoCo site, cast against the scene in one call per scan."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .patterns import Pattern, as_pattern
+from .scene import Scene
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One scan, shaped (N,) for one MjData or (W, N) for a sequence of W.
+
+    range: metres along each ray; ``+inf`` where there is no return (a miss, or a hit nearer than
+      ``min_range`` or farther than ``max_range``).
+    geomid: int32 geom id, -1 where there is no return.
+    normal: (..., 3) unit world-frame surface normal, zeros where there is no return.
+    points: (..., 3) hit points in the site frame (metres), NaN where there is no return.
+    points_world: (..., 3) the same points in the world frame.
+    pattern: the :class:`~raysensor.patterns.Pattern` (ring, azimuth, elevation per ray).
+    """
+
+    range: np.ndarray
+    geomid: np.ndarray
+    normal: np.ndarray
+    points: np.ndarray
+    points_world: np.ndarray
+    pattern: Pattern
+
+    @property
+    def hit(self) -> np.ndarray:
+        """True where the ray has a return."""
+        return np.isfinite(self.range)
+
+    @property
+    def ring(self) -> np.ndarray:
+        return self.pattern.ring
+
+    @property
+    def azimuth(self) -> np.ndarray:
+        """Degrees, in the site frame."""
+        return self.pattern.azimuth
+
+    @property
+    def elevation(self) -> np.ndarray:
+        """Degrees, in the site frame."""
+        return self.pattern.elevation
+
+
+def site_id(model: mujoco.MjModel, site) -> int:
+    """A site's id from its name or id; ValueError naming the site if the model has none such."""
+    if isinstance(site, str):
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        if sid < 0:
+            names = [model.site(i).name for i in range(model.nsite)]
+            raise ValueError(f"site {site!r} not found in the model (sites: {names})")
+        return sid
+    if isinstance(site, (bool, np.bool_)) or not isinstance(site, (int, np.integer)):
+        raise TypeError(f"site must be a site name or id, got {type(site).__name__}")
+    if not 0 <= site < model.nsite:
+        raise ValueError(f"site id must be in [0, {model.nsite - 1}], got {site}")
+    return int(site)
+
+
+def _range_limit(name: str, value) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be None or a number of metres, got {type(value).__name__}")
+    if not value >= 0:
+        raise ValueError(f"{name} must be >= 0 metres, got {value}")
+    return float(value)
+
+
+class Lidar:
+    """A scan pattern on a site: rays leave the site (or the pattern's per-ray origins, in the site
+    frame) along the pattern's site-frame directions, rotated by ``site_xmat`` each scan.
+
+    ``bodyexclude="auto"`` skips the geoms of the site's body (none for a site on the world body);
+    an int is passed to :class:`Scene` as is (-1: exclude nothing). Readings outside
+    ``[min_range, max_range]`` (metres) read as no return. The :class:`Scene` is built once, here.
+    """
+
+    def __init__(self, model: mujoco.MjModel, site, pattern, *, bodyexclude="auto", min_range: float | None = None,
+                 max_range: float | None = None, precision: str = "float32", device: str = "cpu") -> None:
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        self.site = site_id(model, site)
+        self.pattern = as_pattern(pattern)
+        self.min_range = _range_limit("min_range", min_range)
+        self.max_range = _range_limit("max_range", max_range)
+        if self.min_range is not None and self.max_range is not None and self.min_range > self.max_range:
+            raise ValueError(f"min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
+        if isinstance(bodyexclude, str):
+            if bodyexclude != "auto":
+                raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
+            body = int(model.site_bodyid[self.site])
+            bodyexclude = body if body != 0 else -1
+        self.bodyexclude = bodyexclude
+        self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
+        self._shared_origin = not np.any(self.pattern.origins)
+
+    @property
+    def nray(self) -> int:
+        return len(self.pattern)
+
+    def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> Scan:
+        """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
+        a sequence of MjData is one batched cast with a leading world axis."""
+        batched = not isinstance(data, mujoco.MjData)
+        if batched and not isinstance(data, Sequence):
+            raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
+        self.scene.update(data)
+        worlds = list(data) if batched else [data]
+        pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
+        rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
+        vec = np.einsum("wij,nj->wni", rot, self.pattern.directions)
+        if self._shared_origin:
+            pnt = pos[:, None, :]
+        else:
+            pnt = pos[:, None, :] + np.einsum("wij,nj->wni", rot, self.pattern.origins)
+        hits = self.scene.cast(pnt, vec) if batched else self.scene.cast(pnt[0], vec[0])
+        if not batched:
+            pnt, vec = pnt[0], vec[0]
+
+        dist = hits.dist
+        ok = hits.geomid >= 0
+        if self.min_range is not None:
+            ok &= dist >= self.min_range
+        if self.max_range is not None:
+            ok &= dist <= self.max_range
+        dtype = dist.dtype
+        rng = np.where(ok, dist, np.inf).astype(dtype)
+        t = np.where(ok, dist, np.nan)[..., None].astype(np.float64)
+        points = (self.pattern.origins + t * self.pattern.directions).astype(dtype)
+        points_world = (pnt + t * vec).astype(dtype)
+        geomid = np.where(ok, hits.geomid, -1).astype(np.int32)
+        normal = np.where(ok[..., None], hits.normal, 0).astype(dtype)
+        return Scan(rng, geomid, normal, points, points_world, self.pattern)

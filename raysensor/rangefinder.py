@@ -1,0 +1,179 @@
+"""MuJoCo's rangefinder sensors, computed with raysensor: the same numbers as ``data.sensordata``.
+
+MuJoCo 4.0.1's rules (read from engine_sensor.c and checked by tests/test_rangefinder.py):
+
+* a site rangefinder casts one ray from ``site_xpos`` along the site's +z axis, excluding the
+  site's body (``site_bodyid``; a site on the world body excludes every world geom);
+* a camera rangefinder casts one ray per pixel of ``cam_resolution``, row-major from the top-left,
+  excluding the camera's body; perspective rays start at ``cam_xpos`` along the unit pixel direction
+  ``cam_xmat @ ((col + .5 - cx) / fx, -(row + .5 - cy) / fy, -1)``; orthographic rays are parallel
+  to the optical axis from origins offset by ``(px / fx, -py / fy) * fovy / 2`` in the image plane.
+  Intrinsics: with ``sensorsize``, ``fx = focal / sensorsize * W`` and ``cx = principal / sensorsize * W``
+  (the principal point measured from the image corner); otherwise ``fx = fy = H / (2 tan(fovy / 2))``,
+  ``cx = W / 2``, ``cy = H / 2``; orthographic: ``fx = cx = W / 2``, ``fy = cy = H / 2``;
+* no group filter, static geoms included (flg_static = 1);
+* per ray, the fields selected by ``data=`` in the order dist, dir, origin, point, normal, depth:
+  dist (metres, -1 on a miss), dir (unit, zeros on a miss), origin (always), point (zeros on a miss),
+  normal (zeros on a miss), depth (site: dist; camera: distance along the optical axis; -1 on a miss);
+* ``cutoff > 0`` clamps every value of the sensor to ``[-cutoff, cutoff]`` after casting (the
+  sensor's datatype is real).
+
+Only sphere and plane geoms are cast against (see :class:`raysensor.Scene`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from .cast import PRECISIONS
+from .scene import Scene, check_device, check_precision
+
+RANGEFINDER = int(mujoco.mjtSensor.mjSENS_RANGEFINDER)
+FIELDS = ("dist", "dir", "origin", "point", "normal", "depth")
+FIELD_DIM = {"dist": 1, "dir": 3, "origin": 3, "point": 3, "normal": 3, "depth": 1}
+
+
+def _fields(dataspec: int) -> tuple[str, ...]:
+    """The selected fields of a rangefinder, in MuJoCo's order (bit k of ``sensor_intprm[i, 0]``)."""
+    return tuple(name for k, name in enumerate(FIELDS) if dataspec & (1 << k))
+
+
+def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """A camera rangefinder's rays in the camera frame: (origins, unit directions), each (H * W, 3),
+    row-major from the top-left pixel; ``resolution = (W, H)`` defaults to ``cam_resolution``."""
+    width, height = (int(x) for x in (model.cam_resolution[cam] if resolution is None else resolution))
+    row, col = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
+    if model.cam_projection[cam] == mujoco.mjtProjection.mjPROJ_PERSPECTIVE:
+        if model.cam_sensorsize[cam, 0] and model.cam_sensorsize[cam, 1]:
+            # MuJoCo computes these in float (its model stores them as float32)
+            size, res = model.cam_sensorsize[cam], np.array([width, height], np.float32)
+            fx, fy = (model.cam_intrinsic[cam, :2] / size * res).astype(np.float64)
+            cx, cy = (model.cam_intrinsic[cam, 2:] / size * res).astype(np.float64)
+        else:
+            fx = fy = 0.5 / np.tan(np.radians(model.cam_fovy[cam]) / 2) * height
+            cx, cy = width / 2, height / 2
+        d = np.stack([(col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, -np.ones(row.shape)], -1).reshape(-1, 3)
+        return np.zeros_like(d), d / np.linalg.norm(d, axis=1, keepdims=True)
+    fx, fy = width / 2, height / 2
+    half = model.cam_fovy[cam] / 2
+    o = np.stack([(col + 0.5 - fx) / fx * half, -(row + 0.5 - fy) / fy * half, np.zeros(row.shape)], -1).reshape(-1, 3)
+    return o, np.broadcast_to([0.0, 0.0, -1.0], o.shape).copy()
+
+
+def group_by_body(bodyexclude: np.ndarray) -> dict[int, np.ndarray]:
+    """Ray indices grouped by the body each ray excludes (one Scene per group)."""
+    return {int(b): np.flatnonzero(bodyexclude == b) for b in np.unique(bodyexclude)}
+
+
+class Rangefinders:
+    """Every rangefinder sensor of a model, computed with raysensor; build once per model.
+
+    Calling it with an MjData (after ``mj_forward``) returns the concatenation, in sensor order, of the
+    rangefinders' slices of ``data.sensordata``: a float array of length :attr:`size` (``(W, size)``
+    for a sequence of W MjData). ``data.sensordata[rf.sensordata_index]`` is MuJoCo's counterpart;
+    ``rf.sensor_ids[k]``'s values are ``out[rf.adr[k]:rf.adr[k] + rf.dim[k]]``. Geoms other than
+    spheres and planes are not cast against (a Scene warning says so).
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, precision: str = "float32", device: str = "cpu") -> None:
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        self.model = model
+        self._dtype = PRECISIONS[check_precision(precision)][1]
+        check_device(device)
+        self.sensor_ids = np.flatnonzero(model.sensor_type == RANGEFINDER).astype(np.int32)
+        self.dim = model.sensor_dim[self.sensor_ids].astype(np.int64)
+        self.adr = np.concatenate([[0], np.cumsum(self.dim)[:-1]]).astype(np.int64)
+        self.size = int(self.dim.sum())
+        self.sensordata_index = np.concatenate(
+            [np.arange(model.sensor_adr[s], model.sensor_adr[s] + model.sensor_dim[s]) for s in self.sensor_ids]
+            + [np.zeros(0, np.int64)]).astype(np.int64)
+        self.fields = [_fields(int(model.sensor_intprm[s, 0])) for s in self.sensor_ids]
+
+        # per ray: frame-local origin and direction, and the body it excludes
+        self._slices, origins, dirs, body = [], [], [], []
+        start = 0
+        for s in self.sensor_ids:
+            obj = int(model.sensor_objid[s])
+            if model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE:
+                o, d, b = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), model.site_bodyid[obj]
+            elif model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_CAMERA:
+                (o, d), b = camera_rays(model, obj), model.cam_bodyid[obj]
+            else:
+                raise ValueError(f"rangefinder sensor {s} is attached to object type {model.sensor_objtype[s]}, "
+                                 "expected a site or a camera")
+            origins.append(o)
+            dirs.append(d)
+            body.append(np.full(len(o), b))
+            self._slices.append(slice(start, start + len(o)))
+            start += len(o)
+        self.nray = start
+        self._origins = np.concatenate(origins) if origins else np.zeros((0, 3))
+        self._dirs = np.concatenate(dirs) if dirs else np.zeros((0, 3))
+        self._groups = group_by_body(np.concatenate(body) if body else np.zeros(0, np.int64))
+        self.scenes = {b: Scene(model, None, True, b, precision=precision, device=device) for b in self._groups}
+
+    def _frames(self, data: mujoco.MjData, s: int) -> tuple[np.ndarray, np.ndarray]:
+        obj = int(self.model.sensor_objid[s])
+        if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE:
+            return data.site_xpos[obj], data.site_xmat[obj].reshape(3, 3)
+        return data.cam_xpos[obj], data.cam_xmat[obj].reshape(3, 3)
+
+    def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> np.ndarray:
+        """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size)."""
+        batched = not isinstance(data, mujoco.MjData)
+        if batched and not isinstance(data, Sequence):
+            raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
+        worlds = list(data) if batched else [data]
+        W = len(worlds)
+        out = np.empty((W, self.size), self._dtype)
+        if not self.size:
+            return out if batched else out[0]
+        for scene in self.scenes.values():
+            scene.update(worlds)  # checks the data, reads the geom poses
+        # world-frame rays of every rangefinder in every world
+        pnt = np.empty((W, self.nray, 3))
+        vec = np.empty((W, self.nray, 3))
+        for w, d in enumerate(worlds):
+            for s, sl in zip(self.sensor_ids, self._slices):
+                xpos, xmat = self._frames(d, s)
+                pnt[w, sl] = xpos + self._origins[sl] @ xmat.T
+                vec[w, sl] = self._dirs[sl] @ xmat.T
+        dist = np.empty((W, self.nray), self._dtype)
+        normal = np.empty((W, self.nray, 3), self._dtype)
+        for body, idx in self._groups.items():
+            hits = self.scenes[body].cast(pnt[:, idx], vec[:, idx])
+            dist[:, idx], normal[:, idx] = hits.dist, hits.normal
+        for w, d in enumerate(worlds):
+            for k, s in enumerate(self.sensor_ids):
+                block = self._sensor(d, s, self.fields[k], pnt[w, self._slices[k]], vec[w, self._slices[k]],
+                                     dist[w, self._slices[k]], normal[w, self._slices[k]])
+                cutoff = self.model.sensor_cutoff[s]
+                if cutoff > 0:
+                    block = np.clip(block, -cutoff, cutoff)
+                out[w, self.adr[k]:self.adr[k] + self.dim[k]] = block
+        return out if batched else out[0]
+
+    def _sensor(self, data, s, fields, pnt, vec, dist, normal) -> np.ndarray:
+        """One sensor's values: per ray, the selected fields in order, flattened ray-major."""
+        dist = dist.astype(np.float64)
+        hit = (dist >= 0)[:, None]
+        point = np.where(hit, pnt + dist[:, None] * vec, 0.0)
+        if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_CAMERA:
+            xpos, xmat = self._frames(data, s)
+            depth = np.where(hit[:, 0], -(point - xpos) @ xmat[:, 2], -1.0)
+        else:
+            depth = dist
+        values = {"dist": dist[:, None], "dir": np.where(hit, vec, 0.0), "origin": pnt, "point": point,
+                  "normal": normal, "depth": depth[:, None]}
+        return np.concatenate([values[f] for f in fields], axis=1).ravel()
+
+
+def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], **kwargs) -> np.ndarray:
+    """Every rangefinder sensor of ``model`` for ``data`` (see :class:`Rangefinders`; builds one each call,
+    so keep a :class:`Rangefinders` for repeated use). ``kwargs``: precision, device."""
+    return Rangefinders(model, **kwargs)(data)
