@@ -2,9 +2,12 @@
 
 One thread handles a tile of ``TILE`` consecutive rays of one world, held in lanes, so that each
 primitive test runs over the whole tile at once (the loop over lanes is what the CPU vectorises).
-Before a sphere is tested against a tile, it is culled against the tile's bounding cone (a scalar
-test, conservative: it never drops a sphere that a ray of the tile can hit, so results are identical
-with and without it).
+Spheres are sorted per world along a Morton curve and grouped into leaves of ``LEAF`` spheres; a
+complete binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and
+2k+1). A tile walks the tree without a stack, descending only into nodes whose bounding sphere meets
+the tile's bounding cone, tests each member sphere of a reached leaf against the cone too, and only
+then runs the lane test. Culling is conservative — it never drops a sphere that a ray of the tile
+can touch — so results are identical with and without it (tested).
 
 Kernels are specialised per (precision, method, which geometry types the scene has, culling):
 code for a geometry type the scene lacks is not compiled in. Warp caches compiled kernels on disk.
@@ -17,11 +20,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from .intersect import intersect_funcs
+from .intersect import MJ_MINVAL, intersect_funcs
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
 TILE = 16  # rays per thread: 16 float32 lanes fill an AVX-512 register
+LEAF = 4  # spheres per leaf of the culling tree
 # Below this many tiles a launch is too short to be worth splitting across threads.
 MIN_TILES_PER_THREAD = 256
 
@@ -40,31 +44,38 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     ray_plane = fn.ray_plane
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / TILE)
+    minval = scalar(MJ_MINVAL)
     # Culling slack: cosines are compared with this margin and radii inflated by this factor, far
     # beyond the rounding of the cone test, so a sphere that can be hit is never culled.
     cos_slack = scalar(1e-5)
     grow = scalar(1.0 + 1e-4)
 
     @wp.func
-    def cone_may_hit(axis: vec3, cos_b: scalar, sin_b: scalar, oc: vec3, rho: scalar, c: vec3, r: scalar) -> bool:
-        """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r)?"""
+    def cone_may_hit(axis: vec3, cos_b: scalar, sin_b: scalar, oc: vec3, rho: scalar, far: scalar, c: vec3,
+                     r: scalar) -> bool:
+        """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?"""
         d = c - oc
         dist2 = wp.dot(d, d)
         big_r = (r + rho) * grow
         if dist2 <= big_r * big_r:
             return True
-        inv_dist = one / wp.sqrt(dist2)
+        dist = wp.sqrt(dist2)
+        if dist - big_r > far * grow:  # every ray of the tile already hit something nearer
+            return False
+        inv_dist = one / dist
         sin_a = big_r * inv_dist
         cos_a = wp.sqrt(one - sin_a * sin_a)
         if cos_b < -cos_a:  # the cone and the sphere's angular disc together exceed pi
             return True
         return wp.dot(d, axis) * inv_dist >= cos_b * cos_a - sin_b * sin_a - cos_slack
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1})
     def cast(
-        sphere_pos: wp.array2d(dtype=vec3),  # (world, sphere)
-        sphere_radius: wp.array(dtype=scalar),
-        sphere_geomid: wp.array(dtype=wp.int32),
+        sphere_pos: wp.array2d(dtype=vec3),  # (world, sphere), spheres in tree order
+        sphere_radius: wp.array2d(dtype=scalar),
+        sphere_geomid: wp.array2d(dtype=wp.int32),
+        node_pos: wp.array2d(dtype=vec3),  # (world, node) bounding spheres of the tree, heap order
+        node_radius: wp.array2d(dtype=scalar),  # < 0: empty node
         plane_pos: wp.array2d(dtype=vec3),  # (world, plane)
         plane_axes: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
         plane_size: wp.array(dtype=vec2),
@@ -79,6 +90,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         dist: wp.array(dtype=scalar),
         geomid: wp.array(dtype=wp.int32),
         normal: wp.array(dtype=vec3),
+        bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec, or pnt
     ):
         ntile = (nray + wp.static(TILE - 1)) // wp.static(TILE)
         tile = wp.tid() + start
@@ -95,7 +107,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         best_geom = lanes_int()
         best_slot = lanes_int()  # sphere index, or nsphere + plane index
         axis = vec3()
-        for l in range(wp.static(TILE)):
+        nbad = int(0)
+        for l in range(TILE):
             i = wp.min(i0 + l, nray - 1)  # a short last tile repeats its last ray
             o = pnt[w * pnt_wstride + i * pnt_nstride]
             v = vec[w * vec_wstride + i]
@@ -108,39 +121,64 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             uy[l] = u[1]
             uz[l] = u[2]
             length[l] = n
+            nbad += wp.where(n >= minval and n < inf and wp.isfinite(o), 0, 1)  # mj_ray needs |vec| >= mjMINVAL
             best[l] = inf
             best_geom[l] = -1
             best_slot[l] = -1
             axis += u
-        nsphere = sphere_radius.shape[0]
+        if nbad > 0:
+            bad_ray[0] = 1
+        nsphere = sphere_radius.shape[1]
 
         if wp.static(has_spheres):
             # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
             oc = vec3()
-            for l in range(wp.static(TILE)):
+            for l in range(TILE):
                 oc += vec3(ox[l], oy[l], oz[l])
             oc = oc * inv_tile
             rho = zero
             axis_len = wp.length(axis)
             axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
             cos_b = wp.where(axis_len > zero, one, -one)
-            for l in range(wp.static(TILE)):
+            for l in range(TILE):
                 rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
                 cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-            for k in range(nsphere):
-                c = sphere_pos[w, k]
-                r = sphere_radius[k]
+            nleaf = node_radius.shape[1] // 2
+            far = inf  # the farthest of the tile's nearest hits so far
+            node = int(1)
+            while node > 0:
+                visit = node_radius[w, node] >= zero
                 if wp.static(cull):
-                    if not cone_may_hit(axis, cos_b, sin_b, oc, rho, c, r):
-                        continue
-                for l in range(wp.static(TILE)):
-                    t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
-                    better = t < best[l]  # strictly nearer: ties keep the lower geom id
-                    best[l] = wp.where(better, t, best[l])
-                    best_slot[l] = wp.where(better, k, best_slot[l])
-            for l in range(wp.static(TILE)):
-                best_geom[l] = wp.where(best_slot[l] >= 0, sphere_geomid[wp.max(best_slot[l], 0)], -1)
+                    if visit:
+                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, node_pos[w, node], node_radius[w, node])
+                if visit and node < nleaf:
+                    node = 2 * node  # descend to the first child
+                    continue
+                if visit:
+                    first = (node - nleaf) * LEAF
+                    for k in range(first, wp.min(first + LEAF, nsphere)):
+                        c = sphere_pos[w, k]
+                        r = sphere_radius[w, k]
+                        if wp.static(cull):
+                            if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c, r):
+                                continue
+                        g = sphere_geomid[w, k]
+                        for l in range(TILE):
+                            t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
+                            # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
+                            better = wp.where(t == best[l], g < best_geom[l], t < best[l])
+                            best[l] = wp.where(better, t, best[l])
+                            best_geom[l] = wp.where(better, g, best_geom[l])
+                            best_slot[l] = wp.where(better, k, best_slot[l])
+                    far = best[0]
+                    for l in range(TILE):
+                        far = wp.max(far, best[l])
+                # next: the right sibling of the nearest ancestor-or-self that is a left child
+                while node % 2 == 1:
+                    node = node // 2
+                if node > 0:
+                    node += 1
 
         if wp.static(has_planes):
             for k in range(plane_size.shape[0]):
@@ -148,16 +186,15 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 axes = plane_axes[w, k]
                 half = plane_size[k]
                 g = plane_geomid[k]
-                for l in range(wp.static(TILE)):
+                for l in range(TILE):
                     u = vec3(ux[l], uy[l], uz[l])
                     t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, half)
-                    # mj_ray keeps the lowest geom id on an exact tie; spheres were scanned first
-                    better = t < best[l] or (t == best[l] and t < inf and g < best_geom[l])
+                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                     best[l] = wp.where(better, t, best[l])
                     best_geom[l] = wp.where(better, g, best_geom[l])
                     best_slot[l] = wp.where(better, nsphere + k, best_slot[l])
 
-        for l in range(wp.static(TILE)):
+        for l in range(TILE):
             i = i0 + l
             if i < nray:
                 out = w * nray + i
@@ -174,6 +211,62 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 normal[out] = nrm
 
     return cast
+
+
+def sphere_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Order each world's spheres along a Morton curve and build the culling tree over them.
+
+    pos: (W, n, 3) centres, radius: (n,). Returns the per-world sphere order (W, n) and the tree's
+    bounding spheres in heap order: centres (W, 2L, 3) and radii (W, 2L) with L leaves (a power of
+    two; leaf j, node L + j, holds sorted spheres [j LEAF, (j+1) LEAF)); empty nodes have radius -1.
+    """
+    nworld, n = pos.shape[:2]
+    if n == 0:
+        return np.zeros((nworld, 0), int), np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0)
+    if n <= LEAF:
+        order = np.broadcast_to(np.arange(n), (nworld, n))
+    else:
+        lo, hi = pos.min(axis=1, keepdims=True), pos.max(axis=1, keepdims=True)
+        cells = ((pos - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.uint64)  # 10 bits per axis
+        order = np.argsort(_spread_bits(cells[..., 0]) | _spread_bits(cells[..., 1]) << np.uint64(1)
+                           | _spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
+    nleaf = 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
+    member = np.full((nworld, nleaf * LEAF), -1)
+    member[:, :n] = order
+    member = member.reshape(nworld, nleaf, LEAF)
+    valid = member >= 0
+    p = np.take_along_axis(pos, np.maximum(member, 0).reshape(nworld, -1, 1), axis=1).reshape(nworld, nleaf, LEAF, 3)
+    r = radius[np.maximum(member, 0)]
+    count = valid.sum(axis=2)
+    centre = np.where(valid[..., None], p, 0).sum(axis=2) / np.maximum(count, 1)[..., None]
+    reach = np.where(valid, np.linalg.norm(p - centre[:, :, None], axis=-1) + r, -np.inf).max(axis=2)
+    node_pos = np.zeros((nworld, 2 * nleaf, 3))
+    node_radius = np.full((nworld, 2 * nleaf), -1.0)
+    node_pos[:, nleaf:] = centre
+    node_radius[:, nleaf:] = np.where(count > 0, reach, -1.0)
+    level = nleaf
+    while level > 1:  # merge pairs of children into their parents' bounding spheres
+        ca, cb = node_pos[:, level:2 * level:2], node_pos[:, level + 1:2 * level:2]
+        ra, rb = node_radius[:, level:2 * level:2], node_radius[:, level + 1:2 * level:2]
+        gap = np.linalg.norm(cb - ca, axis=-1)
+        big = np.maximum((gap + ra + rb) / 2, np.maximum(ra, rb))
+        shift = np.where(gap > 0, (big - ra) / np.where(gap > 0, gap, 1), 0)[..., None]
+        c = np.where((big == ra)[..., None], ca, np.where((big == rb)[..., None], cb, ca + shift * (cb - ca)))
+        r_ = np.where(rb < 0, ra, np.where(ra < 0, rb, big))
+        c = np.where((rb < 0)[..., None], ca, np.where((ra < 0)[..., None], cb, c))
+        half = level // 2
+        node_pos[:, half:level] = c
+        node_radius[:, half:level] = r_
+        level = half
+    return np.ascontiguousarray(order), node_pos, node_radius
+
+
+def _spread_bits(x: np.ndarray) -> np.ndarray:
+    """Put two zero bits between each of the low 10 bits of x (for 3-D Morton codes)."""
+    x = x & np.uint64(0x3FF)
+    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
 
 
 def tile_count(nworld: int, nray: int) -> int:
@@ -205,4 +298,7 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
         lo, hi = int(bounds[k]), int(bounds[k + 1])
         wp.launch(kernel, dim=hi - lo, inputs=[*inputs, lo], outputs=outputs, device=device)
 
-    list(_pool(nthreads).map(run, range(nslice)))
+    pending = [_pool(nthreads).submit(run, k) for k in range(1, nslice)]
+    run(0)  # the calling thread takes a slice too
+    for job in pending:
+        job.result()

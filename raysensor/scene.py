@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import METHODS, PRECISIONS, launch_sliced, ray_kernel, tile_count
+from .cast import METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
 
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -80,11 +80,13 @@ def check_precision(precision) -> str:
 
 
 def _as_float_array(name: str, value) -> np.ndarray:
+    """float32 and float64 arrays pass through uncopied; anything else numeric becomes float64."""
+    if isinstance(value, np.ndarray) and value.dtype in (np.float32, np.float64):
+        return value
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from err
-    return arr
 
 
 class Scene:
@@ -133,8 +135,6 @@ class Scene:
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device
         vec2 = wp.types.vector(2, self._scalar)
-        self._sphere_radius = wp.array(model.geom_size[self.sphere_ids, 0], dtype=self._scalar, device=dev)
-        self._sphere_geomid = wp.array(self.sphere_ids, dtype=wp.int32, device=dev)
         self._plane_size = wp.array(model.geom_size[self.plane_ids, :2], dtype=vec2, device=dev)
         self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
         self.nworld = 0
@@ -171,7 +171,14 @@ class Scene:
         xmat = np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
         dev, s = self.device, self._scalar
         sp, pl = self.sphere_ids, self.plane_ids
-        self._sphere_pos = wp.array(xpos[:, sp], dtype=wp.types.vector(3, s), device=dev)
+        radius = self.model.geom_size[sp, 0]
+        order, node_pos, node_radius = sphere_tree(xpos[:, sp], radius)
+        self._sphere_pos = wp.array(np.take_along_axis(xpos[:, sp], order[..., None], 1), dtype=wp.types.vector(3, s),
+                                    device=dev)
+        self._sphere_radius = wp.array(radius[order], dtype=s, device=dev)
+        self._sphere_geomid = wp.array(sp[order], dtype=wp.int32, device=dev)
+        self._node_pos = wp.array(node_pos, dtype=wp.types.vector(3, s), device=dev)
+        self._node_radius = wp.array(node_radius, dtype=s, device=dev)
         self._plane_pos = wp.array(xpos[:, pl], dtype=wp.types.vector(3, s), device=dev)
         # geom_xmat's columns are the local axes; store them as rows
         self._plane_axes = wp.array(np.swapaxes(xmat[:, pl], -1, -2), dtype=wp.types.matrix((3, 3), s), device=dev)
@@ -199,9 +206,6 @@ class Scene:
                 raise ValueError(f"vec must have shape (N, 3) or (3,), got {vec.shape}")
             out_shape = vec.shape[:-1]
         N = vec.shape[-2] if vec.ndim >= 2 else 1
-        _check_directions(vec)
-        if not np.all(np.isfinite(pnt)):
-            raise ValueError("pnt must be finite")
         try:
             pnt_b = np.broadcast_to(pnt, (W, N, 3) if self.batched else (N, 3) if vec.ndim == 2 else (3,))
         except ValueError:
@@ -220,12 +224,19 @@ class Scene:
         dist = np.empty(R, dt)
         geomid = np.empty(R, np.int32)
         normal = np.empty((R, 3), dt)
-        if R:
-            self._launch(origins.reshape(-1, 3), pnt_wstride, pnt_nstride, vec.reshape(-1, 3), vec_wstride, N,
-                         dist, geomid, normal, threads)
+        if R and self._launch(origins.reshape(-1, 3), pnt_wstride, pnt_nstride, vec.reshape(-1, 3), vec_wstride, N,
+                              dist, geomid, normal, threads):
+            # the kernel flagged a bad ray: find it on the host for the message
+            _check_directions(vec)
+            if not np.all(np.isfinite(pnt)):
+                raise ValueError("pnt must be finite")
+            raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
+                             "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, nray, dist, geomid, normal, threads):
+    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, nray, dist, geomid, normal,
+                threads) -> bool:
+        """Run the kernel into the given host arrays; True if it found a zero or non-finite ray."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
         on_cpu = dev.is_cpu
@@ -233,15 +244,18 @@ class Scene:
         def out(a, dtype):
             return wp.array(a, dtype=dtype, device=dev, copy=False) if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
 
-        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3)]
-        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid,
+        bad = wp.zeros(1, dtype=wp.int32, device=dev)
+        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad]
+        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._node_pos, self._node_radius,
                   self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
-                  wp.array(np.ascontiguousarray(origins, dt), dtype=vec3, device=dev), pnt_wstride, pnt_nstride,
-                  wp.array(np.ascontiguousarray(dirs, dt), dtype=vec3, device=dev), vec_wstride, nray]
+                  wp.array(np.ascontiguousarray(origins, dt), dtype=vec3, device=dev, copy=not on_cpu), pnt_wstride,
+                  pnt_nstride, wp.array(np.ascontiguousarray(dirs, dt), dtype=vec3, device=dev, copy=not on_cpu),
+                  vec_wstride, nray]
         launch_sliced(self._kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()
+        return bool(bad.numpy()[0])
 
 
 def _check_directions(vec: np.ndarray) -> None:

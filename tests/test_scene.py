@@ -233,3 +233,37 @@ def test_bad_data(one):
     scene.update([mujoco.MjData(model)] * 2)
     with pytest.raises(ValueError, match=r"\(2, N, 3\)"):
         scene.cast([0, 0, 1], np.ones((3, 5, 3)))
+
+
+@pytest.mark.parametrize("nsphere", [3, 40, 700])
+def test_culling_changes_nothing(nsphere):
+    """The culling tree only skips work: results equal the kernel that tests every sphere."""
+    from raysensor.cast import ray_kernel
+    from raysensor.models import spheres_model
+
+    model = spheres_model(nsphere, seed=nsphere)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(nsphere)
+    cam = data.cam_xpos[0]
+    target = data.geom_xpos[rng.integers(1, model.ngeom, 20000)]
+    r = model.geom_size[1:, 0].max()
+    vec = target - cam + rng.normal(size=(20000, 3)) * r  # many rays near silhouettes
+    vec = vec[np.argsort(np.arctan2(vec[:, 1], vec[:, 0]))]  # coherent tiles, as a camera's
+    scene = rs.Scene(model)
+    scene.update(data)
+    culled = scene.cast(cam, vec)
+    scene._kernel = ray_kernel("float32", True, True, "stable", cull=False)
+    scene._kernel.module.load(scene.device, 1)
+    for a, b in zip(culled, scene.cast(cam, vec)):
+        np.testing.assert_array_equal(a, b)
+    sub = slice(0, 20000, 7)
+    result = compare(model, data, cam, vec[sub], rs.RayHits(*(x[sub] for x in culled)),
+                     mj_ray_reference(model, data, cam, vec[sub]))
+    assert result.ok, result.summary()
+    # and rays with their own origins inside the sphere field
+    pnt = rng.uniform(data.geom_xpos[1:].min(0), data.geom_xpos[1:].max(0), (5000, 3))
+    full = scene.cast(pnt, vec[:5000])
+    scene._kernel = ray_kernel("float32", True, True, "stable")
+    for a, b in zip(full, scene.cast(pnt, vec[:5000])):
+        np.testing.assert_array_equal(a, b)
