@@ -85,6 +85,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         pnt_nstride: int,
         vec: wp.array(dtype=vec3),
         vec_wstride: int,
+        rot: wp.array(dtype=mat33),  # per-world rotation of vec into the world frame (a sensor's xmat)
+        rot_wstride: int,
         nray: int,
         start: int,
         dist: wp.array(dtype=scalar),
@@ -111,7 +113,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         for l in range(TILE):
             i = wp.min(i0 + l, nray - 1)  # a short last tile repeats its last ray
             o = pnt[w * pnt_wstride + i * pnt_nstride]
-            v = vec[w * vec_wstride + i]
+            v = rot[w * rot_wstride] * vec[w * vec_wstride + i]
             n = wp.length(v)
             u = v / n
             ox[l] = o[0]

@@ -191,11 +191,9 @@ class Scene:
         One world: ``pnt`` (3,) or (N, 3), ``vec`` (N, 3) or (3,) -> (N,) or ().
         A batch of W worlds: ``vec`` (W, N, 3) or (N, 3) shared by every world; ``pnt`` anything that
         broadcasts to (W, N, 3): (3,), (N, 3), (W, 1, 3) or (W, N, 3) -> (W, N).
+        float32 and float64 inputs are read without a copy where the precision matches.
         """
-        if self.nworld == 0:
-            raise RuntimeError("call Scene.update(data) before Scene.cast")
-        pnt = _as_float_array("pnt", pnt)
-        vec = _as_float_array("vec", vec)
+        pnt, vec = self._check_rays(pnt, vec)
         W = self.nworld
         if self.batched:
             if vec.ndim not in (2, 3) or vec.shape[-1] != 3 or (vec.ndim == 3 and vec.shape[0] != W):
@@ -215,27 +213,54 @@ class Scene:
         per_ray = pnt_b.strides[1] != 0 and N > 1
         per_world = pnt_b.strides[0] != 0 and W > 1
         origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
-        pnt_nstride = 1 if per_ray else 0
-        pnt_wstride = origins.shape[1] if per_world else 0
         vec_wstride = N if (self.batched and vec.ndim == 3) else 0
+        return self._run(origins.reshape(-1, 3), origins.shape[1] if per_world else 0, 1 if per_ray else 0,
+                         vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads)
 
-        R = W * N
+    def cast_frame(self, pos, xmat, vec, *, threads: int | None = None) -> RayHits:
+        """Cast rays from a frame (a site or camera): origin ``pos``, rotation ``xmat`` (MuJoCo's
+        row-major ``site_xmat``/``cam_xmat``: its columns are the frame's axes in the world frame), and
+        directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel.
+
+        One world: ``pos`` (3,), ``xmat`` (9,) or (3, 3) -> (N,).
+        A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
+        """
+        pos, vec = self._check_rays(pos, vec)
+        W = self.nworld
+        if vec.ndim != 2 or vec.shape[1] != 3:
+            raise ValueError(f"vec must have shape (N, 3), got {vec.shape}")
+        lead = (W,) if self.batched else ()
+        if pos.shape != (*lead, 3):
+            raise ValueError(f"pos must have shape {(*lead, 3)}, got {pos.shape}")
+        xmat = _as_float_array("xmat", xmat)
+        if xmat.shape not in ((*lead, 9), (*lead, 3, 3)):
+            raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
+        N = vec.shape[0]
+        return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads)
+
+    def _check_rays(self, pnt, vec) -> tuple[np.ndarray, np.ndarray]:
+        if self.nworld == 0:
+            raise RuntimeError("call Scene.update(data) before casting")
+        return _as_float_array("pnt", pnt), _as_float_array("vec", vec)
+
+    def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
+             threads) -> RayHits:
+        """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
+        R = self.nworld * nray
         dt = self._np_dtype
-        dist = np.empty(R, dt)
-        geomid = np.empty(R, np.int32)
-        normal = np.empty((R, 3), dt)
-        if R and self._launch(origins.reshape(-1, 3), pnt_wstride, pnt_nstride, vec.reshape(-1, 3), vec_wstride, N,
+        dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
+        if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray,
                               dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
-            _check_directions(vec)
-            if not np.all(np.isfinite(pnt)):
+            _check_directions(dirs)
+            if not np.all(np.isfinite(origins)):
                 raise ValueError("pnt must be finite")
             raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, nray, dist, geomid, normal,
-                threads) -> bool:
+    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, dist, geomid,
+                normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ray."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
@@ -244,18 +269,23 @@ class Scene:
         def out(a, dtype):
             return wp.array(a, dtype=dtype, device=dev, copy=False) if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
 
+        def arg(a, dtype):
+            return wp.array(np.ascontiguousarray(a, dt), dtype=dtype, device=dev, copy=not on_cpu)
+
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad]
         inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._node_pos, self._node_radius,
                   self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
-                  wp.array(np.ascontiguousarray(origins, dt), dtype=vec3, device=dev, copy=not on_cpu), pnt_wstride,
-                  pnt_nstride, wp.array(np.ascontiguousarray(dirs, dt), dtype=vec3, device=dev, copy=not on_cpu),
-                  vec_wstride, nray]
+                  arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
+                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, nray]
         launch_sliced(self._kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()
         return bool(bad.numpy()[0])
+
+
+_IDENTITY = np.eye(3)[None]
 
 
 def _check_directions(vec: np.ndarray) -> None:

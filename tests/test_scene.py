@@ -267,3 +267,34 @@ def test_culling_changes_nothing(nsphere):
     scene._kernel = ray_kernel("float32", True, True, "stable")
     for a, b in zip(full, scene.cast(pnt, vec[:5000])):
         np.testing.assert_array_equal(a, b)
+
+
+def test_cast_frame_matches_mj_ray():
+    model, data = random_scene(11)
+    supported_only(model)
+    rng = np.random.default_rng(11)
+    local = rng.normal(size=(4000, 3))
+    xmats = [np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(3)]
+    xmats = [q * np.sign(np.linalg.det(q)) for q in xmats]  # proper rotations
+    pos = rng.uniform(-2, 2, (3, 3))
+    scene = rs.Scene(model)
+    scene.update(data)
+    for p, q in zip(pos, xmats):
+        hits = scene.cast_frame(p, q.ravel(), local)
+        world = local @ q.T
+        result = compare(model, data, p, world, hits, mj_ray_reference(model, data, p, world))
+        assert result.ok, result.summary()
+        assert (result.status == 0).mean() > 0.999
+    batch = rs.Scene(model)
+    batch.update([data] * 3)
+    hits = batch.cast_frame(pos, np.stack(xmats), local.astype(np.float32))
+    for k in range(3):
+        single = scene.cast_frame(pos[k], xmats[k], local.astype(np.float32))
+        for a, b in zip(single, hits):
+            np.testing.assert_array_equal(a, b[k])
+    with pytest.raises(ValueError, match="pos must have shape"):
+        batch.cast_frame(pos[0], np.stack(xmats), local)
+    with pytest.raises(ValueError, match="xmat must have shape"):
+        scene.cast_frame(pos[0], np.eye(4), local)
+    with pytest.raises(ValueError, match="vec must be finite"):
+        scene.cast_frame(pos[0], np.eye(3), np.zeros((2, 3)))
