@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from .patterns import Pattern, as_pattern
+from .cast import PRECISIONS
 from .scene import Scene
 
 
@@ -104,6 +105,9 @@ class Lidar:
         self.bodyexclude = bodyexclude
         self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
         self._shared_origin = not np.any(self.pattern.origins)
+        dtype = PRECISIONS[self.scene.precision][1]
+        self._directions = self.pattern.directions.astype(dtype)  # for site-frame points in the output dtype
+        self._origins = self.pattern.origins.astype(dtype)
 
     @property
     def nray(self) -> int:
@@ -119,26 +123,20 @@ class Lidar:
         worlds = list(data) if batched else [data]
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
         rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
-        vec = np.einsum("wij,nj->wni", rot, self.pattern.directions)
-        if self._shared_origin:
-            pnt = pos[:, None, :]
-        else:
-            pnt = pos[:, None, :] + np.einsum("wij,nj->wni", rot, self.pattern.origins)
+        rot_t = rot.transpose(0, 2, 1)
+        vec = self.pattern.directions @ rot_t  # (W, N, 3)
+        pnt = pos[:, None, :] if self._shared_origin else pos[:, None, :] + self.pattern.origins @ rot_t
         hits = self.scene.cast(pnt, vec) if batched else self.scene.cast(pnt[0], vec[0])
         if not batched:
             pnt, vec = pnt[0], vec[0]
 
-        dist = hits.dist
-        ok = hits.geomid >= 0
-        if self.min_range is not None:
-            ok &= dist >= self.min_range
-        if self.max_range is not None:
-            ok &= dist <= self.max_range
-        dtype = dist.dtype
-        rng = np.where(ok, dist, np.inf).astype(dtype)
-        t = np.where(ok, dist, np.nan)[..., None].astype(np.float64)
-        points = (self.pattern.origins + t * self.pattern.directions).astype(dtype)
-        points_world = (pnt + t * vec).astype(dtype)
-        geomid = np.where(ok, hits.geomid, -1).astype(np.int32)
-        normal = np.where(ok[..., None], hits.normal, 0).astype(dtype)
-        return Scan(rng, geomid, normal, points, points_world, self.pattern)
+        dist, geomid, normal = hits
+        ok = geomid >= 0
+        if self.min_range is not None or self.max_range is not None:
+            ok &= (dist >= (self.min_range or 0.0)) & (dist <= (self.max_range or np.inf))
+            geomid = np.where(ok, geomid, -1).astype(np.int32)
+            normal = np.where(ok[..., None], normal, 0).astype(dist.dtype)
+        t = np.where(ok, dist, np.nan)[..., None]
+        points = t * self._directions if self._shared_origin else self._origins + t * self._directions
+        points_world = (pnt + t * vec).astype(dist.dtype)  # in float64, rounded once
+        return Scan(np.where(ok, dist, np.inf).astype(dist.dtype), geomid, normal, points, points_world, self.pattern)
