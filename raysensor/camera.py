@@ -1,0 +1,190 @@
+"""DepthCamera: MuJoCo camera intrinsics -> pixel rays -> depth, range, segmentation, normals, points."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from .scene import Scene, _check_bodyexclude
+
+
+class DepthFrame(NamedTuple):
+    """One rendered image, (H, W) per field; a batch of worlds adds a leading world axis.
+
+    depth: distance along the camera's optical axis (-z of ``cam_xmat``), as MuJoCo's renderer
+      reports it, in model length units; ``no_hit`` where nothing is hit or beyond ``max_range``.
+    range: distance from the camera along each pixel's ray (same no-hit rule).
+    geomid: int32 id of the geom seen, -1 where nothing is hit.
+    normal: (..., 3) unit world-frame surface normal, zeros where nothing is hit.
+    points: (..., 3) world-frame hit points, NaN where nothing is hit.
+    """
+
+    depth: np.ndarray
+    range: np.ndarray
+    geomid: np.ndarray
+    normal: np.ndarray
+    points: np.ndarray
+
+
+def camera_id(model: mujoco.MjModel, camera: str | int) -> int:
+    """The id of ``camera``, given by name or id; ValueError/TypeError naming the bad value."""
+    if isinstance(camera, str):
+        camid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if camid < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            raise ValueError(f"camera {camera!r} is not in the model; its cameras are {names}")
+        return camid
+    if isinstance(camera, (bool, np.bool_)) or not isinstance(camera, (int, np.integer)):
+        raise TypeError(f"camera must be a camera name or an int id, got {type(camera).__name__}")
+    if not 0 <= camera < model.ncam:
+        raise ValueError(f"camera id must be in [0, {model.ncam - 1}], got {camera}" if model.ncam else
+                         "camera: the model has no cameras")
+    return int(camera)
+
+
+def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tuple[float, float, float, float]:
+    """Pixel focal lengths and principal point ``(fx, fy, cx, cy)`` as MuJoCo's renderer draws the camera.
+
+    ``fovy`` cameras: ``fx = fy = height / (2 tan(fovy / 2))``, ``(cx, cy) = (width / 2, height / 2)``.
+    ``sensorsize``/``focal``/``principal`` cameras (``cam_intrinsic = [fx, fy, px, py]`` in length units):
+    ``fx = focal_x / sensor_x * width``, ``fy = focal_y / sensor_y * height``,
+    ``cx = width / 2 - px / sensor_x * width``, ``cy = height / 2 - py / sensor_y * height`` (rows from
+    the top): the principal point is an offset from the image centre. MuJoCo's camera rangefinder
+    sensor instead takes ``cx = px / sensor_x * width``, ``cy = py / sensor_y * height`` (from the
+    top-left corner); a camera with ``principal = sensorsize / 2 - p`` here reproduces a rangefinder
+    camera with ``principal = p``.
+    """
+    sensor = model.cam_sensorsize[camid].astype(np.float64)
+    if sensor[0] and sensor[1]:
+        focal_x, focal_y, px, py = model.cam_intrinsic[camid].astype(np.float64)
+        return (focal_x / sensor[0] * width, focal_y / sensor[1] * height,
+                width / 2 - px / sensor[0] * width, height / 2 - py / sensor[1] * height)
+    f = 0.5 * height / np.tan(np.radians(model.cam_fovy[camid]) / 2)
+    return f, f, width / 2, height / 2
+
+
+def _check_size(name: str, value, default: int) -> int:
+    if value is None:
+        return int(default)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be a positive int or None, got {type(value).__name__}")
+    if value < 1:
+        raise ValueError(f"{name} must be >= 1, got {value}")
+    return int(value)
+
+
+def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number{' or None' if allow_none else ''}, got {type(value).__name__}")
+    if positive and not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+    return float(value)
+
+
+class DepthCamera:
+    """A depth camera that casts one ray per pixel (or ``supersample**2``) from a MuJoCo camera.
+
+    Pixel rays follow MuJoCo: rows from the top, pixel centres at +0.5, the camera looks along -z of
+    ``data.cam_xmat`` whose columns are right, up and backward; intrinsics as :func:`intrinsics`.
+
+    camera: a name or id. width, height: pixels, default the camera's ``resolution`` in the model.
+    bodyexclude: ``"auto"`` skips the camera's own body (``cam_bodyid``) unless that is the world body,
+      then nothing is skipped (-1); an int is passed to the :class:`Scene` as is (mj_ray's rule).
+      MuJoCo's camera rangefinder always skips ``cam_bodyid``, so for a camera on the world body it
+      sees no world geom; pass ``bodyexclude=0`` to reproduce that.
+    max_range: hits farther than this along the ray (model length units) read as no hit; None: no limit.
+    no_hit: the depth and range value where nothing is hit (default +inf).
+    supersample: k >= 1 casts k x k sub-pixel rays on a regular grid inside each pixel; a pixel is hit
+      if any sub-ray hits, and the sub-ray with the smallest depth supplies all of its fields (the
+      nearest surface). k = 1 casts exactly MuJoCo's pixel-centre rays.
+    Orthographic cameras are not supported (ValueError).
+    """
+
+    def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
+                 height: int | None = None, *, bodyexclude: int | str = "auto", max_range: float | None = None,
+                 no_hit: float = np.inf, supersample: int = 1, precision: str = "float32",
+                 device: str = "cpu") -> None:
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        self.camid = camera_id(model, camera)
+        if model.cam_projection[self.camid] != mujoco.mjtProjection.mjPROJ_PERSPECTIVE:
+            raise ValueError(f"camera {camera!r} is orthographic; DepthCamera supports perspective cameras only")
+        res = model.cam_resolution[self.camid]
+        self.width = _check_size("width", width, res[0])
+        self.height = _check_size("height", height, res[1])
+        if isinstance(bodyexclude, str):
+            if bodyexclude != "auto":
+                raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
+            body = int(model.cam_bodyid[self.camid])
+            bodyexclude = body if body != 0 else -1
+        self.bodyexclude = _check_bodyexclude(model, bodyexclude)
+        self.max_range = _check_real("max_range", max_range, allow_none=True, positive=True)
+        self.no_hit = _check_real("no_hit", no_hit)
+        if isinstance(supersample, (bool, np.bool_)) or not isinstance(supersample, (int, np.integer)):
+            raise TypeError(f"supersample must be an int >= 1, got {type(supersample).__name__}")
+        if supersample < 1:
+            raise ValueError(f"supersample must be >= 1, got {supersample}")
+        self.supersample = int(supersample)
+        self.model = model
+        self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
+        self.scene = Scene(model, bodyexclude=self.bodyexclude, precision=precision, device=device)
+
+        k = self.supersample
+        self.directions = _pixel_rays(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5, self.intrinsics)
+        """(H, W, 3) camera-frame unit directions of the pixel-centre rays."""
+        sub = (np.arange(k) + 0.5) / k
+        rays = _pixel_rays((np.arange(self.width)[:, None] + sub).ravel(),
+                           (np.arange(self.height)[:, None] + sub).ravel(), self.intrinsics)
+        # (H*k, W*k, 3) -> (H, W, k, k, 3): the cast rays, a pixel's sub-rays contiguous
+        self._rays = rays.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
+        self._cos = -self._rays[:, 2]  # depth = range * cos
+
+    def render(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> DepthFrame:
+        """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
+
+        The caller has run ``mj_forward`` or ``mj_kinematics``; camera poses are read from
+        ``data.cam_xpos`` / ``data.cam_xmat``. All worlds and pixels are cast in one call.
+        """
+        batched = not isinstance(data, mujoco.MjData)
+        worlds = list(data) if batched else [data]
+        self.scene.update(worlds if batched else data)
+        pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
+        rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
+        vec = self._rays @ rot.transpose(0, 2, 1)                               # (B, R, 3) world frame
+        hits = self.scene.cast(pos[:, None], vec) if batched else self.scene.cast(pos[0], vec[0])
+        B, k2 = len(worlds), self.supersample**2
+        # the cast's fresh output arrays become the frame's (edited in place)
+        dist, geomid, normal = hits.dist.reshape(-1), hits.geomid.reshape(-1), hits.normal.reshape(-1, 3)
+        miss = geomid < 0
+        if self.max_range is not None:
+            miss |= dist > self.max_range
+        depth = dist * np.tile(self._cos, B)  # float64
+        dirs = vec.reshape(-1, 3)
+        if k2 > 1:  # each pixel's nearest hitting sub-ray
+            pick = np.arange(dist.size // k2) * k2 + np.argmin(np.where(miss, np.inf, depth).reshape(-1, k2), axis=1)
+            dist, geomid, normal, miss, depth, dirs = (a[pick] for a in (dist, geomid, normal, miss, depth, dirs))
+        points = (pos[:, None] + (dist[:, None] * dirs).reshape(B, -1, 3)).astype(dist.dtype).reshape(-1, 3)
+        depth = depth.astype(dist.dtype)
+        depth[miss] = self.no_hit
+        dist[miss] = self.no_hit
+        geomid[miss], normal[miss], points[miss] = -1, 0, np.nan
+        shape = (B, self.height, self.width)
+        frame = DepthFrame(depth.reshape(shape), dist.reshape(shape), geomid.reshape(shape),
+                           normal.reshape(*shape, 3), points.reshape(*shape, 3))
+        return frame if batched else DepthFrame(*(a[0] for a in frame))
+
+
+def _pixel_rays(cols: np.ndarray, rows: np.ndarray, intr: tuple[float, float, float, float]) -> np.ndarray:
+    """(len(rows), len(cols), 3) camera-frame unit directions through image points (col, row) in pixels."""
+    fx, fy, cx, cy = intr
+    x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
+    return _unit(np.stack([x, y, -np.ones_like(x)], -1))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)

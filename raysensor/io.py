@@ -1,0 +1,173 @@
+"""Writers for sensor outputs: 16-bit depth PNGs, colour previews, PLY point clouds, scan top views.
+
+PNGs are written with zlib and struct only (no image library needed).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from os import PathLike
+
+import numpy as np
+
+# anchor colours of the preview colour map, from 0 (near) to 1 (far)
+_COLOURS = np.array([[255, 240, 120], [250, 150, 40], [215, 50, 90], [120, 30, 150], [30, 30, 110]], np.float64)
+NO_HIT_RGB = (0, 0, 0)
+BACKGROUND_RGB = (24, 24, 28)
+
+_PLY_TYPES = {np.dtype(np.float32): "float", np.dtype(np.float64): "double", np.dtype(np.int8): "char",
+              np.dtype(np.uint8): "uchar", np.dtype(np.int16): "short", np.dtype(np.uint16): "ushort",
+              np.dtype(np.int32): "int", np.dtype(np.uint32): "uint"}
+
+
+def _write_png(path: str | PathLike, image: np.ndarray) -> None:
+    """(H, W) uint16 greyscale or (H, W, 3) uint8 RGB -> PNG file, rows from the top."""
+    if image.dtype == np.uint16 and image.ndim == 2:
+        bit_depth, colour_type, rows = 16, 0, image.astype(">u2").view(np.uint8)
+    elif image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
+        bit_depth, colour_type, rows = 8, 2, image.reshape(image.shape[0], -1)
+    else:
+        raise ValueError(f"image must be (H, W) uint16 or (H, W, 3) uint8, got {image.shape} {image.dtype}")
+    height, width = image.shape[:2]
+    if height == 0 or width == 0:
+        raise ValueError(f"image must not be empty, got shape {image.shape}")
+    raw = np.hstack([np.zeros((height, 1), np.uint8), rows.reshape(height, -1)])  # filter type 0 per row
+
+    def chunk(tag: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + tag + body + struct.pack(">I", zlib.crc32(tag + body))
+
+    header = struct.pack(">IIBBBBB", width, height, bit_depth, colour_type, 0, 0, 0)
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6))
+                + chunk(b"IEND", b""))
+
+
+def _as_image(name: str, depth) -> np.ndarray:
+    try:
+        arr = np.asarray(depth, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} must be a numeric (H, W) array, got {type(depth).__name__}") from err
+    if arr.ndim != 2 or arr.size == 0:
+        raise ValueError(f"{name} must be a non-empty (H, W) array, got shape {arr.shape}")
+    return arr
+
+
+def save_depth_png(path: str | PathLike, depth, *, scale: float = 1000) -> None:
+    """Write ``depth`` (H, W) as a 16-bit greyscale PNG of ``round(depth * scale)``.
+
+    With the default scale, depth in metres is stored in millimetres. No-hit pixels (not finite, or
+    depth <= 0) are stored as 0; values are clipped to 65535 (65.535 m at the default scale).
+    """
+    arr = _as_image("depth", depth)
+    if isinstance(scale, (bool, np.bool_)) or not isinstance(scale, (int, float, np.integer, np.floating)):
+        raise TypeError(f"scale must be a positive number, got {type(scale).__name__}")
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be a positive finite number, got {scale}")
+    valid = np.isfinite(arr) & (arr > 0)
+    scaled = np.clip(np.rint(np.where(valid, arr, 0) * scale), 0, 65535)
+    _write_png(path, scaled.astype(np.uint16))
+
+
+def colourise(t: np.ndarray) -> np.ndarray:
+    """(...,) values in [0, 1] (clipped) -> (..., 3) uint8 colours: light yellow at 0 (near) to dark blue at 1."""
+    t = np.clip(t, 0, 1)
+    x = np.linspace(0, 1, len(_COLOURS))
+    return np.stack([np.interp(t, x, _COLOURS[:, c]) for c in range(3)], -1).round().astype(np.uint8)
+
+
+def save_depth_preview(path: str | PathLike, depth, *, vmin: float | None = None, vmax: float | None = None) -> None:
+    """Write ``depth`` (H, W) as an 8-bit RGB PNG for people: no-hit pixels (not finite, or <= 0) are
+    black; the others are coloured by inverse depth from light yellow at ``vmin`` to dark blue at
+    ``vmax`` (default: the nearest and farthest hit), so near detail shows and a distant horizon does
+    not flatten the picture."""
+    arr = _as_image("depth", depth)
+    valid = np.isfinite(arr) & (arr > 0)
+    lo = float(vmin) if vmin is not None else float(np.min(arr[valid])) if valid.any() else 1.0
+    hi = float(vmax) if vmax is not None else float(np.max(arr[valid])) if valid.any() else 1.0
+    if not 0 < lo <= hi:
+        raise ValueError(f"vmin and vmax must satisfy 0 < vmin <= vmax, got {lo}, {hi}")
+    inv = 1 / np.where(valid, arr, lo)
+    rgb = colourise((1 / lo - inv) / (1 / lo - 1 / hi) if hi > lo else np.zeros_like(arr))
+    rgb[~valid] = NO_HIT_RGB
+    _write_png(path, rgb)
+
+
+def save_ply(path: str | PathLike, points, **fields) -> None:
+    """Write a binary little-endian PLY point cloud: ``x y z`` float32 from ``points`` (N, 3), then one
+    scalar property per keyword, each N values whose dtype picks the PLY type (float32, float64,
+    int8/16/32, uint8/16/32), e.g. ``range=r.astype(np.float32), ring=ring.astype(np.uint16)``.
+
+    Points are written as given (drop NaN no-hit points first if the reader should not see them).
+    """
+    pts = np.asarray(points)
+    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
+        raise ValueError(f"points must be a numeric (N, 3) array, got shape {pts.shape} dtype {pts.dtype}")
+    pts = pts.reshape(-1, 3)
+    columns = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    values = {}
+    for name, value in fields.items():
+        arr = np.asarray(value)
+        if name in ("x", "y", "z") or not name.isidentifier():
+            raise ValueError(f"field name {name!r} must be an identifier other than x, y, z")
+        if arr.dtype not in _PLY_TYPES:
+            raise TypeError(f"field {name!r} has dtype {arr.dtype}; use one of {[str(t) for t in _PLY_TYPES]}")
+        if arr.size != len(pts):
+            raise ValueError(f"field {name!r} has {arr.size} values for {len(pts)} points")
+        columns.append((name, arr.dtype.newbyteorder("<")))
+        values[name] = arr.reshape(-1)
+    table = np.empty(len(pts), dtype=columns)
+    table["x"], table["y"], table["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
+    for name, arr in values.items():
+        table[name] = arr
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(pts)}",
+              "property float x", "property float y", "property float z"]
+    header += [f"property {_PLY_TYPES[np.dtype(values[n].dtype)]} {n}" for n in values]
+    with open(path, "wb") as f:
+        f.write(("\n".join(header + ["end_header"]) + "\n").encode("ascii"))
+        f.write(table.tobytes())
+
+
+def save_scan_topview(path: str | PathLike, points_xy, *, values=None, origin=(0.0, 0.0),
+                      extent: float | None = None, size: int = 512) -> None:
+    """Write a scan seen from above as a ``size`` x ``size`` RGB PNG.
+
+    points_xy: (N, 2) or (N, 3) world points (only x and y are used; NaN points are skipped).
+    values: (N,) numbers to colour by (default: distance from ``origin`` in the xy plane), light
+      yellow for the smallest to dark blue for the largest in view.
+    origin: the view's centre, drawn as a white cross (e.g. the lidar's position).
+    extent: half the width of the view in model length units; default fits every point.
+    The image's +x is world +x (to the right) and its top is world +y.
+    """
+    pts = np.asarray(points_xy, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise ValueError(f"points_xy must have shape (N, 2) or (N, 3), got {pts.shape}")
+    if isinstance(size, (bool, np.bool_)) or not isinstance(size, (int, np.integer)) or size < 8:
+        raise ValueError(f"size must be an int >= 8, got {size!r}")
+    centre = np.asarray(origin, dtype=np.float64)[:2]
+    xy = pts[:, :2] - centre
+    vals = np.hypot(xy[:, 0], xy[:, 1]) if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
+    if len(vals) != len(xy):
+        raise ValueError(f"values has {len(vals)} entries for {len(xy)} points")
+    keep = np.all(np.isfinite(xy), axis=1) & np.isfinite(vals)
+    if extent is None:
+        extent = 1.05 * float(np.max(np.abs(xy[keep]), initial=0.0)) or 1.0
+    elif not extent > 0:
+        raise ValueError(f"extent must be > 0, got {extent}")
+    keep &= np.all(np.abs(xy) <= extent, axis=1)  # the points in view set the colour range
+    xy, vals = xy[keep], vals[keep]
+    image = np.empty((size, size, 3), np.uint8)
+    image[:] = BACKGROUND_RGB
+    col = np.floor((xy[:, 0] / extent + 1) * size / 2).astype(np.int64)
+    row = np.floor((1 - xy[:, 1] / extent) * size / 2).astype(np.int64)
+    lo, hi = (vals.min(), vals.max()) if len(vals) else (0.0, 0.0)
+    rgb = colourise((vals - lo) / ((hi - lo) or 1.0))
+    for dr in (-1, 0, 1):  # 3 x 3 pixel dots
+        for dc in (-1, 0, 1):
+            r, c = row + dr, col + dc
+            inside = (r >= 0) & (r < size) & (c >= 0) & (c < size)
+            image[r[inside], c[inside]] = rgb[inside]
+    mid, arm = size // 2, max(size // 64, 2)
+    image[mid, mid - arm:mid + arm + 1] = 255
+    image[mid - arm:mid + arm + 1, mid] = 255
+    _write_png(path, image)

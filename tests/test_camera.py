@@ -1,0 +1,303 @@
+"""DepthCamera against MuJoCo: its camera rangefinder sensor, mj_ray, and (where OpenGL works) its renderer."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import raysensor as rs
+from raysensor.check import AGREE, U32, compare, mj_ray_reference
+from raysensor.models import demo_model, spheres_model
+
+FOVY = 'fovy="55"'
+SENSOR = 'sensorsize="0.036 0.024" focal="0.02 0.022" principal="{px} {py}"'
+
+
+def scene_xml(camera: str, width: int, height: int, sensor: bool = True) -> str:
+    """A floor, a finite wall and spheres; the camera rides a rotated body on hinge and slide joints
+    that also carries a sphere in front of the lens (the rangefinder skips the camera's body)."""
+    rangefinder = '<sensor><rangefinder camera="cam" data="dist dir normal depth"/></sensor>' if sensor else ""
+    return f"""<mujoco><worldbody>
+      <geom name="floor" type="plane" size="0 0 1"/>
+      <geom name="wall" type="plane" size="2 1 1" pos="3 0 1" euler="0 -90 0"/>
+      <geom type="sphere" size="0.6" pos="1.8 0.4 0.6"/>
+      <geom type="sphere" size="0.25" pos="1 -0.5 0.25"/>
+      <geom type="sphere" size="0.15" pos="0.8 0.6 1.2"/>
+      <body name="rig" pos="-1 0 1" euler="10 -5 20">
+        <joint name="yaw" type="hinge" axis="0 0 1"/><joint name="slide" type="slide" axis="1 0 0"/>
+        <geom name="own" type="sphere" size="0.05" pos="0.3 0 0"/>
+        <camera name="cam" pos="0.1 0 0" xyaxes="0 -1 0 0.3 0 1" resolution="{width} {height}" {camera}/>
+      </body></worldbody>{rangefinder}</mujoco>"""
+
+
+def posed(xml: str, qpos=(0.3, 0.2)) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def world_dirs(cam: rs.DepthCamera, data: mujoco.MjData) -> np.ndarray:
+    return cam.directions.reshape(-1, 3) @ data.cam_xmat[cam.camid].reshape(3, 3).T
+
+
+CASES = [  # camera attributes, width, height, the rangefinder's principal (sensor cameras)
+    (FOVY, 32, 24, None),
+    (FOVY, 17, 9, None),
+    ('fovy="80"', 8, 21, None),
+    (SENSOR, 31, 20, (0.018, 0.012)),   # principal at the centre in the rangefinder's convention
+    (SENSOR, 24, 24, (0.012, 0.015)),   # off centre, non-square pixels
+]
+
+
+@pytest.mark.parametrize("attrs, width, height, principal", CASES)
+def test_matches_camera_rangefinder(attrs, width, height, principal):
+    """Pixel directions, range (dist), depth, normals and misses equal MuJoCo's camera rangefinder."""
+    rf_attrs = cam_attrs = attrs
+    if principal is not None:
+        # the rangefinder measures principal from the corner, the renderer (and DepthCamera) from the
+        # centre: principal = sensorsize / 2 - p here gives the rangefinder's image with principal = p
+        rf_attrs = attrs.format(px=principal[0], py=principal[1])
+        cam_attrs = attrs.format(px=0.018 - principal[0], py=0.012 - principal[1])
+    model, data = posed(scene_xml(rf_attrs, width, height))
+    sensor = data.sensordata.reshape(height, width, 8)  # per pixel, row-major from the top-left
+    cam_model = mujoco.MjModel.from_xml_string(scene_xml(cam_attrs, width, height))
+    cam = rs.DepthCamera(cam_model, "cam")  # "auto" skips the camera's body, as the rangefinder does
+    assert cam.bodyexclude == model.body("rig").id
+    frame = cam.render(data)
+    assert frame.depth.shape == (height, width) and frame.depth.dtype == np.float32
+
+    mj_dist, mj_dir, mj_normal, mj_depth = sensor[..., 0], sensor[..., 1:4], sensor[..., 4:7], sensor[..., 7]
+    hit = mj_dist >= 0
+    assert 0.2 < hit.mean() < 1.0 or principal is not None  # hits and misses both tested
+    dirs = world_dirs(cam, data)
+    np.testing.assert_allclose(dirs.reshape(height, width, 3)[hit], mj_dir[hit], rtol=0, atol=2 * U32)
+
+    pnt = data.cam_xpos[cam.camid]
+    ref = mj_ray_reference(model, data, pnt, dirs, bodyexclude=cam.bodyexclude)
+    ref = rs.RayHits(mj_dist.ravel(), ref.geomid, mj_normal.reshape(-1, 3))  # the sensor's answers
+    ours = rs.RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
+                      frame.normal.reshape(-1, 3))
+    cmp = compare(model, data, pnt, dirs, ours, ref)
+    assert cmp.ok, cmp.summary()
+    agree = cmp.status == AGREE
+    assert agree.mean() > 0.99, cmp.summary()
+    both = agree & hit.ravel()
+    depth_err = np.abs(frame.depth.ravel() - mj_depth.ravel())[both]
+    assert np.all(depth_err <= cmp.bound[both] + 2 * U32 * mj_depth.ravel()[both])
+    np.testing.assert_allclose(frame.normal.reshape(-1, 3)[both], mj_normal.reshape(-1, 3)[both], atol=1e-5)
+    miss = agree & ~hit.ravel()
+    assert np.all(np.isinf(frame.depth.ravel()[miss])) and np.all(frame.geomid.ravel()[miss] == -1)
+    assert np.all(np.isnan(frame.points.reshape(-1, 3)[miss]))
+
+
+def test_world_body_camera():
+    """A camera on the world body: "auto" excludes nothing; bodyexclude=0 is the rangefinder's view."""
+    model, data = posed("""<mujoco><worldbody><geom type="plane" size="0 0 1"/>
+      <body pos="1 0 0.3"><freejoint/><geom type="sphere" size="0.3"/></body>
+      <camera name="cam" pos="-1 0 1" xyaxes="0 -1 0 1 0 1" fovy="60" resolution="16 12"/></worldbody>
+      <sensor><rangefinder camera="cam" data="dist"/></sensor></mujoco>""", qpos=[1, 0, 0.3, 1, 0, 0, 0])
+    auto = rs.DepthCamera(model, "cam")
+    assert auto.bodyexclude == -1
+    frame = auto.render(data)
+    assert np.all(frame.geomid >= 0)  # the floor fills what the sphere does not
+    rf = rs.DepthCamera(model, 0, bodyexclude=0).render(data)
+    mj_dist = data.sensordata.reshape(12, 16)
+    assert np.array_equal(rf.geomid >= 0, mj_dist >= 0) and 0 < (mj_dist >= 0).mean() < 1
+    np.testing.assert_allclose(rf.range[mj_dist >= 0], mj_dist[mj_dist >= 0], rtol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def many_spheres():
+    model = spheres_model(60, seed=3)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_cross_check_mj_ray(many_spheres):
+    """Range, geom, normal against mj_ray with the tolerance model; depth and points follow from range."""
+    model, data = many_spheres
+    cam = rs.DepthCamera(model, "cam", 40, 30)
+    frame = cam.render(data)
+    pnt, dirs = data.cam_xpos[cam.camid], world_dirs(cam, data)
+    ref = mj_ray_reference(model, data, pnt, dirs)
+    ours = rs.RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
+                      frame.normal.reshape(-1, 3))
+    cmp = compare(model, data, pnt, dirs, ours, ref)
+    assert cmp.ok and (cmp.status == AGREE).mean() > 0.99, cmp.summary()
+    assert len(np.unique(ref.geomid)) > 10  # many spheres in view
+    hit = (cmp.status == AGREE) & (ref.geomid >= 0)
+    # depth along the optical axis: the hit point's distance in front of the camera plane
+    ref_points = pnt + ref.dist[:, None] * dirs
+    axis = -data.cam_xmat[cam.camid].reshape(3, 3)[:, 2]
+    ref_depth = (ref_points - pnt) @ axis
+    slack = cmp.bound[hit] + 4 * U32 * ref.dist[hit]
+    assert np.all(np.abs(frame.depth.ravel()[hit] - ref_depth[hit]) <= slack)
+    assert np.all(np.abs(frame.points.reshape(-1, 3)[hit] - ref_points[hit]).max(-1) <= slack + 4 * U32 * 20)
+
+
+def test_intrinsics_defaults_and_overrides(many_spheres):
+    model, _ = many_spheres
+    cam = rs.DepthCamera(model, "cam")
+    assert (cam.width, cam.height) == (640, 480)  # the model's resolution
+    f = 480 / (2 * np.tan(np.radians(60) / 2))
+    np.testing.assert_allclose(cam.intrinsics, (f, f, 320, 240))
+    small = rs.DepthCamera(model, "cam", width=33, height=7)
+    np.testing.assert_allclose(small.intrinsics, (7 / (2 * np.tan(np.radians(60) / 2)),) * 2 + (16.5, 3.5))
+    # the top-left pixel looks up and to the left (-x, +y in the camera frame); the centre of a
+    # 33 x 7 image is exactly the optical axis
+    d = small.directions
+    assert d.shape == (7, 33, 3) and d[0, 0, 0] < 0 < d[0, 0, 1]
+    np.testing.assert_allclose(d[3, 16], [0, 0, -1], atol=1e-15)
+
+
+def test_batch_equals_single():
+    model, _ = posed(scene_xml(FOVY, 20, 15, sensor=False))
+    cam = rs.DepthCamera(model, "cam")
+    worlds = [posed(scene_xml(FOVY, 20, 15, sensor=False), q)[1] for q in [(0, 0), (0.4, 0.3), (-0.5, -0.4)]]
+    batch = cam.render(worlds)
+    assert batch.depth.shape == (3, 15, 20) and batch.normal.shape == (3, 15, 20, 3)
+    for w, data in enumerate(worlds):
+        single = cam.render(data)
+        for name, a, b in zip(rs.DepthFrame._fields, batch, single):
+            np.testing.assert_array_equal(a[w], b, err_msg=name)
+    assert not np.array_equal(batch.depth[0], batch.depth[1])  # the poses do differ
+
+
+def test_max_range_and_no_hit(many_spheres):
+    model, data = many_spheres
+    full = rs.DepthCamera(model, "cam", 32, 24).render(data)
+    near = rs.DepthCamera(model, "cam", 32, 24, max_range=8.0, no_hit=0.0).render(data)
+    far = (full.geomid >= 0) & (full.range > 8.0)
+    kept = (full.geomid >= 0) & ~far
+    assert far.sum() > 20 and kept.sum() > 20
+    assert np.all(near.depth[far] == 0) and np.all(near.range[far] == 0) and np.all(near.geomid[far] == -1)
+    assert np.all(np.isnan(near.points[far])) and np.all(near.normal[far] == 0)
+    assert np.all(near.depth[full.geomid < 0] == 0)
+    for a, b in zip(near, full):
+        np.testing.assert_array_equal(a[kept], b[kept])
+
+
+def test_supersample_nearest_subray(many_spheres):
+    """k x k sub-rays on a regular grid inside each pixel; a pixel takes its nearest hitting sub-ray."""
+    model, data = many_spheres
+    W, H, k = 12, 9, 3
+    cam = rs.DepthCamera(model, "cam", W, H, supersample=k)
+    frame = cam.render(data)
+    f = H / (2 * np.tan(np.radians(60) / 2))
+    sub = (np.arange(k) + 0.5) / k
+    cols = (np.arange(W)[:, None] + sub).ravel()
+    rows = (np.arange(H)[:, None] + sub).ravel()
+    x, y = np.meshgrid((cols - W / 2) / f, -(rows - H / 2) / f)
+    d_cam = np.stack([x, y, -np.ones_like(x)], -1)  # (H*k, W*k, 3), z = -1: distances along it are depths
+    R = data.cam_xmat[cam.camid].reshape(3, 3)
+    ref = mj_ray_reference(model, data, data.cam_xpos[cam.camid], d_cam.reshape(-1, 3) @ R.T)
+    depth = np.where(ref.geomid >= 0, ref.dist, np.inf).reshape(H, k, W, k).transpose(0, 2, 1, 3).reshape(H, W, -1)
+    gid = ref.geomid.reshape(H, k, W, k).transpose(0, 2, 1, 3).reshape(H, W, -1)
+    nearest = depth.min(-1)
+    hit = np.isfinite(nearest)
+    assert np.array_equal(frame.geomid >= 0, hit)
+    np.testing.assert_allclose(frame.depth[hit], nearest[hit], rtol=1e-5)
+    pick = np.take_along_axis(gid, depth.argmin(-1)[..., None], -1)[..., 0]
+    assert (frame.geomid == pick).mean() > 0.98
+    # sub-rays see silhouettes the centre ray misses, and the floor where the centre sees the sky
+    centre = rs.DepthCamera(model, "cam", W, H).render(data)
+    assert np.sum((frame.geomid >= 0) & (centre.geomid < 0)) + np.sum(frame.depth < centre.depth - 1e-3) > 0
+    assert np.all(frame.depth <= centre.depth + 1e-5 * np.where(np.isfinite(centre.depth), centre.depth, 0))
+
+
+def test_float64_outputs(many_spheres):
+    model, data = many_spheres
+    frame = rs.DepthCamera(model, "cam", 8, 6, precision="float64").render(data)
+    assert frame.depth.dtype == frame.range.dtype == frame.normal.dtype == frame.points.dtype == np.float64
+    assert frame.geomid.dtype == np.int32
+
+
+RENDER_SCRIPT = r"""
+import json, os, sys
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco, numpy as np
+model = mujoco.MjModel.from_xml_string(sys.stdin.read())
+data = mujoco.MjData(model)
+data.qpos[:] = (0.3, 0.2)
+mujoco.mj_forward(model, data)
+try:
+    renderer = mujoco.Renderer(model, model.cam_resolution[0][1], model.cam_resolution[0][0])
+except Exception as err:
+    print(json.dumps({"no_gl": repr(err)}))
+    sys.exit(0)
+renderer.enable_depth_rendering()
+renderer.update_scene(data, "cam")
+print(json.dumps({"depth": renderer.render().tolist()}))
+"""
+
+
+@pytest.mark.parametrize("attrs", [FOVY, SENSOR.format(px=0.004, py=-0.003)])
+def test_matches_mujoco_renderer(attrs):
+    """MuJoCo's OpenGL depth image (skipped without an OpenGL context): same intrinsics and principal
+    convention. Its spheres are tessellated, so only pixels off the silhouettes agree closely."""
+    W, H = 36, 24
+    xml = scene_xml(attrs, W, H, sensor=False).replace(
+        "<mujoco>", f'<mujoco><visual><global offwidth="{W}" offheight="{H}"/><map znear="0.01" zfar="50"/></visual>')
+    run = subprocess.run([sys.executable, "-c", RENDER_SCRIPT], input=xml, capture_output=True, text=True, timeout=60)
+    if run.returncode != 0 or "no_gl" in run.stdout:
+        pytest.skip(f"no OpenGL context for mujoco.Renderer: {(run.stdout + run.stderr)[-300:]}")
+    gl_depth = np.array(json.loads(run.stdout.splitlines()[-1])["depth"])
+    model, data = posed(xml)
+    frame = rs.DepthCamera(model, "cam", bodyexclude=-1).render(data)
+    hit = np.isfinite(frame.depth)
+    gl_hit = gl_depth < 0.99 * model.vis.map.zfar * model.stat.extent  # the far clip plane where empty
+    assert 0.3 < hit.mean() and np.mean(hit == gl_hit) > 0.97
+    g = np.pad(frame.geomid, 1, constant_values=-2)
+    inner = np.all([g[1:-1, 1:-1] == g[1 + dy:g.shape[0] - 1 + dy, 1 + dx:g.shape[1] - 1 + dx]
+                    for dy, dx in [(-1, 0), (1, 0), (0, -1), (0, 1)]], axis=0) & hit  # off the silhouettes
+    plane = model.geom_type[frame.geomid] == mujoco.mjtGeom.mjGEOM_PLANE
+    rel = np.abs(gl_depth - frame.depth) / np.where(hit, frame.depth, 1)
+    assert (inner & plane).sum() > 100 and (inner & ~plane).sum() > 50
+    assert rel[inner & plane].max() < 1e-5  # exact up to the depth buffer's float32 rounding
+    assert rel[inner & ~plane].max() < 0.02  # the renderer's spheres are polyhedra
+
+
+def test_bad_input(many_spheres):
+    model, data = many_spheres
+    with pytest.raises(ValueError, match=r"camera 'nope' is not in the model; its cameras are \['cam'\]"):
+        rs.DepthCamera(model, "nope")
+    with pytest.raises(ValueError, match="camera id"):
+        rs.DepthCamera(model, 1)
+    with pytest.raises(TypeError, match="camera must be"):
+        rs.DepthCamera(model, 0.0)
+    with pytest.raises(TypeError, match="model must be"):
+        rs.DepthCamera("model.xml", "cam")
+    for kwargs, err, what in [
+        (dict(width=0), ValueError, "width"), (dict(height=2.5), TypeError, "height"),
+        (dict(supersample=0), ValueError, "supersample"), (dict(supersample=2.0), TypeError, "supersample"),
+        (dict(max_range=-1.0), ValueError, "max_range"), (dict(max_range="far"), TypeError, "max_range"),
+        (dict(no_hit="inf"), TypeError, "no_hit"), (dict(bodyexclude="self"), ValueError, "bodyexclude"),
+        (dict(bodyexclude=model.nbody), ValueError, "bodyexclude"), (dict(precision="half"), ValueError, "precision"),
+    ]:
+        with pytest.raises(err, match=what):
+            rs.DepthCamera(model, "cam", **{"width": 8, "height": 6, **kwargs})
+    ortho = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><camera name="top" pos="0 0 5" projection="orthographic" fovy="4"/></worldbody></mujoco>')
+    with pytest.raises(ValueError, match="orthographic"):
+        rs.DepthCamera(ortho, "top")
+    cam = rs.DepthCamera(model, "cam", 8, 6)
+    other = mujoco.MjModel.from_xml_string(scene_xml(FOVY, 8, 6, sensor=False))
+    with pytest.raises(ValueError, match="another model"):
+        cam.render(mujoco.MjData(other))
+    with pytest.raises(TypeError, match="data must be"):
+        cam.render([data, "data"])
+
+
+def test_example_runs():
+    script = Path(__file__).parents[1] / "examples" / "depth_camera_robot.py"
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    lines = [line for line in run.stdout.splitlines() if line.startswith("t=")]
+    assert len(lines) == 11 and "green ball" in run.stdout
