@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
 
 from .patterns import Pattern, as_pattern
-from .cast import PRECISIONS
 from .scene import Scene
 
 
-@dataclass(frozen=True)
 class Scan:
     """One scan, shaped (N,) for one MjData or (W, N) for a sequence of W.
 
@@ -22,16 +20,26 @@ class Scan:
     geomid: int32 geom id, -1 where there is no return.
     normal: (..., 3) unit world-frame surface normal, zeros where there is no return.
     points: (..., 3) hit points in the site frame (metres), NaN where there is no return.
-    points_world: (..., 3) the same points in the world frame.
+    points_world: (..., 3) the same points in the world frame: ``site_xpos + site_xmat @ points``.
     pattern: the :class:`~raysensor.patterns.Pattern` (ring, azimuth, elevation per ray).
+    The points are computed on first access.
     """
 
-    range: np.ndarray
-    geomid: np.ndarray
-    normal: np.ndarray
-    points: np.ndarray
-    points_world: np.ndarray
-    pattern: Pattern
+    def __init__(self, range: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
+                 site_xpos: np.ndarray, site_xmat: np.ndarray) -> None:
+        self.range, self.geomid, self.normal, self.pattern = range, geomid, normal, pattern
+        self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        t = np.where(np.isfinite(self.range), self.range, np.nan)[..., None]
+        return (self.pattern.origins + t * self.pattern.directions).astype(self.range.dtype)
+
+    @cached_property
+    def points_world(self) -> np.ndarray:
+        local = self.points.astype(np.float64)
+        world = self._pos[..., None, :] + local @ np.swapaxes(self._rot, -1, -2)
+        return world.astype(self.range.dtype)
 
     @property
     def hit(self) -> np.ndarray:
@@ -105,9 +113,6 @@ class Lidar:
         self.bodyexclude = bodyexclude
         self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
         self._shared_origin = not np.any(self.pattern.origins)
-        dtype = PRECISIONS[self.scene.precision][1]
-        self._directions = self.pattern.directions.astype(dtype)  # for site-frame points in the output dtype
-        self._origins = self.pattern.origins.astype(dtype)
 
     @property
     def nray(self) -> int:
@@ -123,20 +128,17 @@ class Lidar:
         worlds = list(data) if batched else [data]
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
         rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
-        rot_t = rot.transpose(0, 2, 1)
-        vec = self.pattern.directions @ rot_t  # (W, N, 3)
-        pnt = pos[:, None, :] if self._shared_origin else pos[:, None, :] + self.pattern.origins @ rot_t
-        hits = self.scene.cast(pnt, vec) if batched else self.scene.cast(pnt[0], vec[0])
         if not batched:
-            pnt, vec = pnt[0], vec[0]
-
-        dist, geomid, normal = hits
+            pos, rot = pos[0], rot[0]
+        if self._shared_origin:  # rotated in the kernel
+            dist, geomid, normal = self.scene.cast_frame(pos, rot, self.pattern.directions)
+        else:
+            rot_t = np.swapaxes(rot, -1, -2)
+            pnt = pos[..., None, :] + self.pattern.origins @ rot_t
+            dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t)
         ok = geomid >= 0
         if self.min_range is not None or self.max_range is not None:
             ok &= (dist >= (self.min_range or 0.0)) & (dist <= (self.max_range or np.inf))
             geomid = np.where(ok, geomid, -1).astype(np.int32)
             normal = np.where(ok[..., None], normal, 0).astype(dist.dtype)
-        t = np.where(ok, dist, np.nan)[..., None]
-        points = t * self._directions if self._shared_origin else self._origins + t * self._directions
-        points_world = (pnt + t * vec).astype(dist.dtype)  # in float64, rounded once
-        return Scan(np.where(ok, dist, np.inf).astype(dist.dtype), geomid, normal, points, points_world, self.pattern)
+        return Scan(np.where(ok, dist, np.inf).astype(dist.dtype), geomid, normal, self.pattern, pos, rot)
