@@ -1,4 +1,4 @@
-"""Command line: ``raysensor demo``."""
+"""Command line: ``raysensor demo | scan | check``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,11 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .check import compare, mj_ray_reference
+from . import patterns
+from .check import check, compare, mj_ray_reference
+from .io import save_ply
+from .lidar import Lidar
+from .rangefinder import camera_rays
 from .models import demo_model
 from .scene import Scene
 
@@ -49,13 +53,114 @@ def demo(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
+PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1-64": lambda: patterns.os1(64),
+            "os1-128": lambda: patterns.os1(128)}
+
+
+class _UserError(Exception):
+    """Bad input from the command line: one line on stderr, exit code 2."""
+
+
+def _load(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    try:
+        model = mujoco.MjModel.from_xml_path(path)
+    except (ValueError, OSError) as err:
+        raise _UserError(f"cannot load model {path!r}: {str(err).splitlines()[0] if str(err) else err}") from None
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def scan(args: argparse.Namespace) -> int:
+    """``raysensor scan MODEL --site NAME --pattern P -o scan.ply``: one scan after mj_forward, as a PLY
+    of the returns in the site frame (x y z range intensity ring geomid; intensity is a zeros slot)."""
+    model, data = _load(args.model)
+    try:
+        lidar = Lidar(model, args.site, PATTERNS[args.pattern]())
+    except ValueError as err:
+        raise _UserError(str(err)) from None
+    result = lidar.scan(data)
+    hit = result.hit
+    try:
+        save_ply(args.output, result.points[hit], range=result.range[hit].astype(np.float32),
+                 intensity=np.zeros(int(hit.sum()), np.float32), ring=result.ring[hit].astype(np.uint16),
+                 geomid=result.geomid[hit].astype(np.int32))
+    except OSError as err:
+        raise _UserError(f"cannot write {args.output!r}: {err.strerror or err}") from None
+    print(f"raysensor scan: {args.pattern} ({lidar.nray} rays) from site {args.site!r}: {int(hit.sum())} returns "
+          f"({hit.mean():.1%}), nearest {np.min(result.range, initial=np.inf):.3f}; wrote {args.output}")
+    return 0
+
+
+def _spheres_and_planes_only(model: mujoco.MjModel) -> int:
+    """Make every other geom type invisible to mj_ray (alpha 0, no material); returns how many."""
+    other = ~np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE])
+    model.geom_rgba[other, 3] = 0
+    model.geom_matid[other] = -1
+    return int(other.sum())
+
+
+def check_model(args: argparse.Namespace) -> int:
+    """``raysensor check MODEL``: random rays, every camera's pixel rays and every site rangefinder,
+    cast by raysensor and by mj_ray, judged by :func:`raysensor.check.compare`; exit 1 on a failure."""
+    if args.rays < 1:
+        raise _UserError(f"--rays must be >= 1, got {args.rays}")
+    model, data = _load(args.model)
+    hidden = _spheres_and_planes_only(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(args.seed)
+    # the bounding region: geom centres (non-planes padded by their bounding radius), sites and cameras
+    solid = model.geom_type != mujoco.mjtGeom.mjGEOM_PLANE
+    pad = np.where(solid, model.geom_rbound, 0.0)[:, None]
+    corners = np.concatenate([data.geom_xpos - pad, data.geom_xpos + pad, data.site_xpos, data.cam_xpos])
+    lo, hi = corners.min(axis=0) - 0.5, corners.max(axis=0) + 0.5
+    groups = [("random rays", rng.uniform(lo, hi, (args.rays, 3)), rng.normal(size=(args.rays, 3)), -1)]
+    for cam in range(model.ncam):
+        width, height = (int(x) for x in model.cam_resolution[cam])
+        small = (max(1, min(width, 32)), max(1, round(min(width, 32) * height / max(width, 1))))
+        origins, dirs = camera_rays(model, cam, small)
+        R = data.cam_xmat[cam].reshape(3, 3)
+        groups.append((f"camera {model.camera(cam).name or cam!r} ({small[0]}x{small[1]} pixel rays)",
+                       data.cam_xpos[cam] + origins @ R.T, dirs @ R.T, int(model.cam_bodyid[cam])))
+    sites = [int(model.sensor_objid[s]) for s in range(model.nsensor)
+             if model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
+             and model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE]
+    for site in sites:
+        groups.append((f"site rangefinder on {model.site(site).name or site!r}", data.site_xpos[site][None],
+                       data.site_xmat[site].reshape(3, 3)[:, 2][None], int(model.site_bodyid[site])))
+    print(f"raysensor check: {args.model}")
+    if hidden:
+        print(f"  raysensor casts against spheres and planes only: {hidden} other geom(s) made invisible "
+              "in a copy of the model, so mj_ray answers the same question")
+    ok = True
+    for name, pnt, vec, body in groups:
+        result = check(model, data, pnt, vec, bodyexclude=body)
+        ok &= result.ok
+        print(f"  {name}: {result.summary()}")
+    print("  OK: every ray agrees with mj_ray within rounding" if ok else "  FAILED: disagreements beyond rounding")
+    return 0 if ok else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="raysensor", description="Ray-cast sensors for MuJoCo models, on Warp.")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("demo", help="cast rays at a built-in scene and cross-check them against mj_ray")
+    p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY point cloud")
+    p.add_argument("model", help="MJCF model file")
+    p.add_argument("--site", required=True, help="site name the lidar sits on")
+    p.add_argument("--pattern", default="vlp16", choices=sorted(PATTERNS), help="scan pattern preset")
+    p.add_argument("-o", "--output", default="scan.ply", help="PLY file to write (default scan.ply)")
+    p = sub.add_parser("check", help="cross-check raysensor against mj_ray on a model; exit 1 on a disagreement")
+    p.add_argument("model", help="MJCF model file")
+    p.add_argument("--rays", type=int, default=10000, help="random rays (default 10000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
-    return {"demo": demo}[args.command](args)
+    try:
+        return {"demo": demo, "scan": scan, "check": check_model}[args.command](args)
+    except _UserError as err:
+        print(f"raysensor {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
