@@ -12,6 +12,9 @@ from .patterns import Pattern, as_pattern
 from .scene import Scene
 
 
+ALIGNMENTS = ("site", "yaw", "world")
+
+
 class Scan:
     """One scan, shaped (N,) for one MjData or (W, N) for a sequence of W.
 
@@ -19,8 +22,10 @@ class Scan:
       ``min_range`` or farther than ``max_range``).
     geomid: int32 geom id, -1 where there is no return.
     normal: (..., 3) unit world-frame surface normal, zeros where there is no return.
-    points: (..., 3) hit points in the site frame (metres), NaN where there is no return.
-    points_world: (..., 3) the same points in the world frame: ``site_xpos + site_xmat @ points``.
+    points: (..., 3) hit points in the pattern's frame (metres; the site frame unless the lidar's
+      ``alignment`` says otherwise), NaN where there is no return.
+    points_world: (..., 3) the same points in the world frame: ``site_xpos + R @ points`` with R
+      the pattern frame's rotation (``site_xmat`` for the default alignment).
     pattern: the :class:`~raysensor.patterns.Pattern` (ring, azimuth, elevation per ray).
     The points are computed on first access.
     """
@@ -93,12 +98,22 @@ class Lidar:
     ``bodyexclude="auto"`` skips the geoms of the site's body (none for a site on the world body);
     an int is passed to :class:`Scene` as is (-1: exclude nothing). Readings outside
     ``[min_range, max_range]`` (metres) read as no return. The :class:`Scene` is built once, here.
+
+    ``alignment`` (as Isaac Lab's ray alignment) is the frame the pattern turns with: ``"site"``
+    (the site's full orientation), ``"yaw"`` (only its heading: the rotation about world z that
+    takes +x to the site's x axis projected on the xy plane — a height scan that stays vertical
+    while the body pitches and rolls) or ``"world"`` (the pattern stays in world axes). The rays
+    always start at the site; ``Scan.points`` are in this pattern frame.
     """
 
     def __init__(self, model: mujoco.MjModel, site, pattern, *, bodyexclude="auto", min_range: float | None = None,
-                 max_range: float | None = None, precision: str = "float32", device: str = "cpu") -> None:
+                 max_range: float | None = None, alignment: str = "site", precision: str = "float32",
+                 device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        if alignment not in ALIGNMENTS:
+            raise ValueError(f"alignment must be one of {list(ALIGNMENTS)}, got {alignment!r}")
+        self.alignment = alignment
         self.site = site_id(model, site)
         self.pattern = as_pattern(pattern)
         self.min_range = _range_limit("min_range", min_range)
@@ -128,6 +143,12 @@ class Lidar:
         worlds = list(data) if batched else [data]
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
         rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
+        if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
+            yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
+            c, s, zero, one = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), np.ones_like(yaw)
+            rot = np.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(-1, 3, 3)
+        elif self.alignment == "world":
+            rot = np.broadcast_to(np.eye(3), rot.shape)
         if not batched:
             pos, rot = pos[0], rot[0]
         if self._shared_origin:  # rotated in the kernel
@@ -138,7 +159,9 @@ class Lidar:
             dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t)
         ok = geomid >= 0
         if self.min_range is not None or self.max_range is not None:
-            ok &= (dist >= (self.min_range or 0.0)) & (dist <= (self.max_range or np.inf))
+            lo = 0.0 if self.min_range is None else self.min_range
+            hi = np.inf if self.max_range is None else self.max_range
+            ok &= (dist >= lo) & (dist <= hi)
             geomid = np.where(ok, geomid, -1).astype(np.int32)
             normal = np.where(ok[..., None], normal, 0).astype(dist.dtype)
         return Scan(np.where(ok, dist, np.inf).astype(dist.dtype), geomid, normal, self.pattern, pos, rot)

@@ -148,6 +148,25 @@ def test_range_limits_read_inf(model):
     assert np.all(lim.normal[~inside] == 0) and np.all(np.isnan(lim.points_world[~inside]))
 
 
+@pytest.mark.parametrize("alignment", ["yaw", "world"])
+def test_alignment(model, alignment):
+    data = posed(model, [0.5, 0.8, 0.4])  # the base is yawed and tilted
+    site = model.site("lidar").id
+    pattern = patterns.grid(resolution=0.3, size=(1.2, 0.9))
+    scan = rs.Lidar(model, "lidar", pattern, alignment=alignment).scan(data)
+    R = data.site_xmat[site].reshape(3, 3)
+    yaw = np.arctan2(R[1, 0], R[0, 0]) if alignment == "yaw" else 0.0
+    frame = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    pnt, vec = data.site_xpos[site] + pattern.origins @ frame.T, pattern.directions @ frame.T
+    assert np.allclose(vec, [0, 0, -1])  # straight down, whatever the tilt
+    ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=lidar_body(model))
+    result = compare(model, data, pnt, vec, as_hits(scan), ref)
+    assert result.ok and (result.status == 0).all() and (ref.geomid >= 0).all(), result.summary()
+    np.testing.assert_allclose(scan.points_world, pnt + ref.dist[:, None] * vec, atol=1e-5)
+    tilted = rs.Lidar(model, "lidar", pattern).scan(data)
+    assert not np.allclose(tilted.range, scan.range)  # the site-aligned grid does tilt
+
+
 def test_auto_bodyexclude_on_world_site_excludes_nothing(model):
     data = posed(model, [0, 0, 0])
     lidar = rs.Lidar(model, "world_site", [[0, 0, -1], [1, 0, -1]])
@@ -170,6 +189,7 @@ def test_auto_bodyexclude_on_world_site_excludes_nothing(model):
     (dict(bodyexclude="mine"), ValueError, "bodyexclude"),
     (dict(bodyexclude=99), ValueError, "bodyexclude"),
     (dict(precision="float16"), ValueError, "precision"),
+    (dict(alignment="base"), ValueError, "alignment"),
 ])
 def test_bad_input(model, kwargs, err, words):
     args = dict(site="lidar", pattern=[[1, 0, 0]]) | kwargs
