@@ -173,7 +173,8 @@ class Rangefinders:
         return np.concatenate([values[f] for f in fields], axis=1).ravel()
 
 
-def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], **kwargs) -> np.ndarray:
-    """Every rangefinder sensor of ``model`` for ``data`` (see :class:`Rangefinders`; builds one each call,
-    so keep a :class:`Rangefinders` for repeated use). ``kwargs``: precision, device."""
-    return Rangefinders(model, **kwargs)(data)
+def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], *,
+                 precision: str = "float32", device: str = "cpu") -> np.ndarray:
+    """Every rangefinder sensor of ``model`` for ``data`` (see :class:`Rangefinders`; builds one each
+    call, so keep a :class:`Rangefinders` for repeated use)."""
+    return Rangefinders(model, precision=precision, device=device)(data)
