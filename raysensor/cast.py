@@ -32,8 +32,10 @@ MIN_TILES_PER_THREAD = 256
 
 @functools.cache
 def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str = "stable",
-               cull: bool = True) -> wp.Kernel:
-    """The ray-cast kernel for one scene shape (see module docstring)."""
+               cull: bool = True, count_tests: bool = False) -> wp.Kernel:
+    """The ray-cast kernel for one scene shape (see module docstring). ``cull=False`` tests every
+    sphere (the reference for the culling); ``count_tests=True`` also writes the number of ray-sphere
+    tests each tile ran into ``tests[tile]`` (for the benchmark)."""
     scalar = PRECISIONS[precision][0]
     fn = intersect_funcs(scalar)
     vec3, mat33 = fn.vec3, fn.mat33
@@ -92,7 +94,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         dist: wp.array(dtype=scalar),
         geomid: wp.array(dtype=wp.int32),
         normal: wp.array(dtype=vec3),
-        bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec, or pnt
+        bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
+        tests: wp.array(dtype=wp.int32),  # with count_tests: ray-sphere tests per tile
     ):
         ntile = (nray + wp.static(TILE - 1)) // wp.static(TILE)
         tile = wp.tid() + start
@@ -109,11 +112,13 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         best_geom = lanes_int()
         best_slot = lanes_int()  # sphere index, or nsphere + plane index
         axis = vec3()
-        nbad = int(0)
+        length_sum = zero  # inf or NaN if any |vec| is
+        length_min = inf
+        frame = rot[w * rot_wstride]
         for l in range(TILE):
             i = wp.min(i0 + l, nray - 1)  # a short last tile repeats its last ray
             o = pnt[w * pnt_wstride + i * pnt_nstride]
-            v = rot[w * rot_wstride] * vec[w * vec_wstride + i]
+            v = frame * vec[w * vec_wstride + i]
             n = wp.length(v)
             u = v / n
             ox[l] = o[0]
@@ -123,12 +128,13 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             uy[l] = u[1]
             uz[l] = u[2]
             length[l] = n
-            nbad += wp.where(n >= minval and n < inf and wp.isfinite(o), 0, 1)  # mj_ray needs |vec| >= mjMINVAL
+            length_sum += n
+            length_min = wp.min(length_min, n)
             best[l] = inf
             best_geom[l] = -1
             best_slot[l] = -1
             axis += u
-        if nbad > 0:
+        if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             bad_ray[0] = 1
         nsphere = sphere_radius.shape[1]
 
@@ -148,6 +154,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
             nleaf = node_radius.shape[1] // 2
             far = inf  # the farthest of the tile's nearest hits so far
+            ntest = int(0)
             node = int(1)
             while node > 0:
                 visit = node_radius[w, node] >= zero
@@ -166,6 +173,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                             if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c, r):
                                 continue
                         g = sphere_geomid[w, k]
+                        if wp.static(count_tests):
+                            ntest += TILE
                         for l in range(TILE):
                             t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
                             # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
@@ -181,6 +190,9 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     node = node // 2
                 if node > 0:
                     node += 1
+
+            if wp.static(count_tests):
+                tests[tile] = ntest
 
         if wp.static(has_planes):
             for k in range(plane_size.shape[0]):

@@ -139,6 +139,7 @@ class Scene:
         self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
         self.nworld = 0
         self.batched = False
+        self._tests = wp.empty(0, dtype=wp.int32, device=dev)  # per-tile test counts, for the benchmark
 
     @property
     def nsphere(self) -> int:
@@ -246,6 +247,8 @@ class Scene:
     def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
              threads) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
+        if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
+            raise ValueError("pnt must be finite")
         R = self.nworld * nray
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
@@ -253,15 +256,13 @@ class Scene:
                               dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
-            if not np.all(np.isfinite(origins)):
-                raise ValueError("pnt must be finite")
             raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
     def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, dist, geomid,
                 normal, threads) -> bool:
-        """Run the kernel into the given host arrays; True if it found a zero or non-finite ray."""
+        """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
         on_cpu = dev.is_cpu
@@ -273,7 +274,7 @@ class Scene:
             return wp.array(np.ascontiguousarray(a, dt), dtype=dtype, device=dev, copy=not on_cpu)
 
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
-        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad]
+        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad, self._tests]
         inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._node_pos, self._node_radius,
                   self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
                   arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
