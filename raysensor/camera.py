@@ -155,27 +155,28 @@ class DepthCamera:
         self.scene.update(worlds if batched else data)
         pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
         rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
-        vec = self._rays @ rot.transpose(0, 2, 1)                               # (B, R, 3) world frame
-        hits = self.scene.cast(pos[:, None], vec) if batched else self.scene.cast(pos[0], vec[0])
-        B, k2 = len(worlds), self.supersample**2
-        # the cast's fresh output arrays become the frame's (edited in place)
-        dist, geomid, normal = hits.dist.reshape(-1), hits.geomid.reshape(-1), hits.normal.reshape(-1, 3)
+        hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays)
+        B, P, k2 = len(worlds), self.height * self.width, self.supersample**2
+        # the cast's fresh output arrays become the frame's (edited in place); misses already read
+        # geomid -1 and normal 0
+        dist, geomid, normal = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2), hits.normal.reshape(B, P, k2, 3)
         miss = geomid < 0
         if self.max_range is not None:
             miss |= dist > self.max_range
-        depth = dist * np.tile(self._cos, B)  # float64
-        dirs = vec.reshape(-1, 3)
+            geomid[miss], normal[miss] = -1, 0
+        depth = dist * self._cos.reshape(P, k2)  # float64
+        rays = np.broadcast_to(self._rays.reshape(P, k2, 3), (B, P, k2, 3))
         if k2 > 1:  # each pixel's nearest hitting sub-ray
-            pick = np.arange(dist.size // k2) * k2 + np.argmin(np.where(miss, np.inf, depth).reshape(-1, k2), axis=1)
-            dist, geomid, normal, miss, depth, dirs = (a[pick] for a in (dist, geomid, normal, miss, depth, dirs))
-        points = (pos[:, None] + (dist[:, None] * dirs).reshape(B, -1, 3)).astype(dist.dtype).reshape(-1, 3)
-        depth = depth.astype(dist.dtype)
-        depth[miss] = self.no_hit
-        dist[miss] = self.no_hit
-        geomid[miss], normal[miss], points[miss] = -1, 0, np.nan
+            pick = np.argmin(np.where(miss, np.inf, depth), axis=-1)[..., None]
+            dist, geomid, miss, depth = (np.take_along_axis(a, pick, -1) for a in (dist, geomid, miss, depth))
+            normal, rays = (np.take_along_axis(a, pick[..., None], -2) for a in (normal, rays))
         shape = (B, self.height, self.width)
-        frame = DepthFrame(depth.reshape(shape), dist.reshape(shape), geomid.reshape(shape),
-                           normal.reshape(*shape, 3), points.reshape(*shape, 3))
+        dist, miss, depth = dist.reshape(shape), miss.reshape(shape), depth.astype(dist.dtype).reshape(shape)
+        dist[miss] = np.nan  # NaN points where nothing is hit
+        local = dist.reshape(B, P, 1) * rays.reshape(B, P, 3)  # camera-frame hit points
+        points = (pos[:, None] + local @ rot.transpose(0, 2, 1)).astype(dist.dtype).reshape(*shape, 3)
+        depth[miss] = dist[miss] = self.no_hit
+        frame = DepthFrame(depth, dist, geomid.reshape(shape), normal.reshape(*shape, 3), points)
         return frame if batched else DepthFrame(*(a[0] for a in frame))
 
 

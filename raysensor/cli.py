@@ -1,8 +1,9 @@
-"""Command line: ``raysensor demo | scan | check``."""
+"""Command line: ``raysensor demo | render | scan | check``."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -11,12 +12,13 @@ import numpy as np
 import warp as wp
 
 from . import patterns
+from .camera import DepthCamera
 from .check import check, compare, mj_ray_reference
-from .io import save_ply
+from .io import save_depth_png, save_depth_preview, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
-from .scene import Scene
+from .scene import RayHits, Scene
 
 
 def _rays_per_second(fn, nray: int, repeat: int = 5) -> float:
@@ -50,7 +52,62 @@ def demo(args: argparse.Namespace) -> int:
           + ", ".join(f"{model.geom(g).name} {np.sum(hits.geomid == g)}" for g in np.unique(hits.geomid[hits.geomid >= 0])))
     print(f"  cross-check against mj_ray: {result.summary()}")
     print(f"  speed: raysensor {ours / 1e6:.1f} Mrays/s, mj_multiRay {theirs / 1e6:.1f} Mrays/s (best of 5)")
-    return 0 if result.ok else 1
+    return 0 if result.ok and _demo_files(model, data, args.out) else 1
+
+
+def _demo_files(model: mujoco.MjModel, data: mujoco.MjData, out: str) -> bool:
+    """The demo's pictures: the 'depth' camera at 640 x 480 (its pixel rays cross-checked against
+    mj_ray on a 1-in-8 grid) and a VLP-16 scan from the 'lidar' site. True if the check passes."""
+    os.makedirs(out, exist_ok=True)
+    cam = DepthCamera(model, "depth", 640, 480)
+    frame = cam.render(data)
+    seconds = 1 / _rays_per_second(lambda: cam.render(data), 1)
+    depth_png, preview_png = os.path.join(out, "depth.png"), os.path.join(out, "depth_preview.png")
+    save_depth_png(depth_png, frame.depth)
+    save_depth_preview(preview_png, frame.depth)
+    pnt = data.cam_xpos[cam.camid]
+    vec = cam.directions[::8, ::8].reshape(-1, 3) @ data.cam_xmat[cam.camid].reshape(3, 3).T
+    sub = frame.geomid[::8, ::8].ravel(), frame.range[::8, ::8].ravel(), frame.normal[::8, ::8].reshape(-1, 3)
+    hits = RayHits(np.where(sub[0] >= 0, sub[1], -1), sub[0], sub[2])
+    result = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec, bodyexclude=cam.bodyexclude))
+    hit = np.isfinite(frame.depth)
+    print(f"  depth camera 'depth' 640 x 480: {seconds * 1e3:.1f} ms per image (best of 5), {hit.mean():.1%} of pixels "
+          f"hit, depth {frame.depth[hit].min():.2f} to {frame.depth[hit].max():.2f}; wrote {depth_png} (16-bit mm) "
+          f"and {preview_png}")
+    print(f"  depth pixels on a 1-in-8 grid against mj_ray: {result.summary()}")
+    lidar = Lidar(model, "lidar", patterns.vlp16())
+    scan = lidar.scan(data)
+    ok = scan.hit
+    scan_ply, topview_png = os.path.join(out, "scan.ply"), os.path.join(out, "scan_topview.png")
+    save_ply(scan_ply, scan.points[ok], range=scan.range[ok].astype(np.float32), ring=scan.ring[ok].astype(np.uint16),
+             geomid=scan.geomid[ok].astype(np.int32))
+    save_scan_topview(topview_png, scan.points_world[ok], origin=data.site_xpos[model.site("lidar").id][:2], extent=6.0)
+    print(f"  lidar VLP-16 on 'lidar': {lidar.nray} rays, {int(ok.sum())} returns; wrote {scan_ply} (site frame) "
+          f"and {topview_png}")
+    return result.ok
+
+
+def render(args: argparse.Namespace) -> int:
+    """``raysensor render MODEL --camera NAME [-W W -H H] [-o depth.png]``: one depth image after
+    mj_forward, as a 16-bit millimetre PNG and a colour preview ``*_preview.png`` beside it."""
+    model, data = _load(args.model)
+    try:
+        camera = int(args.camera) if args.camera.isdigit() else args.camera
+        cam = DepthCamera(model, camera, args.width, args.height)
+    except (ValueError, TypeError) as err:
+        raise _UserError(str(err)) from None
+    frame = cam.render(data)
+    preview = os.path.splitext(args.output)[0] + "_preview.png"
+    try:
+        save_depth_png(args.output, frame.depth)
+        save_depth_preview(preview, frame.depth)
+    except OSError as err:
+        raise _UserError(f"cannot write {args.output!r}: {err.strerror or err}") from None
+    hit = np.isfinite(frame.depth)
+    span = f"depth {frame.depth[hit].min():.3f} to {frame.depth[hit].max():.3f}" if hit.any() else "nothing hit"
+    print(f"raysensor render: camera {args.camera!r} {cam.width} x {cam.height}, {hit.mean():.1%} of pixels hit, "
+          f"{span}; wrote {args.output} (16-bit, millimetres) and {preview}")
+    return 0
 
 
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1-64": lambda: patterns.os1(64),
@@ -144,7 +201,14 @@ def check_model(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="raysensor", description="Ray-cast sensors for MuJoCo models, on Warp.")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("demo", help="cast rays at a built-in scene and cross-check them against mj_ray")
+    p = sub.add_parser("demo", help="cast rays at a built-in scene, cross-check them against mj_ray, write pictures")
+    p.add_argument("--out", default="raysensor-demo", help="directory for the files (default ./raysensor-demo)")
+    p = sub.add_parser("render", help="render a depth image from a model's camera and write 16-bit and preview PNGs")
+    p.add_argument("model", help="MJCF model file")
+    p.add_argument("--camera", required=True, help="camera name (or id)")
+    p.add_argument("-W", "--width", type=int, default=None, help="image width (default: the camera's resolution)")
+    p.add_argument("-H", "--height", type=int, default=None, help="image height (default: the camera's resolution)")
+    p.add_argument("-o", "--output", default="depth.png", help="16-bit PNG to write (default depth.png)")
     p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY point cloud")
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--site", required=True, help="site name the lidar sits on")
@@ -157,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     try:
-        return {"demo": demo, "scan": scan, "check": check_model}[args.command](args)
+        return {"demo": demo, "render": render, "scan": scan, "check": check_model}[args.command](args)
     except _UserError as err:
         print(f"raysensor {args.command}: error: {err}", file=sys.stderr)
         return 2

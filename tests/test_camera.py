@@ -301,3 +301,52 @@ def test_example_runs():
     assert run.returncode == 0, run.stderr[-2000:]
     lines = [line for line in run.stdout.splitlines() if line.startswith("t=")]
     assert len(lines) == 11 and "green ball" in run.stdout
+
+
+# --- the command line -------------------------------------------------------------------------
+
+def test_cli_demo(tmp_path, capsys):
+    from raysensor.cli import main
+    from test_io import read_ply, read_png
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "depth pixels on a 1-in-8 grid against mj_ray: 4800 rays: 4800 agree" in printed
+    depth = read_png(out / "depth.png")
+    assert depth.shape == (480, 640) and read_png(out / "depth_preview.png").shape == (480, 640, 3)
+    model = demo_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    frame = rs.DepthCamera(model, "depth").render(data)
+    expected = np.where(np.isfinite(frame.depth), np.clip(np.rint(frame.depth.astype(np.float64) * 1000), 0, 65535), 0)
+    np.testing.assert_array_equal(depth, expected)
+    header, table, _ = read_ply(out / "scan.ply")
+    assert "property ushort ring" in header and len(table) > 1000 and set(np.unique(table["ring"])) == set(range(16))
+    assert read_png(out / "scan_topview.png").shape == (512, 512, 3)
+
+
+def test_cli_render(tmp_path, capsys):
+    from raysensor.cli import main
+    from test_io import read_png
+
+    xml = tmp_path / "scene.xml"
+    xml.write_text(scene_xml(FOVY, 32, 24, sensor=False))
+    out = tmp_path / "img" / "d.png"
+    out.parent.mkdir()
+    assert main(["render", str(xml), "--camera", "cam", "-W", "20", "-H", "14", "-o", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    model, data = posed(scene_xml(FOVY, 32, 24, sensor=False), qpos=(0, 0))
+    frame = rs.DepthCamera(model, "cam", 20, 14).render(data)
+    expected = np.where(np.isfinite(frame.depth), np.clip(np.rint(frame.depth.astype(np.float64) * 1000), 0, 65535), 0)
+    np.testing.assert_array_equal(read_png(out), expected)
+    assert read_png(tmp_path / "img" / "d_preview.png").shape == (14, 20, 3)
+
+    assert main(["render", str(tmp_path / "missing.xml"), "--camera", "cam"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("raysensor render: error: cannot load model") and "\n" not in err
+    assert main(["render", str(xml), "--camera", "nope", "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "camera 'nope' is not in the model" in err and "\n" not in err
+    assert main(["render", str(xml), "--camera", "cam", "-W", "0", "-o", str(tmp_path / "x.png")]) == 2
+    assert "width must be >= 1" in capsys.readouterr().err
