@@ -26,6 +26,9 @@ PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.fl
 METHODS = ("stable", "textbook")
 TILE = 16  # rays per thread: 16 float32 lanes fill an AVX-512 register
 LEAF = 4  # spheres per leaf of the culling tree
+# Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
+# this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).
+CULL_ABOVE = 16
 # Below this many tiles a launch is too short to be worth splitting across threads.
 MIN_TILES_PER_THREAD = 256
 

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
+from .cast import CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
 
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -130,7 +130,8 @@ class Scene:
             warnings.warn(msg, stacklevel=2)
 
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method)
+        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method,
+                                  cull=self.nsphere > CULL_ABOVE)
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device

@@ -252,9 +252,14 @@ def test_culling_changes_nothing(nsphere):
     vec = vec[np.argsort(np.arctan2(vec[:, 1], vec[:, 0]))]  # coherent tiles, as a camera's
     scene = rs.Scene(model)
     scene.update(data)
+
+    def use(cull):
+        scene._kernel = ray_kernel("float32", True, True, "stable", cull=cull)
+        scene._kernel.module.load(scene.device, 1)
+
+    use(True)
     culled = scene.cast(cam, vec)
-    scene._kernel = ray_kernel("float32", True, True, "stable", cull=False)
-    scene._kernel.module.load(scene.device, 1)
+    use(False)
     for a, b in zip(culled, scene.cast(cam, vec)):
         np.testing.assert_array_equal(a, b)
     sub = slice(0, 20000, 7)
@@ -264,7 +269,7 @@ def test_culling_changes_nothing(nsphere):
     # and rays with their own origins inside the sphere field
     pnt = rng.uniform(data.geom_xpos[1:].min(0), data.geom_xpos[1:].max(0), (5000, 3))
     full = scene.cast(pnt, vec[:5000])
-    scene._kernel = ray_kernel("float32", True, True, "stable")
+    use(True)
     for a, b in zip(full, scene.cast(pnt, vec[:5000])):
         np.testing.assert_array_equal(a, b)
 
