@@ -74,7 +74,7 @@ def test_matches_camera_rangefinder(attrs, width, height, principal):
 
     mj_dist, mj_dir, mj_normal, mj_depth = sensor[..., 0], sensor[..., 1:4], sensor[..., 4:7], sensor[..., 7]
     hit = mj_dist >= 0
-    assert 0.2 < hit.mean() < 1.0 or principal is not None  # hits and misses both tested
+    assert 0.2 < hit.mean() < 0.9  # hits and misses both tested
     dirs = world_dirs(cam, data)
     np.testing.assert_allclose(dirs.reshape(height, width, 3)[hit], mj_dir[hit], rtol=0, atol=2 * U32)
 
@@ -212,11 +212,18 @@ def test_supersample_nearest_subray(many_spheres):
     assert np.all(frame.depth <= centre.depth + 1e-5 * np.where(np.isfinite(centre.depth), centre.depth, 0))
 
 
-def test_float64_outputs(many_spheres):
-    model, data = many_spheres
-    frame = rs.DepthCamera(model, "cam", 8, 6, precision="float64").render(data)
+def test_float64_matches_rangefinder():
+    """precision="float64" agrees with the camera rangefinder to float64 rounding."""
+    model, data = posed(scene_xml(FOVY, 24, 18))
+    sensor = data.sensordata.reshape(18, 24, 8)
+    frame = rs.DepthCamera(model, "cam", precision="float64").render(data)
     assert frame.depth.dtype == frame.range.dtype == frame.normal.dtype == frame.points.dtype == np.float64
     assert frame.geomid.dtype == np.int32
+    hit = sensor[..., 0] >= 0
+    assert np.array_equal(frame.geomid >= 0, hit) and 0.2 < hit.mean() < 1
+    np.testing.assert_allclose(frame.range[hit], sensor[..., 0][hit], rtol=1e-12)
+    np.testing.assert_allclose(frame.depth[hit], sensor[..., 7][hit], rtol=1e-12)
+    np.testing.assert_allclose(frame.normal[hit], sensor[..., 4:7][hit], atol=1e-12)
 
 
 RENDER_SCRIPT = r"""
