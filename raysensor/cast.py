@@ -74,7 +74,9 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             return True
         return wp.dot(d, axis) * inv_dist >= cos_b * cos_a - sin_b * sin_a - cos_slack
 
-    @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1})
+    # max_unroll 1: the lane loops stay loops, which the CPU compiler vectorises; fuse_fp off: no FMA
+    # contraction on CUDA either, so CPU and GPU round alike
+    @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1, "fuse_fp": False})
     def cast(
         sphere_pos: wp.array2d(dtype=vec3),  # (world, sphere), spheres in tree order
         sphere_radius: wp.array2d(dtype=scalar),
