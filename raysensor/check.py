@@ -60,6 +60,15 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
 
+def _rays(pnt, vec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(origins (R, 3), unit directions (R, 3), |vec| (R,)) in float64 for one world."""
+    vec = np.asarray(vec, dtype=np.float64).reshape(-1, 3)
+    o = np.broadcast_to(np.asarray(pnt, dtype=np.float64), (len(vec), 3)) if np.ndim(pnt) == 1 else \
+        np.asarray(pnt, dtype=np.float64).reshape(-1, 3)
+    length = _norm(vec)
+    return o, vec / length[:, None], length
+
+
 class _Geometry:
     """Per-ray float64 geometry of one geom per ray, for the bounds."""
 
@@ -80,16 +89,19 @@ class _Geometry:
         self.nu = _dot(self.axes[:, 2], u)
         self.nw = _dot(self.axes[:, 2], o - self.c)
 
-    def bound(self, t: np.ndarray, eps: float) -> np.ndarray:
-        """Allowed |dt| (unit length) at distance t, for the kernel's eps plus mj_ray's own rounding."""
+    def bound(self, t: np.ndarray, eps: float, reference: bool = True) -> np.ndarray:
+        """Allowed |dt| (unit length) at distance t, for the kernel's eps plus (``reference``) mj_ray's
+        own rounding."""
         S = np.maximum(self.S, t)
         r = np.where(self.r > 0, self.r, 1.0)
         cos = np.sqrt(np.maximum(r * r - self.h * self.h, 0.0)) / r
         out = np.zeros_like(t)
-        for e in (eps, U64):
+        for e in (eps, U64) if reference else (eps,):
             sph = 4 * e * S * (1 + 1 / np.maximum(cos, np.sqrt(2 * e * S / r)))
             pla = 4 * e * ((S + t) / np.maximum(np.abs(self.nu), 1e-300) + t)
             out += np.where(self.sphere, sph, pla)
+        if not reference:
+            return out
         # mj_ray's b^2 - ac loses about |f|^2 / (r cos) in float64
         ref = 4 * U64 * self.f**2 / np.maximum(r * cos, 2 * np.sqrt(U64) * self.f)
         return out + np.where(self.sphere, ref, 0.0)
@@ -125,6 +137,7 @@ class Comparison:
     status: np.ndarray
     error: np.ndarray  # |dt| in unit-length distance where both hit the same geom, else 0
     bound: np.ndarray  # the allowed |dt| for those rays
+    scale: np.ndarray  # S, the size of the coordinates involved (error / scale is a relative error)
 
     @property
     def nray(self) -> int:
@@ -152,11 +165,7 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
             precision: str = "float32") -> Comparison:
     """Judge ``hits`` (from raysensor) against ``reference`` (from :func:`mj_ray_reference`) for one world."""
     eps = UNIT_ROUNDOFF[precision]
-    vec = np.asarray(vec, dtype=np.float64).reshape(-1, 3)
-    o = np.broadcast_to(np.asarray(pnt, dtype=np.float64), (len(vec), 3)) if np.ndim(pnt) == 1 else \
-        np.asarray(pnt, dtype=np.float64).reshape(-1, 3)
-    length = _norm(vec)
-    u = vec / length[:, None]
+    o, u, length = _rays(pnt, vec)
     g_ours = np.asarray(hits.geomid).reshape(-1)
     g_ref = np.asarray(reference.geomid).reshape(-1)
     t_ours = np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length
@@ -175,13 +184,47 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     ours_nearer = (g_ours >= 0) & ((g_ref < 0) | (t_ours < t_ref))
     flip_ok = np.where(ours_nearer, geo_ours.in_band(eps), geo_ref.in_band(eps))
 
-    status = np.full(len(vec), AGREE, np.int8)
+    status = np.full(len(u), AGREE, np.int8)
     status[same & (dt > bound)] = WRONG_DIST
     status[same & (dt > bound) & geo_ref.on_surface(eps)] = IN_BAND
     differ = ~same
     status[differ] = np.where(near_tie[differ] | flip_ok[differ], IN_BAND, WRONG_GEOM)
     shape = np.shape(hits.geomid)
-    return Comparison(status.reshape(shape), np.where(same, dt, 0.0).reshape(shape), bound.reshape(shape))
+    scale = np.where(geo_ref.valid, np.maximum(geo_ref.S, t_ref), 0.0)
+    return Comparison(status.reshape(shape), np.where(same, dt, 0.0).reshape(shape), bound.reshape(shape),
+                      scale.reshape(shape))
+
+
+def distance_bound(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
+                   precision: str = "float32") -> np.ndarray:
+    """The most each hit's ``dist`` may differ from the exact distance under the tolerance model, in
+    units of |vec| (the kernel's rounding only, not mj_ray's); 0 on a miss."""
+    o, u, length = _rays(pnt, vec)
+    gid = np.asarray(hits.geomid).reshape(-1)
+    t = np.maximum(np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length, 0.0)
+    bound = _Geometry(model, data, o, u, gid).bound(t, UNIT_ROUNDOFF[precision], reference=False)
+    return np.where(gid >= 0, bound / length, 0.0).reshape(np.shape(hits.geomid))
+
+
+def surface_residual(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
+                     precision: str = "float32") -> tuple[np.ndarray, np.ndarray]:
+    """(residual, allowed), in length units: how far each hit point ``pnt + dist * vec`` lies from its
+    geom's surface (float64), and the most the tolerance model allows. A point moved by dt along the
+    ray from the surface lies within ``2 |dt cos| + dt^2 / r`` of a sphere (cos: the ray's angle to
+    the normal) and ``|dt (n . u)|`` of a plane, with |dt| <= :func:`distance_bound`. 0 on a miss."""
+    o, u, length = _rays(pnt, vec)
+    gid = np.asarray(hits.geomid).reshape(-1)
+    geo = _Geometry(model, data, o, u, gid)
+    t = np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length
+    dt = distance_bound(model, data, pnt, vec, hits, precision).reshape(-1) * length
+    rel = o + t[:, None] * u - geo.c
+    dist_c = _norm(rel)
+    cos = np.abs(_dot(rel, u)) / np.maximum(dist_c, 1e-300)
+    r = np.where(geo.r > 0, geo.r, 1.0)
+    residual = np.where(geo.sphere, np.abs(dist_c - geo.r), np.abs(_dot(geo.axes[:, 2], rel)))
+    allowed = np.where(geo.sphere, 2 * dt * cos + dt**2 / r, dt * np.abs(geo.nu))
+    shape = np.shape(hits.geomid)
+    return np.where(geo.valid, residual, 0.0).reshape(shape), np.where(geo.valid, allowed, 0.0).reshape(shape)
 
 
 def check(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,

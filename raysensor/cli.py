@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from . import patterns
+from . import bench, patterns
 from .camera import DepthCamera
 from .check import check, compare, mj_ray_reference
 from .io import save_depth_png, save_depth_preview, save_ply, save_scan_topview
@@ -218,10 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--rays", type=int, default=10000, help="random rays (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    bench.add_parser(sub)
     args = parser.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     try:
-        return {"demo": demo, "render": render, "scan": scan, "check": check_model}[args.command](args)
+        commands = {"demo": demo, "render": render, "scan": scan, "check": check_model, "bench": bench.run}
+        return commands[args.command](args)
     except _UserError as err:
         print(f"raysensor {args.command}: error: {err}", file=sys.stderr)
         return 2

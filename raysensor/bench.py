@@ -1,0 +1,458 @@
+"""Benchmarks behind ``raysensor bench``: what accuracy costs in time.
+
+Each benchmark is a function ``name(args) -> int`` (exit status) registered in :data:`BENCHMARKS`;
+they share the small helpers here (best-of timing, camera pixel rays, Markdown tables).
+The hard-case families (:func:`hard_cases`) are also what ``tests/test_hard_cases.py`` judges.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .camera import DepthCamera
+from .check import IN_BAND, compare, mj_ray_reference
+from .models import spheres_model
+from .scene import Scene
+
+# ---------------------------------------------------------------- shared helpers
+
+
+def best_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: int = 1) -> dict[str, float]:
+    """Best wall time in seconds of each ``fn()`` over ``repeat`` rounds after ``warmup`` untimed ones.
+    A round runs every function once, so a change in the machine's load hits them all alike."""
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    best = dict.fromkeys(fns, np.inf)
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t)
+    return best
+
+
+def pixel_rays(model: mujoco.MjModel, data: mujoco.MjData, camera: int | str, width: int, height: int,
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(pnt, vec), each (height*width, 3): world-frame origins and unit directions of the pixel-centre
+    rays of ``camera``, row-major from the top-left, as :class:`DepthCamera` casts them."""
+    cam = DepthCamera(model, camera, width, height)
+    rot = data.cam_xmat[cam.camid].reshape(3, 3)
+    return data.cam_xpos[cam.camid] + cam.origins.reshape(-1, 3) @ rot.T, cam.directions.reshape(-1, 3) @ rot.T
+
+
+def format_table(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table with columns padded to width."""
+    width = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, width)) + " |"
+
+    return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in width) + "|", *map(line, rows)])
+
+
+# ---------------------------------------------------------------- the hard-case families
+
+
+@dataclass
+class Case:
+    """One hard-case family: a model posed by ``data`` and rays ``pnt + x * vec`` (world frame)."""
+
+    name: str
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    pnt: np.ndarray  # (3,) or (N, 3)
+    vec: np.ndarray  # (N, 3)
+
+
+def _v(a) -> str:
+    return " ".join(f"{x:.17g}" for x in np.ravel(a))
+
+
+def _posed(worldbody: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    model = mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{worldbody}</worldbody></mujoco>")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+
+def _sphere_dirs(rng: np.random.Generator, n: int) -> np.ndarray:
+    return _unit(rng.normal(size=(n, 3)))
+
+
+def _perp_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e1 = _unit(np.cross(axis, [0.3, -0.5, 0.8]))
+    return e1, np.cross(_unit(axis), e1)
+
+
+def impact_rays(o: np.ndarray, c: np.ndarray, h: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Unit directions from ``o`` whose lines pass at distance ``h`` from ``c``, on the side ``phi``
+    (angle around the axis o -> c); ``h`` must not exceed |c - o|."""
+    axis = c - o
+    e1, e2 = _perp_basis(axis)
+    side = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    sin_b = h / np.linalg.norm(axis)
+    return np.sqrt(1 - sin_b**2)[:, None] * _unit(axis) + sin_b[:, None] * side
+
+
+def tiny_far_sphere(rng: np.random.Generator, n: int) -> Case:
+    """A 1 cm sphere 1 km away, rays from the origin across its whole disc (and a little beyond)."""
+    c, r = 1000 * _unit(np.array([1.0, 2.0, 2.0])), 0.01
+    model, data = _posed(f'<geom type="sphere" size="{r}" pos="{_v(c)}"/>')
+    h = r * 1.05 * np.sqrt(rng.uniform(0, 1, n))
+    return Case("1 cm sphere 1 km away", model, data, np.zeros(3), impact_rays(np.zeros(3), c, h, rng.uniform(0, 7, n)))
+
+
+def grazing_big_sphere(rng: np.random.Generator, n: int) -> Case:
+    """A 1 km sphere 10 km away; rays whose impact parameter is within 1e-5 r of the radius."""
+    c, r = 1e4 * _unit(np.array([2.0, -1.0, 2.0])), 1000.0
+    model, data = _posed(f'<geom type="sphere" size="{r}" pos="{_v(c)}"/>')
+    h = r * (1 + rng.uniform(-1e-5, 1e-5, n))
+    return Case("1 km sphere 10 km away, grazing", model, data, np.zeros(3),
+                impact_rays(np.zeros(3), c, h, rng.uniform(0, 7, n)))
+
+
+TANGENT_CENTRE, TANGENT_HALF_WIDTH = np.array([0.3, -0.7, 1.1]), 1e-5
+
+
+def tangent_sweep(rng: np.random.Generator, n: int, nsweep: int = 8) -> Case:
+    """Parallel rays along +x past a unit sphere, ``nsweep`` sweeps (``n // nsweep`` rays each, ordered)
+    of the impact parameter h from 1 - 1e-5 to 1 + 1e-5 in random directions around the axis."""
+    model, data = _posed(f'<geom type="sphere" size="1" pos="{_v(TANGENT_CENTRE)}"/>')
+    h = np.linspace(1 - TANGENT_HALF_WIDTH, 1 + TANGENT_HALF_WIDTH, n // nsweep)
+    phi = rng.uniform(0, 2 * np.pi, nsweep)
+    side = np.stack([np.zeros(nsweep), np.cos(phi), np.sin(phi)], -1)
+    pnt = TANGENT_CENTRE + np.array([-5.0, 0, 0]) + side[:, None, :] * h[None, :, None]
+    return Case("tangent sweep across a unit sphere", model, data, pnt.reshape(-1, 3),
+                np.tile([1.0, 0, 0], (pnt.shape[0] * pnt.shape[1], 1)))
+
+
+def surface_origins(rng: np.random.Generator, n: int) -> Case:
+    """Origins at the centre, inside off-centre, within 1e-6 r of the surface and exactly on it (points
+    representable in binary), for a 5 m and a 0.039 m sphere; random directions."""
+    spheres = [(np.array([1.0, 2.0, 3.0]), 5.0), (np.array([-20.5, 0.25, 0.125]), 5 * 2.0**-7)]
+    model, data = _posed("".join(f'<geom type="sphere" size="{r!r}" pos="{_v(c)}"/>' for c, r in spheres))
+    exact = np.array([[3, 4, 0], [0, -3, 4], [-4, 0, -3], [5, 0, 0], [0, 0, -5], [0, 3, -4]])  # |.| = 5
+    pnts = []
+    for c, r in spheres:
+        m = n // 8
+        u = _sphere_dirs(rng, m)
+        pnts += [np.tile(c, (m, 1)), c + u * (r * rng.uniform(0, 0.999, m))[:, None],
+                 c + u * (r * (1 + rng.uniform(-1e-6, 1e-6, m)))[:, None], c + r / 5 * exact[rng.integers(0, 6, m)]]
+    pnt = np.concatenate(pnts)
+    return Case("origins at the centre, inside, near and on the surface", model, data, pnt,
+                _sphere_dirs(rng, len(pnt)))
+
+
+OFFSET = np.array([7e4, -7e4, 1e3])  # |OFFSET| ~ 1e5 m
+LAYOUT = """<geom type="plane" size="0 0 1"/>
+  <geom type="plane" size="3 1.5 1" pos="6 0 1.5" euler="0 -80 10"/>
+  <geom type="sphere" size="0.5" pos="3 0.5 0.5"/><geom type="sphere" size="0.2" pos="2 -1 0.3"/>
+  <geom type="sphere" size="1.2" pos="5 -3 1.5"/><geom type="sphere" size="0.05" pos="1.5 0.3 1.4"/>
+  <geom type="sphere" size="0.3" pos="4 2 2.5"/>"""
+SENSOR = np.array([0.0, 0.0, 1.5])  # in the layout's frame
+
+
+def offset_model() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The layout (two planes, five spheres) on a mocap body: move it through ``data.mocap_pos``."""
+    return _posed(f'<body name="layout" mocap="true">{LAYOUT}</body>')
+
+
+def layout_rays(model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator, n: int):
+    """(pnt, vec): from the layout's sensor, half at random forward, half aimed near each sphere's
+    silhouette (impact parameter 0 to 1.1 r, a fifth within 1e-6 r of it)."""
+    o = data.xpos[model.body("layout").id] + SENSOR
+    vec = _sphere_dirs(rng, n) * [1, 1, 0.5] + [1, 0, -0.2]
+    spheres = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE)
+    aim = rng.uniform(0, 1, n) < 0.5
+    g = rng.choice(spheres, aim.sum())
+    r = model.geom_size[g, 0]
+    graze = rng.uniform(0, 1, len(g)) < 0.2
+    h = r * np.where(graze, 1 + rng.uniform(-1e-6, 1e-6, len(g)), rng.uniform(0, 1.1, len(g)))
+    c = data.geom_xpos[g]
+    vec[aim] = [impact_rays(o, cg, hg[None], p[None])[0] for cg, hg, p in zip(c, h, rng.uniform(0, 7, len(g)))]
+    return o, vec
+
+
+def offset_scene(rng: np.random.Generator, n: int) -> Case:
+    """Two planes and five spheres with their sensor, all 1e5 m from the world origin."""
+    model, data = offset_model()
+    data.mocap_pos[0] = OFFSET
+    mujoco.mj_forward(model, data)
+    return Case("scene and sensor 1e5 m from the origin", model, data, *layout_rays(model, data, rng, n))
+
+
+def planet(rng: np.random.Generator, n: int) -> Case:
+    """A planet-sized ground sphere (r = 6.4e6 m) seen from 1 cm above, at the pole and off-axis;
+    elevations from straight down to 0.5 degrees up, most of them within a degree of the horizon."""
+    r = 6.4e6
+    c = np.array([0.0, 0.0, -r])
+    model, data = _posed(f'<geom type="sphere" size="{r!r}" pos="{_v(c)}"/>')
+    up = np.array([[0.0, 0, 1], _unit(np.array([1.0, 2.0, 3.0]))])[rng.integers(0, 2, n)]
+    pnt = c + up * (r + 0.01)
+    near_horizon = rng.uniform(0, 1, n) < 0.8
+    el = np.where(near_horizon, -(10.0 ** rng.uniform(-7, np.log10(0.02), n)), rng.uniform(-np.pi / 2, 0.01, n))
+    east = _unit(np.cross(up, [0.3, 0.1, 0.2]))
+    north = np.cross(up, east)
+    az = rng.uniform(0, 2 * np.pi, n)[:, None]
+    horiz = np.cos(az) * east + np.sin(az) * north
+    return Case("planet-sized ground sphere from 1 cm above", model, data, pnt,
+                np.cos(el)[:, None] * horiz + np.sin(el)[:, None] * up)
+
+
+def grazing_plane(rng: np.random.Generator, n: int, tilted: bool, offset: bool) -> Case:
+    """Rays from 1 m above an infinite plane meeting it at angles from 1e-7 to 0.1 rad."""
+    euler = "20 35 -10" if tilted else "0 0 0"
+    p = OFFSET if offset else np.zeros(3)
+    model, data = _posed(f'<geom type="plane" size="0 0 1" pos="{_v(p)}" euler="{euler}"/>')
+    axes = data.geom_xmat[0].reshape(3, 3).T  # rows: local x, y, z
+    angle = 10.0 ** rng.uniform(-7, -1, n)
+    az = rng.uniform(0, 2 * np.pi, n)[:, None]
+    along = np.cos(az) * axes[0] + np.sin(az) * axes[1]
+    pnt = p + axes[2] + rng.uniform(-5, 5, (n, 1)) * axes[0] + rng.uniform(-5, 5, (n, 1)) * axes[1]
+    vec = np.cos(angle)[:, None] * along - np.sin(angle)[:, None] * axes[2]
+    what = ("tilted" if tilted else "axis-aligned") + (", 1e5 m off" if offset else "")
+    return Case(f"grazing plane ({what})", model, data, pnt, vec)
+
+
+def plane_edges(rng: np.random.Generator, n: int) -> Case:
+    """A tilted finite plane (4 x 6 m): rays from above aimed just inside and outside its edges and
+    corners (relative offsets 1e-7 to 1e-2 of the half size), and rays parallel to it from above,
+    below and within it, next to an axis-aligned floor with exactly parallel rays."""
+    model, data = _posed('<geom type="plane" size="2 3 1" pos="1 -2 3" euler="30 -20 45"/>'
+                         '<geom type="plane" size="0 0 1" pos="0 0 -10"/>')
+    axes = data.geom_xmat[0].reshape(3, 3).T
+    p, half = data.geom_xpos[0], model.geom_size[0, :2]
+    m = n // 2
+    local = rng.uniform(-1, 1, (m, 2)) * half
+    edge = rng.integers(0, 2, m)  # which local axis sits on an edge
+    side = rng.choice([-1.0, 1.0], m)
+    rel = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(-7, -2, m)
+    local[np.arange(m), edge] = side * half[edge] * (1 + rel)
+    corner = rng.uniform(0, 1, m) < 0.2
+    local[corner] = rng.choice([-1.0, 1.0], (corner.sum(), 2)) * half * (1 + rel[corner, None])
+    target = p + local[:, :1] * axes[0] + local[:, 1:] * axes[1]
+    src = target + axes[2] * rng.uniform(0.5, 5, (m, 1)) + _sphere_dirs(rng, m) * 0.4
+    k = n - m
+    az = rng.uniform(0, 2 * np.pi, k)[:, None]
+    floor = rng.uniform(0, 1, k) < 0.5
+    ax = np.where(floor[:, None, None], np.eye(3), axes[None])
+    par = np.cos(az) * ax[:, 0] + np.sin(az) * ax[:, 1]
+    height = rng.choice([-1.0, 0.0, 1.0], (k, 1)) * 10.0 ** rng.uniform(-6, 0, (k, 1))
+    base = np.where(floor[:, None], [0, 0, -10.0], p) + rng.uniform(-3, 3, (k, 1)) * ax[:, 0] + height * ax[:, 2]
+    return Case("finite plane edges and parallel rays", model, data, np.concatenate([src, base - 4 * par]),
+                np.concatenate([target - src, par]))
+
+
+def vec_lengths(rng: np.random.Generator, n: int) -> Case:
+    """The typical scene's camera rays with |vec| from 1e-3 to 1e3."""
+    model = spheres_model(30)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    pnt, vec = pixel_rays(model, data, "cam", 64, 48)
+    pick = rng.integers(0, len(vec), n)
+    return Case("vec lengths from 1e-3 to 1e3", model, data, pnt[pick], vec[pick] * 10.0 ** rng.uniform(-3, 3, (n, 1)))
+
+
+COINCIDENT = 4  # geoms 0..COINCIDENT-1 are identical spheres: exact ties go to geom 0
+
+
+def coincident_spheres(rng: np.random.Generator, n: int) -> Case:
+    """Four identical spheres, then six whose centres differ from theirs by 1e-7 to 1e-12 along x, y
+    and z (the even powers also 3e-8 to 3e-12 smaller, so inside them): geom 0 is nearest for rays
+    that meet the cluster where the surface normal points to -x, -y and -z."""
+    c, r = np.array([0.4, -0.3, 2.0]), 0.5
+    geoms = [(c, r)] * COINCIDENT + [(c + np.eye(3)[(k - 7) // 2] * 10.0**-k, r * (1 - 3 * 10.0**-k * (k % 2 == 0)))
+                                     for k in range(7, 13)]
+    model, data = _posed("".join(f'<geom type="sphere" size="{rr!r}" pos="{_v(cc)}"/>' for cc, rr in geoms))
+    pnt = c + _sphere_dirs(rng, n) * rng.uniform(1.2, 4, (n, 1))
+    target = c + _sphere_dirs(rng, n) * r * rng.uniform(0, 1.05, (n, 1))
+    return Case("coincident and nearly coincident spheres", model, data, pnt, target - pnt)
+
+
+def hard_cases(n: int = 2000, seed: int = 0) -> list[Case]:
+    """Every hard-case family, about ``n`` rays each."""
+    rng = np.random.default_rng(seed)
+    cases = [tiny_far_sphere(rng, n), grazing_big_sphere(rng, n), tangent_sweep(rng, n), surface_origins(rng, n),
+             offset_scene(rng, n), planet(rng, n)]
+    cases += [grazing_plane(rng, n // 2, tilted, offset) for tilted in (False, True) for offset in (False, True)]
+    cases += [plane_edges(rng, n), vec_lengths(rng, n), coincident_spheres(rng, n)]
+    return cases
+
+
+# ---------------------------------------------------------------- raysensor bench accuracy
+
+CHOICES = {  # name -> Scene keyword arguments
+    "float32 stable (default)": dict(precision="float32", method="stable"),
+    "float64 stable": dict(precision="float64", method="stable"),
+    "float32 textbook": dict(precision="float32", method="textbook"),
+}
+
+
+@dataclass
+class Row:
+    """One line of the accuracy table; errors are unit-length distances, ``None`` where not measured."""
+
+    choice: str
+    typical_err: np.ndarray | None  # |dt| (m) over pixels where raysensor and mj_ray hit the same geom
+    typical_wrong: int | None
+    hard_err: np.ndarray | None  # |dt| / S over hard-case rays where both hit the same geom
+    hard_wrong: int | None
+    run: Callable[[], object]  # one cast (or render) of the typical scene's frame, for timing
+    nray: int  # rays cast per frame
+    seconds: float = np.nan  # best time of ``run``
+
+
+def _typical(path: str | None) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
+    model = mujoco.MjModel.from_xml_path(path) if path else spheres_model(30)
+    if model.ncam == 0:
+        raise ValueError(f"{path}: the model has no camera to cast pixel rays from")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = model.camera("cam").id if "cam" in [model.camera(i).name for i in range(model.ncam)] else 0
+    return model, data, cam
+
+
+def _judge(model, data, pnt, vec, ref, kw: dict) -> tuple:
+    """(comparison, rays whose error counts, Scene) for one Scene choice."""
+    scene = Scene(model, **kw)
+    scene.update(data)
+    hits = scene.cast(pnt, vec)
+    cmp = compare(model, data, pnt, vec, hits, ref, kw["precision"])
+    # both hit the same geom; left out: origins on a surface within rounding, where either root is right
+    same = (hits.geomid == ref.geomid) & (ref.geomid >= 0) & (cmp.status != IN_BAND)
+    return cmp, same, scene
+
+
+def _stats(err: np.ndarray | None) -> tuple[str, str]:
+    if err is None:
+        return "-", "-"
+    return (f"{np.max(err, initial=0):.2g}", f"{np.percentile(err, 99):.2g}") if err.size else ("0", "0")
+
+
+def _supersample_rows(model, data, cam, width, height) -> list[Row]:
+    """DepthCamera rows: depth error against the nearest of mj_ray's k x k sub-pixel rays per pixel."""
+    rows = []
+    for k in (1, 2, 3):
+        camera = DepthCamera(model, cam, width, height, supersample=k)
+        frame = camera.render(data)
+        # the fine grid's rays, reordered so that a pixel's k * k sub-rays are contiguous
+        pnt, vec = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
+                    for a in pixel_rays(model, data, cam, width * k, height * k))
+        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.bodyexclude)
+        cos = vec @ -data.cam_xmat[camera.camid].reshape(3, 3)[:, 2]  # depth = range * cos
+        depth = np.where(ref.geomid >= 0, ref.dist * cos, np.inf).reshape(-1, k * k).min(axis=1)
+        ours = frame.depth.ravel()
+        both = np.isfinite(depth) & np.isfinite(ours)
+        rows.append(Row(f"DepthCamera supersample={k}", np.abs(ours[both] - depth[both]), None, None, None,
+                        functools.partial(camera.render, data), k * k * width * height))
+    return rows
+
+
+def accuracy(args: argparse.Namespace) -> int:
+    """Every accuracy choice over the hard-case families and a typical scene's 640x480 camera rays:
+    error against float64 mj_ray, wrong hits, speed; optionally a plot (error vs time)."""
+    quick = args.quick
+    width, height = (64, 48) if quick else (640, 480)
+    repeat = 2 if quick else 15
+    cases = hard_cases(n=200 if quick else 2000)
+    hard_refs = [mj_ray_reference(c.model, c.data, c.pnt, c.vec) for c in cases]
+    model, data, cam = _typical(args.model)
+    pnt, vec = pixel_rays(model, data, cam, width, height)
+    pnt = pnt[0] if np.all(pnt == pnt[0]) else pnt  # a perspective camera: one shared origin
+    ref = mj_ray_reference(model, data, pnt, vec)  # every pixel: ~2 us per ray here, no need to subsample
+
+    rows, per_family = [], {}
+    for choice, kw in CHOICES.items():
+        hard_err, hard_wrong = [], 0
+        for case, case_ref in zip(cases, hard_refs):
+            cmp, same, _ = _judge(case.model, case.data, case.pnt, case.vec, case_ref, kw)
+            rel = cmp.error[same] / cmp.scale[same]
+            per_family[case.name, choice] = f"{cmp.failures.size} wrong, max err/S {_stats(rel)[0]}"
+            hard_err.append(rel)
+            hard_wrong += cmp.failures.size
+        cmp, same, scene = _judge(model, data, pnt, vec, ref, kw)
+        rows.append(Row(choice, cmp.error[same], cmp.failures.size, np.concatenate(hard_err), hard_wrong,
+                        functools.partial(scene.cast, pnt, vec), len(vec)))
+    rows += _supersample_rows(model, data, cam, width, height)
+    for row, seconds in zip(rows, best_times({row.choice: row.run for row in rows}, repeat).values()):
+        row.seconds = seconds
+
+    name = args.model or "spheres_model(30)"
+    print(f"raysensor bench accuracy: {width}x{height} pixel rays of camera {model.camera(cam).name or cam!r} "
+          f"in {name}, and {sum(len(c.vec) for c in cases)} rays in {len(cases)} hard-case families")
+    print("errors against float64 mj_ray (on every ray) over rays where both hit the same geom (but for origins on "
+          "a surface within rounding, where either root is right); wrong: beyond the tolerance model "
+          f"(check.compare); speed: best of {repeat} rounds of casts after a warm-up\n")
+    table = [[row.choice, *_stats(row.typical_err), "-" if row.typical_wrong is None else str(row.typical_wrong),
+              *_stats(row.hard_err), "-" if row.hard_wrong is None else str(row.hard_wrong),
+              f"{row.nray / row.seconds / 1e6:.1f}", f"{row.seconds / rows[0].seconds:.2f}"] for row in rows]
+    print(format_table(["choice", "typical max err (m)", "p99 (m)", "wrong", "hard max err/S", "p99", "wrong",
+                        "Mrays/s", "frame time vs default"], table))
+    print("\nS: the largest of |origin|, |centre|, radius and distance (err/S is a relative error). "
+          "DepthCamera rows: depth error against the nearest of mj_ray's k x k sub-pixel rays; their speed "
+          "counts every sub-ray and times a whole render.\n")
+    print(format_table(["hard-case family", *CHOICES], [[c.name, *(per_family[c.name, ch] for ch in CHOICES)]
+                                                        for c in cases]))
+    if args.out:
+        _plot(rows, Path(args.out))
+    return 0
+
+
+def _plot(rows: list[Row], out: Path) -> None:
+    """Error vs time per ray, log axes, as ``out/accuracy.png`` (needs matplotlib: ``pip install raysensor[viz]``)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed: no plot (pip install 'raysensor[viz]')")
+        return
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for k, row in enumerate(rows):
+        ms = row.seconds * 1e3
+        colour = f"C{k}"
+        for err, marker in ((row.typical_err, "o"), (row.hard_err, "s")):
+            if err is not None and err.size:
+                ax.scatter(ms, max(np.percentile(err, 99), 1e-17), marker=marker, color=colour, s=40)
+        ax.scatter([], [], marker="o", color=colour, label=row.choice)
+    ax.scatter([], [], marker="o", color="grey", label="typical scene: p99 |dt| (m)")
+    ax.scatter([], [], marker="s", color="grey", label="hard cases: p99 |dt| / S")
+    ax.set(xscale="log", yscale="log", xlabel=f"time per {rows[0].nray}-pixel frame (ms, best of several)",
+           ylabel="p99 error against float64 mj_ray", title="raysensor: accuracy vs time")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    out.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out / "accuracy.png", dpi=120)
+    print(f"plot: {out / 'accuracy.png'}")
+
+
+BENCHMARKS = {"accuracy": (accuracy, "every accuracy choice: error against mj_ray, wrong hits, speed")}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add ``bench <benchmark>`` to the ``raysensor`` command line."""
+    parser = sub.add_parser("bench", help="benchmarks: what accuracy costs in time")
+    benchmarks = parser.add_subparsers(dest="benchmark", required=True)
+    acc = benchmarks.add_parser("accuracy", help=BENCHMARKS["accuracy"][1])
+    acc.add_argument("model", nargs="?", help="MJCF file with a camera (default: spheres_model(30), camera 'cam')")
+    acc.add_argument("--out", help="folder for the plot accuracy.png (needs matplotlib)")
+    acc.add_argument("--quick", action="store_true", help="a tiny run: 64x48 pixels, 200 rays per family")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark ``args.benchmark``."""
+    return BENCHMARKS[args.benchmark][0](args)

@@ -1,0 +1,306 @@
+"""Hard cases stay stable: each family of raysensor.bench.hard_cases judged against float64 mj_ray with
+the tolerance model (raysensor.check), in float32 and float64; property tests with hypothesis."""
+
+import sys
+from decimal import Decimal, localcontext
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import raysensor as rs
+from raysensor import bench
+from raysensor.check import U32, U64, UNIT_ROUNDOFF, compare, distance_bound, mj_ray_reference, surface_residual
+
+CASES = {case.name: case for case in bench.hard_cases(n=1500, seed=1)}
+PLANET = "planet-sized ground sphere from 1 cm above"
+PROPERTY = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return {name: mj_ray_reference(c.model, c.data, c.pnt, c.vec) for name, c in CASES.items()}
+
+
+def cast(case, precision="float32", method="stable"):
+    scene = rs.Scene(case.model, precision=precision, method=method)
+    scene.update(case.data)
+    return scene.cast(case.pnt, case.vec)
+
+
+def impact(case, precision="float32"):
+    """For a family with one sphere: the float64 distance from its centre to each ray line, its radius,
+    and the silhouette band 4 (u + u64) S of the tolerance model (S = max(|o|, |c|, r, |o - c|))."""
+    c, r = case.data.geom_xpos[0], case.model.geom_size[0, 0]
+    u = case.vec / np.linalg.norm(case.vec, axis=1, keepdims=True)
+    f = np.broadcast_to(case.pnt - c, u.shape)
+    h = np.linalg.norm(f - np.sum(f * u, axis=1, keepdims=True) * u, axis=1)
+    S = np.maximum.reduce([np.linalg.norm(f + c, axis=1), np.full(len(h), max(np.linalg.norm(c), r)),
+                           np.linalg.norm(f, axis=1)])
+    return h, r, 4 * (UNIT_ROUNDOFF[precision] + U64) * S
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_float32_within_the_model(name, reference):
+    case, ref = CASES[name], reference[name]
+    cmp = compare(case.model, case.data, case.pnt, case.vec, cast(case), ref, "float32")
+    assert cmp.ok, f"{cmp.summary()}; first failures {cmp.failures[:5]}"
+    assert (ref.geomid >= 0).mean() > 0.3
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_float64_within_the_model_and_1e9(name, reference):
+    case, ref = CASES[name], reference[name]
+    hits = cast(case, "float64")
+    cmp = compare(case.model, case.data, case.pnt, case.vec, hits, ref, "float64")
+    assert cmp.ok, cmp.summary()
+    assert (cmp.status == 0).mean() > 0.99, cmp.summary()
+    # 1e-9 relative wherever the problem allows it: where the model's float64 bound (with mj_ray's own
+    # rounding) is below 1e-9 t. Not at exact tangency, at plane angles under ~4e-6 rad, nor anywhere
+    # on the planet, where mj_ray's float64 quadratic alone is off by more (test_planet_float64)
+    length = np.linalg.norm(case.vec, axis=1)
+    t = np.maximum(ref.dist * length, 1e-3)
+    agree = (cmp.status == 0) & (ref.geomid >= 0)
+    conditioned = agree & (cmp.bound <= 1e-9 * t)
+    assert conditioned.sum() > 0.6 * agree.sum() or name == PLANET
+    rel = np.abs(hits.dist - ref.dist) * length / t
+    assert np.all(rel[conditioned] < 1e-9)
+
+
+def exact_sphere(o, v, c, r) -> float:
+    """mj_ray's sphere rule in 60-digit decimal arithmetic on the float64 inputs (-1 on a miss)."""
+    o, v, c, r = ([Decimal(float(x)) for x in a] for a in (o, v, c, [r]))
+    f = [a - b for a, b in zip(o, c)]
+    a, b = sum(x * x for x in v), sum(x * y for x, y in zip(f, v))
+    disc = b * b - a * (sum(x * x for x in f) - r[0] * r[0])
+    if disc < 0:
+        return -1.0
+    t0, t1 = (-b - disc.sqrt()) / a, (-b + disc.sqrt()) / a
+    return float(t0 if t0 >= 0 else t1 if t1 >= 0 else -1)
+
+
+def test_planet_float64_against_exact(reference):
+    """Float64 gets hit/miss right everywhere, and the distance to first order in what computing
+    f = o - c in float64 leaves: |f| - r (the 1 cm height) off by ~4 u |c| and b = f.u by ~4 u |f|,
+    moving the root t of t^2 + 2 b t + c0 = 0 by dc0 / (2 sqrt(disc)) and db (1 + |b| / sqrt(disc))."""
+    case, ref = CASES[PLANET], reference[PLANET]
+    c, r = case.data.geom_xpos[0], case.model.geom_size[0, 0]
+    hits = cast(case, "float64")
+    with localcontext() as ctx:
+        ctx.prec = 60
+        exact = np.array([exact_sphere(o, v, c, r) for o, v in zip(case.pnt, case.vec)])
+    np.testing.assert_array_equal(hits.geomid >= 0, exact >= 0)
+    np.testing.assert_array_equal(ref.geomid >= 0, exact >= 0)
+    f = case.pnt - c  # the directions are unit vectors
+    b, c0 = np.sum(f * case.vec, axis=1), np.sum(f * f, axis=1) - r * r
+    root = np.sqrt(np.maximum(b * b - c0, 1e-300))
+    height = np.linalg.norm(f, axis=1) - r
+    allowed = 4 * U64 * np.linalg.norm(c) / height * np.abs(c0) / (2 * root) \
+        + 4 * U64 * np.linalg.norm(f, axis=1) * (1 + np.abs(b) / root)
+    hit = exact >= 0
+    for dist in (hits.dist, ref.dist):  # raysensor and mj_ray alike
+        assert np.all(np.abs(dist - exact)[hit] <= allowed[hit])
+
+
+@pytest.mark.parametrize("name", ["1 cm sphere 1 km away", "1 km sphere 10 km away, grazing",
+                                  "coincident and nearly coincident spheres"])
+def test_textbook_quadratic_fails_the_hard_sphere_families(name, reference):
+    """The families have teeth: the textbook b^2 - ac in float32 is caught by the same model."""
+    case = CASES[name]
+    cmp = compare(case.model, case.data, case.pnt, case.vec, cast(case, method="textbook"), reference[name])
+    assert cmp.failures.size > 0.01 * cmp.nray, cmp.summary()
+
+
+@pytest.mark.parametrize("name", ["1 cm sphere 1 km away", "1 km sphere 10 km away, grazing",
+                                  "tangent sweep across a unit sphere"])
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_hit_or_miss_flips_only_inside_the_silhouette_band(name, precision, reference):
+    case, ref = CASES[name], reference[name]
+    h, r, band = impact(case, precision)
+    outside_band = np.abs(h - r) > band
+    assert outside_band.mean() > 0.5
+    hits = cast(case, precision)
+    np.testing.assert_array_equal((hits.geomid >= 0)[outside_band], (ref.geomid >= 0)[outside_band])
+    np.testing.assert_array_equal((hits.geomid >= 0)[outside_band], (h <= r)[outside_band])
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_tangent_sweep_flips_exactly_once(precision):
+    """Every sweep of the impact parameter across the silhouette goes hit ... hit, miss ... miss,
+    and the first miss lies within the band."""
+    case = CASES["tangent sweep across a unit sphere"]
+    hits = cast(case, precision)
+    h, _, band = impact(case, precision)
+    h, band = h.reshape(8, -1), band.reshape(8, -1)
+    hit = (hits.geomid >= 0).reshape(8, -1)
+    for sweep, hs, bs in zip(hit, h, band):
+        assert sweep[0] and not sweep[-1]
+        assert np.count_nonzero(np.diff(sweep.astype(int))) == 1
+        first_miss = np.argmin(sweep)
+        assert abs(hs[first_miss] - 1) <= bs[first_miss] + (hs[1] - hs[0])
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_origins_exactly_on_the_surface_return_zero(precision, reference):
+    case, ref = CASES["origins at the centre, inside, near and on the surface"], reference[
+        "origins at the centre, inside, near and on the surface"]
+    c, r = case.data.geom_xpos, case.model.geom_size[:, 0]
+    on = np.zeros(len(case.vec), bool)
+    for k in range(2):
+        on |= np.linalg.norm(case.pnt - c[k], axis=1) == r[k]
+    assert on.sum() > 100
+    hits = cast(case, precision)
+    assert np.all(ref.dist[on] == 0) and np.all(hits.dist[on] == 0)
+    np.testing.assert_array_equal(hits.geomid[on], ref.geomid[on])
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_exact_ties_go_to_the_lowest_geom_id(precision, reference):
+    name = "coincident and nearly coincident spheres"
+    hits, ref = cast(CASES[name], precision), reference[name]
+    twins = np.arange(1, bench.COINCIDENT)  # identical to geom 0: never reported, by mj_ray or by us
+    assert not np.isin(ref.geomid, twins).any() and not np.isin(hits.geomid, twins).any()
+    assert (hits.geomid == 0).sum() > 50 and (ref.geomid == 0).sum() > 50
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_rays_exactly_parallel_to_a_plane_miss_it(precision):
+    case = CASES["finite plane edges and parallel rays"]
+    floor = int(np.flatnonzero(case.model.geom_size[:, 0] == 0)[0])
+    parallel = case.vec[:, 2] == 0
+    assert parallel.sum() > 100
+    hits = cast(case, precision)
+    assert not np.any(hits.geomid[parallel] == floor)
+
+
+# ---------------------------------------------------------------- properties (hypothesis)
+
+
+@pytest.fixture(scope="module")
+def layout():
+    """One float32 Scene over the mocap layout (kernel compiled once), and a reusable MjData."""
+    model, data = bench.offset_model()
+    return model, data, rs.Scene(model)
+
+
+def posed(model, data, shift):
+    data.mocap_pos[0] = shift
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def rays(model, data, seed, n=48):
+    return bench.layout_rays(model, data, np.random.default_rng(seed), n)
+
+
+def cast_judged(model, data, scene, pnt, vec):
+    """Cast and check against mj_ray; returns the hits."""
+    scene.update(data)
+    hits = scene.cast(pnt, vec)
+    cmp = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec))
+    assert cmp.ok, cmp.summary()
+    return hits
+
+
+seeds = st.integers(0, 2**32 - 1)
+shifts = st.tuples(*[st.floats(-1e5, 1e5)] * 3).map(np.array)
+
+
+@PROPERTY
+@given(seed=seeds, log_k=st.floats(-3, 3))
+def test_scaling_vec_by_k_divides_dist_by_k(layout, seed, log_k):
+    model, data, scene = layout
+    data = posed(model, data, np.zeros(3))
+    pnt, vec = rays(model, data, seed)
+    k = 10.0**log_k
+    a = cast_judged(model, data, scene, pnt, vec)
+    b = cast_judged(model, data, scene, pnt, vec * k)
+    same = (a.geomid == b.geomid) & (a.geomid >= 0)
+    assert same.mean() > 0.5
+    allowed = distance_bound(model, data, pnt, vec, a) + k * distance_bound(model, data, pnt, vec * k, b)
+    assert np.all(np.abs(b.dist * k - a.dist)[same] <= allowed[same])
+
+
+@PROPERTY
+@given(seed=seeds, shift=shifts)
+def test_translating_scene_and_origins_together(layout, seed, shift):
+    model, data, scene = layout
+    pnt, vec = rays(model, posed(model, data, np.zeros(3)), seed)
+    a = cast_judged(model, data, scene, pnt, vec)
+    bound_a = distance_bound(model, data, pnt, vec, a)
+    moved = posed(model, data, shift)
+    b = cast_judged(model, moved, scene, pnt + moved.mocap_pos[0], vec)
+    same = (a.geomid == b.geomid) & (a.geomid >= 0)
+    assert same.mean() > 0.5
+    allowed = bound_a + distance_bound(model, moved, pnt + moved.mocap_pos[0], vec, b)
+    assert np.all(np.abs(b.dist - a.dist)[same] <= allowed[same])
+
+
+@PROPERTY
+@given(seed=seeds, shift=shifts)
+def test_hit_points_lie_on_the_surface(layout, seed, shift):
+    model, data, scene = layout
+    data = posed(model, data, shift)
+    pnt, vec = rays(model, data, seed)
+    hits = cast_judged(model, data, scene, pnt, vec)
+    residual, allowed = surface_residual(model, data, pnt, vec, hits)
+    assert np.all(residual <= allowed)
+
+
+@PROPERTY
+@given(seed=seeds, shift=shifts)
+def test_normals_are_unit_and_outward(layout, seed, shift):
+    model, data, scene = layout
+    data = posed(model, data, shift)
+    pnt, vec = rays(model, data, seed)
+    scene.update(data)
+    hits = scene.cast(pnt, vec)
+    ref = mj_ray_reference(model, data, pnt, vec)
+    hit = hits.geomid >= 0
+    n = hits.normal.astype(np.float64)
+    assert np.all(n[~hit] == 0)
+    assert np.all(np.abs(np.linalg.norm(n[hit], axis=1) - 1) <= 8 * U32)
+    same = hit & (hits.geomid == ref.geomid)
+    assert same.mean() > 0.5
+    g = hits.geomid[same]
+    sphere = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+    # outward: the same side as MuJoCo's normal; planes: the plane's own +z
+    assert np.all(np.sum(n[same] * ref.normal[same], axis=1) > 0)
+    np.testing.assert_allclose(n[same][~sphere], ref.normal[same][~sphere], rtol=0, atol=U32)
+    # a sphere's normal is (p - c) / r, p - c off by at most 4 u S + dt: ||a/|a| - b/|b||| <= 2 |a - b| / |b|
+    t = (hits.dist * np.linalg.norm(vec, axis=1))[same][sphere]
+    c, r = data.geom_xpos[g[sphere]], model.geom_size[g[sphere], 0]
+    S = np.maximum.reduce([np.linalg.norm(np.broadcast_to(pnt, vec.shape)[same][sphere], axis=1),
+                           np.linalg.norm(c, axis=1), r, t])
+    dt = distance_bound(model, data, pnt, vec, hits)[same][sphere] * np.linalg.norm(vec[same][sphere], axis=1)
+    err = np.linalg.norm(n[same][sphere] - ref.normal[same][sphere], axis=1)
+    assert np.all(err <= 2 * (4 * U32 * S + dt) / r)
+
+
+# ---------------------------------------------------------------- raysensor bench accuracy
+
+
+def test_bench_accuracy_quick_prints_every_row(capsys, monkeypatch, tmp_path):
+    from raysensor.cli import main
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # the plot is optional
+    assert main(["bench", "accuracy", "--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split("|")[1].strip(): line.split("|")[2:-1] for line in out.splitlines() if line.startswith("| ")}
+    for choice in [*bench.CHOICES, *(f"DepthCamera supersample={k}" for k in (1, 2, 3))]:
+        assert choice in rows, out
+    assert all(name in rows for name in CASES)
+    default, textbook = rows["float32 stable (default)"], rows["float32 textbook"]
+    assert default[2].strip() == "0" and default[5].strip() == "0"  # no wrong hits in the default
+    assert int(textbook[5]) > 0  # the textbook quadratic fails hard cases
+    assert "matplotlib is not installed" in out and not (tmp_path / "accuracy.png").exists()
+
+
+def test_bench_accuracy_writes_the_plot(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from raysensor.cli import main
+
+    assert main(["bench", "accuracy", "--quick", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "accuracy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
