@@ -8,6 +8,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from .effects import Status, prepare
 from .patterns import Pattern, as_pattern
 from .scene import Scene
 
@@ -27,17 +28,22 @@ class Scan:
     points_world: (..., 3) the same points in the world frame: ``site_xpos + R @ points`` with R
       the pattern frame's rotation (``site_xmat`` for the default alignment).
     pattern: the :class:`~raysensor.patterns.Pattern` (ring, azimuth, elevation per ray).
+    status: uint8 :class:`~raysensor.effects.Status` per ray, only for a lidar with effects (else None);
+      then ``range`` holds the status's fill where there is no return (see :mod:`raysensor.effects`).
+    intensity: per-ray return intensity with the Intensity effect (0 where there is no return), else None.
     The points are computed on first access.
     """
 
     def __init__(self, range: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
-                 site_xpos: np.ndarray, site_xmat: np.ndarray) -> None:
+                 site_xpos: np.ndarray, site_xmat: np.ndarray, status: np.ndarray | None = None,
+                 intensity: np.ndarray | None = None) -> None:
         self.range, self.geomid, self.normal, self.pattern = range, geomid, normal, pattern
+        self.status, self.intensity = status, intensity
         self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
 
     @cached_property
     def points(self) -> np.ndarray:
-        t = np.where(np.isfinite(self.range), self.range, np.nan)[..., None]
+        t = np.where(self.hit, self.range, np.nan)[..., None]
         return (self.pattern.origins + t * self.pattern.directions).astype(self.range.dtype)
 
     @cached_property
@@ -49,7 +55,7 @@ class Scan:
     @property
     def hit(self) -> np.ndarray:
         """True where the ray has a return."""
-        return np.isfinite(self.range)
+        return np.isfinite(self.range) if self.status is None else self.status == Status.HIT
 
     @property
     def ring(self) -> np.ndarray:
@@ -81,6 +87,19 @@ def site_id(model: mujoco.MjModel, site) -> int:
     return int(site)
 
 
+def world_indices(world, nworld: int, batched: bool) -> np.ndarray:
+    """The effects' world keys of a scan/render: ``world`` (an int, or one int >= 0 per world of a
+    batch), by default 0..nworld-1."""
+    if world is None:
+        return np.arange(nworld, dtype=np.int32)
+    keys = np.asarray(world if batched else [world])
+    if keys.shape != (nworld,) or not np.issubdtype(keys.dtype, np.integer):
+        raise ValueError(f"world must be {'one int per MjData' if batched else 'an int'}, got {world!r}")
+    if np.any(keys < 0) or np.any(keys >= 2**31):
+        raise ValueError(f"world indices must be in [0, 2**31), got {world!r}")
+    return keys.astype(np.int32)
+
+
 def _range_limit(name: str, value) -> float | None:
     if value is None:
         return None
@@ -104,11 +123,17 @@ class Lidar:
     takes +x to the site's x axis projected on the xy plane — a height scan that stays vertical
     while the body pitches and rolls) or ``"world"`` (the pattern stays in world axes). The rays
     always start at the site; ``Scan.points`` are in this pattern frame.
+
+    ``effects``: a list of :mod:`raysensor.effects` (range limits, noise, quantisation, dropout,
+    intensity) applied after each cast by one kernel built for exactly those effects; their random
+    draws are keyed by (``seed``, world index, ray index, :attr:`frame`). With effects, range limits
+    are :class:`~raysensor.effects.RangeLimits`, not ``min_range``/``max_range``. No effects: the bare cast.
+    :attr:`frame` counts scans (it advances by one per :meth:`scan` call; set it to replay a frame).
     """
 
     def __init__(self, model: mujoco.MjModel, site, pattern, *, bodyexclude="auto", min_range: float | None = None,
-                 max_range: float | None = None, alignment: str = "site", precision: str = "float32",
-                 device: str = "cpu") -> None:
+                 max_range: float | None = None, alignment: str = "site", effects: Sequence = (), seed: int = 0,
+                 precision: str = "float32", device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if alignment not in ALIGNMENTS:
@@ -127,20 +152,30 @@ class Lidar:
             bodyexclude = body if body != 0 else -1
         self.bodyexclude = bodyexclude
         self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
+        self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        if self.effects is not None and (min_range is not None or max_range is not None):
+            raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
+        self.frame = 0
         self._shared_origin = not np.any(self.pattern.origins)
 
     @property
     def nray(self) -> int:
         return len(self.pattern)
 
-    def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> Scan:
+    def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None, threads: int | None = None) -> Scan:
         """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
-        a sequence of MjData is one batched cast with a leading world axis."""
+        a sequence of MjData is one batched cast with a leading world axis.
+
+        world: the world index (an int, or one per MjData) that keys the effects' random draws;
+        default 0, or 0..W-1 for a batch. threads: as :meth:`Scene.cast`.
+        """
         batched = not isinstance(data, mujoco.MjData)
         if batched and not isinstance(data, Sequence):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
         self.scene.update(data)
         worlds = list(data) if batched else [data]
+        keys = world_indices(world, len(worlds), batched)
+        frame, self.frame = self.frame, self.frame + 1
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
         rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
         if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
@@ -152,11 +187,15 @@ class Lidar:
         if not batched:
             pos, rot = pos[0], rot[0]
         if self._shared_origin:  # rotated in the kernel
-            dist, geomid, normal = self.scene.cast_frame(pos, rot, self.pattern.directions)
+            dist, geomid, normal = self.scene.cast_frame(pos, rot, self.pattern.directions, threads=threads)
         else:
             rot_t = np.swapaxes(rot, -1, -2)
             pnt = pos[..., None, :] + self.pattern.origins @ rot_t
-            dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t)
+            dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t, threads=threads)
+        if self.effects is not None:
+            rng, status, intensity = self.effects.apply(dist, geomid, normal, self.pattern.directions, 0,
+                                                        rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
+            return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity)
         ok = geomid >= 0
         if self.min_range is not None or self.max_range is not None:
             lo = 0.0 if self.min_range is None else self.min_range

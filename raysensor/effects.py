@@ -1,0 +1,397 @@
+"""Opt-in sensor effects: range limits with a per-ray status, range noise, quantisation, dropout and
+intensity, applied after the cast by one Warp kernel built for exactly the effects a sensor uses.
+
+A sensor given ``effects=[...]`` builds an :class:`Effects` once; each scan/render then runs the cast
+and one launch of the effects kernel over its outputs. A sensor with no effects runs the bare cast.
+
+Per ray, in this order (d: the cast's distance along the unit ray, metres; u: the world-frame unit
+ray direction; n: the surface normal; g: the geom hit):
+
+1. no hit -> status ``NO_RETURN`` (no effect draws anything for it);
+2. :class:`Intensity`: ``I = reflectivity[g] * |n . u| * exp(-attenuation * d) [/ d^2]`` (true d);
+3. :class:`Dropout`, then :class:`IntensityDropout` -> status ``DROPPED``;
+4. :class:`RangeNoise`: ``d += bias + sigma(d) * z``, ``sigma(d) = s0 + s1 d + s2 d^2``, z ~ N(0, 1):
+   the point moves along its ray;
+5. :class:`Quantization`: ``d = resolution * round(d / resolution)`` (halves away from zero);
+6. :class:`RangeLimits` on the measured d: ``d > max_range`` -> ``BEYOND_MAX``, ``d < min_range`` ->
+   ``TOO_NEAR``;
+7. the reading is d where the status is ``HIT``, else the status's fill (:class:`RangeLimits`; the
+   defaults +inf / +inf / -inf / NaN are used when no RangeLimits is given); geomid -1, normal 0
+   and intensity 0 where the status is not ``HIT``.
+
+Reproducibility: every draw is keyed by (seed, world index, ray index, frame counter) through
+``wp.rand_init`` and a separate stream per effect, so the numbers do not depend on the batch size,
+the thread count, the slicing or which other effects are on.
+"""
+
+import functools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import mujoco
+import numpy as np
+import warp as wp
+
+from .cast import PRECISIONS, launch_sliced
+
+
+class Status(IntEnum):
+    """Per-ray status (``scan.status`` / ``frame.status``, uint8)."""
+
+    HIT = 0
+    NO_RETURN = 1  # nothing hit
+    BEYOND_MAX = 2  # measured range above max_range
+    TOO_NEAR = 3  # measured range below min_range
+    DROPPED = 4  # removed by Dropout or IntensityDropout
+
+
+def _real(name: str, value, *, low: float | None = None, high: float | None = None, strict_low: bool = False,
+          allow_inf: bool = False, allow_nan: bool = False) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    value = float(value)
+    if math.isnan(value):
+        if allow_nan:
+            return value
+        raise ValueError(f"{name} must not be NaN")
+    if math.isinf(value) and not allow_inf:
+        raise ValueError(f"{name} must be finite, got {value}")
+    if low is not None and (value <= low if strict_low else value < low):
+        raise ValueError(f"{name} must be {'>' if strict_low else '>='} {low}, got {value}")
+    if high is not None and value > high:
+        raise ValueError(f"{name} must be <= {high}, got {value}")
+    return value
+
+
+def _validate(obj, **rules) -> None:
+    for name, kw in rules.items():
+        object.__setattr__(obj, name, _real(f"{type(obj).__name__}.{name}", getattr(obj, name), **kw))
+
+
+@dataclass(frozen=True)
+class RangeLimits:
+    """Readings outside ``[min_range, max_range]`` (metres, measured range) lose their return; fills
+    (any float) are the range values written for each status other than HIT (REP 117 defaults)."""
+
+    min_range: float = 0.0
+    max_range: float = math.inf
+    no_return: float = math.inf
+    beyond_max: float = math.inf
+    too_near: float = -math.inf
+    dropped: float = math.nan
+
+    def __post_init__(self) -> None:
+        _validate(self, min_range=dict(low=0.0), max_range=dict(low=0.0, allow_inf=True),
+                  **{f: dict(allow_inf=True, allow_nan=True) for f in ("no_return", "beyond_max", "too_near", "dropped")})
+        if self.min_range > self.max_range:
+            raise ValueError(f"RangeLimits.min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
+
+
+@dataclass(frozen=True)
+class RangeNoise:
+    """Gaussian range noise along the ray: ``d + bias + (s0 + s1 d + s2 d^2) z``, z ~ N(0, 1).
+    s0 and bias in metres, s1 dimensionless, s2 in 1/metre; sigma is taken at the true range."""
+
+    s0: float = 0.0
+    s1: float = 0.0
+    s2: float = 0.0
+    bias: float = 0.0
+
+    def __post_init__(self) -> None:
+        _validate(self, s0=dict(low=0.0), s1=dict(low=0.0), s2=dict(low=0.0), bias={})
+
+
+@dataclass(frozen=True)
+class Quantization:
+    """Range resolution: readings snap to the nearest multiple of ``resolution`` (metres, > 0)."""
+
+    resolution: float
+
+    def __post_init__(self) -> None:
+        _validate(self, resolution=dict(low=0.0, strict_low=True))
+
+
+@dataclass(frozen=True)
+class Dropout:
+    """Each return is dropped with a constant ``probability`` in [0, 1]."""
+
+    probability: float
+
+    def __post_init__(self) -> None:
+        _validate(self, probability=dict(low=0.0, high=1.0))
+
+
+@dataclass(frozen=True)
+class IntensityDropout:
+    """Intensity-based drop-off (CARLA's ``dropoff_zero_intensity`` / ``dropoff_intensity_limit``): a
+    return of intensity I is dropped with probability ``zero_intensity * max(0, 1 - I / limit)``.
+    Needs the :class:`Intensity` effect."""
+
+    zero_intensity: float
+    limit: float
+
+    def __post_init__(self) -> None:
+        _validate(self, zero_intensity=dict(low=0.0, high=1.0), limit=dict(low=0.0, strict_low=True))
+
+
+@dataclass(frozen=True)
+class Intensity:
+    """Return intensity ``reflectivity[g] * |n . u| * exp(-attenuation * d)``, times ``1 / d^2`` with
+    ``falloff`` (d in metres; then d = 0 reads inf). Dimensionless without falloff (1/m^2 with it).
+
+    reflectivity: {geom name or id: value >= 0} overrides; every other geom's reflectivity is the mean
+      of the r, g, b of its material's rgba if it has a material, else of its own rgba (the same
+      choice mj_ray makes for visibility). attenuation: 1/metre, >= 0 (CARLA's atmosphere term).
+    """
+
+    reflectivity: Mapping[str | int, float] = field(default_factory=dict)
+    attenuation: float = 0.0
+    falloff: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.reflectivity, Mapping):
+            raise TypeError(f"Intensity.reflectivity must be a mapping {{geom name or id: value}}, "
+                            f"got {type(self.reflectivity).__name__}")
+        values = {}
+        for key, value in self.reflectivity.items():
+            if isinstance(key, (bool, np.bool_)) or not isinstance(key, (str, int, np.integer)):
+                raise TypeError(f"Intensity.reflectivity keys must be geom names or ids, got {key!r}")
+            values[key] = _real(f"Intensity.reflectivity[{key!r}]", value, low=0.0)
+        object.__setattr__(self, "reflectivity", tuple(values.items()))  # frozen and hashable
+        _validate(self, attenuation=dict(low=0.0))
+        if not isinstance(self.falloff, (bool, np.bool_)):
+            raise TypeError(f"Intensity.falloff must be a bool, got {type(self.falloff).__name__}")
+
+
+EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity)
+# one random stream per drawing effect, so turning one effect on does not change another's numbers
+_STREAM_DROPOUT, _STREAM_INTENSITY_DROPOUT, _STREAM_NOISE = 1, 2, 3
+
+
+def reflectivity(model: mujoco.MjModel, overrides=()) -> np.ndarray:
+    """(ngeom,) per-geom reflectivity: mean rgb of the material's rgba where the geom has a material,
+    else of the geom's rgba; ``overrides`` ((geom name or id, value) pairs) replace entries."""
+    matid = model.geom_matid
+    rgba = model.geom_rgba.copy()
+    if model.nmat:
+        rgba[matid >= 0] = model.mat_rgba[matid[matid >= 0]]
+    refl = rgba[:, :3].mean(axis=1).astype(np.float64)
+    for key, value in overrides:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, key) if isinstance(key, str) else int(key)
+        if not 0 <= gid < model.ngeom:
+            raise ValueError(f"Intensity.reflectivity: no geom {key!r} in the model")
+        refl[gid] = value
+    return refl
+
+
+def check_seed(seed) -> int:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    if not 0 <= seed < 2**31:
+        raise ValueError(f"seed must be in [0, 2**31), got {seed}")
+    return int(seed)
+
+
+def _check_effects(effects) -> dict[type, object]:
+    if isinstance(effects, EFFECT_TYPES) or not isinstance(effects, Sequence):
+        raise TypeError(f"effects must be a list of effects, got {type(effects).__name__}")
+    chosen = {}
+    for e in effects:
+        if not isinstance(e, EFFECT_TYPES):
+            names = ", ".join(t.__name__ for t in EFFECT_TYPES)
+            raise TypeError(f"effects items must be one of {names}; got {type(e).__name__}")
+        if type(e) in chosen:
+            raise ValueError(f"effects holds {type(e).__name__} twice")
+        chosen[type(e)] = e
+    if IntensityDropout in chosen and Intensity not in chosen:
+        raise ValueError("effects: IntensityDropout needs the Intensity effect in the same list")
+    return chosen
+
+
+@functools.cache
+def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool,
+                   intensity_dropout: bool, intensity: bool, falloff: bool) -> wp.Kernel:
+    """The post-processing kernel for one combination of effects (one thread per ray); the code of
+    every effect that is off is not compiled in."""
+    scalar = PRECISIONS[precision][0]
+    vec3 = wp.types.vector(3, scalar)
+    mat33 = wp.types.matrix((3, 3), scalar)
+    zero, one = scalar(0.0), scalar(1.0)
+    hit, no_return, beyond, near, dropped = (wp.uint8(int(s)) for s in Status)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def apply(
+        dist: wp.array(dtype=scalar),  # the cast's distance along the unit ray, -1 on a miss
+        vec: wp.array(dtype=vec3),  # ray directions (unit), rotated by rot into the world frame
+        vec_wstride: int,
+        rot: wp.array(dtype=mat33),
+        rot_wstride: int,
+        nray: int,
+        world: wp.array(dtype=wp.int32),  # the key's world index of each world of the batch
+        seed: int,
+        frame: int,
+        ray_offset: int,  # the key's ray index is ray_offset + ray
+        refl: wp.array(dtype=scalar),  # per geom
+        attenuation: scalar,
+        s0: scalar,
+        s1: scalar,
+        s2: scalar,
+        bias: scalar,
+        resolution: scalar,
+        p_drop: scalar,
+        p_zero_intensity: scalar,
+        intensity_limit: scalar,
+        min_range: scalar,
+        max_range: scalar,
+        fill_no_return: scalar,
+        fill_beyond: scalar,
+        fill_near: scalar,
+        fill_dropped: scalar,
+        start: int,
+        geomid: wp.array(dtype=wp.int32),  # read, and set to -1 where the status is not HIT
+        normal: wp.array(dtype=vec3),  # read, and zeroed where the status is not HIT
+        out_range: wp.array(dtype=scalar),
+        status: wp.array(dtype=wp.uint8),
+        out_intensity: wp.array(dtype=scalar),
+    ):
+        k = wp.tid() + start
+        w = k // nray
+        i = k - w * nray
+        d = dist[k]
+        s = hit
+        if geomid[k] < 0:
+            s = no_return
+        key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(seed, world[w])), frame)), ray_offset + i)
+        value = zero
+        if wp.static(intensity):
+            if s == hit:
+                u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
+                value = refl[geomid[k]] * wp.abs(wp.dot(normal[k], u))
+                value = value * wp.exp(-attenuation * d)
+                if wp.static(falloff):
+                    value = value / (d * d)
+        if wp.static(dropout):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
+                if wp.randf(state) < p_drop:
+                    s = dropped
+        if wp.static(intensity_dropout):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
+                p = p_zero_intensity * wp.max(zero, one - value / intensity_limit)
+                if wp.randf(state) < p:
+                    s = dropped
+        if wp.static(noise):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
+                d = d + bias + (s0 + (s1 + s2 * d) * d) * scalar(wp.randn(state))
+        if wp.static(quantize):
+            d = resolution * wp.round(d / resolution)
+        if wp.static(limits):
+            if s == hit:
+                if d > max_range:
+                    s = beyond
+                elif d < min_range:
+                    s = near
+        r = d
+        if s == no_return:
+            r = fill_no_return
+        elif s == beyond:
+            r = fill_beyond
+        elif s == near:
+            r = fill_near
+        elif s == dropped:
+            r = fill_dropped
+        out_range[k] = r
+        status[k] = s
+        if s != hit:
+            geomid[k] = -1
+            normal[k] = vec3()
+            value = zero
+        if wp.static(intensity):
+            out_intensity[k] = value
+
+    return apply
+
+
+def prepare(model: mujoco.MjModel, effects, seed: int = 0, *, precision: str = "float32",
+            device: str = "cpu") -> "Effects | None":
+    """A sensor's :class:`Effects`, or None for an empty list (the sensor then runs the bare cast)."""
+    _check_effects(effects)
+    check_seed(seed)
+    return Effects(model, effects, seed, precision=precision, device=device) if len(effects) else None
+
+
+class Effects:
+    """The effects of one sensor, prepared once: parameters, per-geom reflectivity and the kernel.
+
+    ``apply`` turns a cast's fresh outputs into readings: it returns (range, status, intensity or
+    None), shaped like ``dist``, and edits ``geomid`` and ``normal`` in place (see the module doc).
+    """
+
+    def __init__(self, model: mujoco.MjModel, effects, seed: int = 0, *, precision: str = "float32",
+                 device: str = "cpu") -> None:
+        self.chosen = _check_effects(effects)
+        self.seed = check_seed(seed)
+        self.precision = precision
+        self.device = wp.get_device(device)
+        self._scalar, self._dtype = PRECISIONS[precision]
+        c = self.chosen
+        lim = c.get(RangeLimits, RangeLimits())
+        noise = c.get(RangeNoise, RangeNoise())
+        inten = c.get(Intensity)
+        idrop = c.get(IntensityDropout, IntensityDropout(0.0, 1.0))
+        self._params = [
+            wp.array(reflectivity(model, inten.reflectivity) if inten else np.zeros(0), dtype=self._scalar,
+                     device=self.device),
+            inten.attenuation if inten else 0.0,
+            noise.s0, noise.s1, noise.s2, noise.bias,
+            c[Quantization].resolution if Quantization in c else 1.0,
+            c[Dropout].probability if Dropout in c else 0.0,
+            idrop.zero_intensity, idrop.limit,
+            lim.min_range, lim.max_range, lim.no_return, lim.beyond_max, lim.too_near, lim.dropped,
+        ]
+        self.kernel = effects_kernel(precision, RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c,
+                                     IntensityDropout in c, inten is not None, bool(inten and inten.falloff))
+        self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
+
+    @property
+    def intensity(self) -> bool:
+        return Intensity in self.chosen
+
+    def apply(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray, vec_wstride: int,
+              rot: np.ndarray, rot_wstride: int, worlds: np.ndarray, frame: int, *, ray_offset: int = 0,
+              threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Effects on a cast of ``len(worlds)`` worlds x nray rays (``dist.size`` in all).
+
+        vec: (nray or W * nray, 3) unit directions, ray i of world w at ``w * vec_wstride + i``;
+        rot: (1 or W, 3, 3) their rotation into the world frame, world w's at ``w * rot_wstride``;
+        worlds: the key's world index of each world; frame: the key's frame counter.
+        """
+        dev, s, dt = self.device, self._scalar, self._dtype
+        vec3 = wp.types.vector(3, s)
+        on_cpu = dev.is_cpu
+        shape, R = dist.shape, dist.size
+        nray = R // max(len(worlds), 1)
+        rng = np.empty(R, dt)
+        status = np.empty(R, np.uint8)
+        inten = np.empty(R if self.intensity else 0, dt)
+
+        outs = [wp.array(geomid.reshape(-1), dtype=wp.int32, device=dev, copy=not on_cpu),
+                wp.array(normal.reshape(-1, 3), dtype=vec3, device=dev, copy=not on_cpu),
+                wp.array(rng, dtype=s, device=dev, copy=not on_cpu),
+                wp.array(status, dtype=wp.uint8, device=dev, copy=not on_cpu),
+                wp.array(inten, dtype=s, device=dev, copy=not on_cpu)]
+        inputs = [wp.array(dist.reshape(-1), dtype=s, device=dev, copy=not on_cpu),
+                  wp.array(np.ascontiguousarray(vec, dt).reshape(-1, 3), dtype=vec3, device=dev),
+                  vec_wstride,
+                  wp.array(np.ascontiguousarray(rot, dt).reshape(-1, 3, 3), dtype=wp.types.matrix((3, 3), s), device=dev),
+                  rot_wstride, nray, wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=dev),
+                  self.seed, int(frame) % 2**31, int(ray_offset), *self._params]
+        launch_sliced(self.kernel, R, inputs, outs, dev, threads)
+        if not on_cpu:
+            for host, arr in zip((geomid.reshape(-1), normal.reshape(-1, 3), rng, status, inten), outs):
+                host[...] = arr.numpy()
+        return rng.reshape(shape), status.reshape(shape), inten.reshape(shape) if self.intensity else None

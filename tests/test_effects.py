@@ -1,0 +1,313 @@
+"""Sensor effects against their formulas, with the true ranges, normals and geoms from mj_ray;
+reproducibility of the random draws; cost-free absence; bad parameters."""
+
+import mujoco
+import numpy as np
+import pytest
+
+import raysensor as rs
+from raysensor import effects as fx
+from raysensor import patterns
+from raysensor.check import mj_ray_reference
+from raysensor.effects import Status
+
+XML = """<mujoco>
+  <asset><material name="m" rgba=".2 .4 .9 1"/></asset>
+  <worldbody>
+  <geom name="floor" type="plane" size="0 0 1" rgba=".9 .6 .3 1"/>
+  <geom name="ball" type="sphere" size="1" pos="6 0 1.5" material="m"/>
+  <geom name="near" type="sphere" size="0.2" pos="0.6 0 2" rgba="1 1 1 1"/>
+  <site name="down" pos="0 0 2"/>
+  <site name="ahead" pos="0 0 1.5"/>
+  <body name="cart" pos="0 0 0"><joint name="x" type="slide" axis="1 0 0"/>
+    <geom name="box" type="sphere" size="0.1" pos="-3 0 0.5"/>
+  </body>
+</worldbody></mujoco>"""
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mujoco.MjModel.from_xml_string(XML)
+
+
+def posed(model, x=0.0):
+    data = mujoco.MjData(model)
+    data.qpos[0] = x
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def truth(model, data, site, pattern):
+    """mj_ray's answer for a lidar's rays (from a world-body site: nothing excluded), and their
+    world-frame directions."""
+    R = data.site_xmat[site].reshape(3, 3)
+    vec = pattern.directions @ R.T
+    return mj_ray_reference(model, data, data.site_xpos[site], vec), vec
+
+
+def rings(elevations, samples):
+    return patterns.spinning(elevations=elevations, horizontal_samples=samples)
+
+
+# ---------------------------------------------------------------- no effects: the bare cast
+
+
+def test_no_effects_is_the_bare_cast(model):
+    data = posed(model)
+    pattern = patterns.spinning(8, (-60, 20), 64)
+    lidar = rs.Lidar(model, "down", pattern, effects=[], seed=5)
+    assert lidar.effects is None
+    scan = lidar.scan(data)
+    assert scan.status is None and scan.intensity is None
+    site = model.site("down").id
+    bare = lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)
+    hit = bare.geomid >= 0
+    assert hit.any() and (~hit).any()
+    np.testing.assert_array_equal(scan.range, np.where(hit, bare.dist, np.inf))
+    np.testing.assert_array_equal(scan.geomid, bare.geomid)
+
+
+# ---------------------------------------------------------------- range noise, quantisation
+
+
+def test_range_noise_std_per_distance_band(model):
+    data = posed(model)
+    elevations = [-90, -45, -20, -10]  # the floor 2 m below: 2, 2.8, 5.8, 11.5 m
+    n = 4000
+    pattern = rings(elevations, n)
+    noise = fx.RangeNoise(s0=0.01, s1=0.004, s2=0.001, bias=0.02)
+    scan = rs.Lidar(model, "down", pattern, effects=[noise], seed=1).scan(data)
+    ref, _ = truth(model, data, model.site("down").id, pattern)
+    floor = ref.geomid == model.geom("floor").id
+    err = (scan.range - ref.dist).reshape(len(elevations), n)
+    for band, el in enumerate(elevations):
+        on = floor.reshape(len(elevations), n)[band]
+        assert on.sum() > 0.9 * n
+        d = ref.dist.reshape(len(elevations), n)[band][on]
+        sigma = np.mean(noise.s0 + noise.s1 * d + noise.s2 * d**2)
+        e = err[band][on]
+        assert abs(e.mean() - noise.bias) < 4 * sigma / np.sqrt(on.sum()), (el, e.mean())
+        assert abs(e.std() / sigma - 1) < 4 / np.sqrt(2 * on.sum()), (el, e.std(), sigma)
+
+
+def test_noisy_points_stay_on_their_ray_and_misses_get_no_noise(model):
+    data = posed(model)
+    pattern = patterns.spinning(6, (-50, 50), 60)
+    scan = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(s0=0.05)], seed=2).scan(data)
+    hit = scan.status == Status.HIT
+    assert hit.any() and (scan.status == Status.NO_RETURN).any()
+    assert np.all(np.isinf(scan.range[~hit]) & (scan.range[~hit] > 0)) and np.all(scan.geomid[~hit] == -1)
+    p, u = scan.points[hit].astype(np.float64), pattern.directions[hit]
+    np.testing.assert_allclose(np.linalg.norm(np.cross(p, u), axis=1), 0, atol=1e-5)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", p, u), scan.range[hit], rtol=1e-6)
+
+
+def test_quantization_step(model):
+    data = posed(model)
+    pattern = rings(np.linspace(-89, -5, 40), 50)
+    step = 0.05
+    scan = rs.Lidar(model, "down", pattern, effects=[fx.Quantization(step)]).scan(data)
+    ref, _ = truth(model, data, model.site("down").id, pattern)
+    hit = ref.geomid >= 0
+    assert hit.sum() > 1500
+    q = scan.range[hit].astype(np.float64)
+    np.testing.assert_allclose(q / step, np.round(q / step), atol=1e-4)  # multiples of the step
+    assert np.all(np.abs(q - ref.dist[hit]) <= step / 2 + 1e-5)  # the nearest one
+    assert len(np.unique(np.round(q / step))) > 20
+
+
+# ---------------------------------------------------------------- range limits and status
+
+
+def test_range_limits_status_and_fills(model):
+    data = posed(model)
+    pattern = patterns.spinning(12, (-80, 60), 90)
+    site = model.site("ahead").id
+    ref, _ = truth(model, data, site, pattern)
+    lo, hi = 1.0, 6.0
+    d = ref.dist
+    expect = np.select([ref.geomid < 0, d > hi, d < lo], [Status.NO_RETURN, Status.BEYOND_MAX, Status.TOO_NEAR],
+                       Status.HIT)
+    assert all((expect == s).sum() > 10 for s in (Status.HIT, Status.NO_RETURN, Status.BEYOND_MAX, Status.TOO_NEAR))
+    default = rs.Lidar(model, "ahead", pattern, effects=[fx.RangeLimits(lo, hi)]).scan(data)
+    np.testing.assert_array_equal(default.status, expect)
+    fills = {Status.NO_RETURN: np.inf, Status.BEYOND_MAX: np.inf, Status.TOO_NEAR: -np.inf}
+    for s, value in fills.items():
+        assert np.all(default.range[expect == s] == value)
+    ok = expect == Status.HIT
+    np.testing.assert_allclose(default.range[ok], d[ok], rtol=1e-5)
+    np.testing.assert_array_equal(default.geomid, np.where(ok, ref.geomid, -1))
+    assert np.all(default.normal[~ok] == 0) and np.all(np.isnan(default.points[~ok]))
+    custom = rs.Lidar(model, "ahead", pattern,
+                      effects=[fx.RangeLimits(lo, hi, no_return=0.0, beyond_max=hi, too_near=-1.0)]).scan(data)
+    np.testing.assert_array_equal(custom.range[~ok], np.choose(expect[~ok] - 1, [0.0, hi, -1.0]).astype(np.float32))
+    np.testing.assert_array_equal(custom.hit, ok)
+    dropped = rs.Lidar(model, "ahead", pattern, effects=[fx.Dropout(1.0)]).scan(data)
+    assert np.all(dropped.status[ref.geomid >= 0] == Status.DROPPED) and np.all(np.isnan(dropped.range[ref.geomid >= 0]))
+
+
+# ---------------------------------------------------------------- dropout
+
+
+def test_constant_dropout_rate(model):
+    data = posed(model)
+    pattern = rings(np.linspace(-80, -10, 20), 500)
+    p = 0.3
+    scan = rs.Lidar(model, "down", pattern, effects=[fx.Dropout(p)], seed=4).scan(data)
+    bare = rs.Lidar(model, "down", pattern).scan(data)
+    hit = np.isfinite(bare.range)
+    rate = (scan.status[hit] == Status.DROPPED).mean()
+    assert abs(rate - p) < 4 * np.sqrt(p * (1 - p) / hit.sum()), rate
+    kept = scan.status == Status.HIT
+    np.testing.assert_array_equal(scan.range[kept], bare.range[kept])  # dropout changes nothing else
+
+
+def test_intensity_dropout_follows_the_linear_law(model):
+    data = posed(model)
+    pattern = rings(np.linspace(-89, -3, 60), 400)  # the floor at every incidence
+    site = model.site("down").id
+    ref, vec = truth(model, data, site, pattern)
+    p0, limit = 0.8, 0.6
+    scan = rs.Lidar(model, "down", pattern, effects=[fx.Intensity(), fx.IntensityDropout(p0, limit)], seed=6).scan(data)
+    floor = ref.geomid == model.geom("floor").id
+    intensity = np.mean([0.9, 0.6, 0.3]) * np.abs(np.einsum("ij,ij->i", ref.normal, vec))
+    prob = p0 * np.maximum(0, 1 - intensity / limit)
+    dropped = scan.status == Status.DROPPED
+    assert not dropped[intensity > limit + 1e-3].any()
+    for lo, hi in [(0, 0.15), (0.15, 0.3), (0.3, 0.45), (0.45, 0.6)]:
+        band = floor & (intensity >= lo) & (intensity < hi)
+        assert band.sum() > 500
+        expect = prob[band].mean()
+        sd = np.sqrt(np.sum(prob[band] * (1 - prob[band]))) / band.sum()
+        assert abs(dropped[band].mean() - expect) < 4 * sd + 1e-3, (lo, dropped[band].mean(), expect)
+
+
+# ---------------------------------------------------------------- intensity
+
+
+def sphere_fan(model, data):
+    """Rays from 'ahead' across the 1 m ball 5.5 m ahead (centre 6 m away), at known impact parameters."""
+    site = model.site("ahead").id
+    o, c, r = data.site_xpos[site], data.geom_xpos[model.geom("ball").id], 1.0
+    h = np.linspace(0, 0.999, 400) * r
+    phi = np.linspace(0, 2 * np.pi, 400)
+    axis = (c - o) / np.linalg.norm(c - o)
+    side = np.cos(phi)[:, None] * np.array([0, 1.0, 0]) + np.sin(phi)[:, None] * np.array([0, 0, 1.0])
+    sin_b = h / np.linalg.norm(c - o)
+    dirs = np.sqrt(1 - sin_b**2)[:, None] * axis + sin_b[:, None] * side
+    return dirs, h, r
+
+
+def test_intensity_is_cosine_times_reflectivity_on_a_sphere(model):
+    data = posed(model)
+    dirs, h, r = sphere_fan(model, data)
+    site = model.site("ahead").id
+    ref = mj_ray_reference(model, data, data.site_xpos[site], dirs)
+    ball = model.geom("ball").id
+    assert np.all(ref.geomid == ball)
+    cos = np.sqrt(r**2 - h**2) / r  # incidence cosine from the geometry alone
+    rho = np.mean([0.2, 0.4, 0.9])  # the material's rgb, not the geom's default rgba
+    plain = rs.Lidar(model, "ahead", dirs, effects=[fx.Intensity()]).scan(data)
+    np.testing.assert_allclose(plain.intensity, rho * cos, rtol=2e-4, atol=1e-5)
+    a = 0.1
+    full = rs.Lidar(model, "ahead", dirs, effects=[fx.Intensity({"ball": 0.5}, attenuation=a, falloff=True)]).scan(data)
+    np.testing.assert_allclose(full.intensity, 0.5 * cos * np.exp(-a * ref.dist) / ref.dist**2, rtol=2e-4, atol=1e-6)
+    assert full.intensity.dtype == np.float32
+
+
+def test_intensity_only_when_on_and_zero_without_return(model):
+    data = posed(model)
+    pattern = patterns.spinning(4, (-80, 30), 40)
+    assert rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.01)]).scan(data).intensity is None
+    scan = rs.Lidar(model, "down", pattern, effects=[fx.Intensity({model.geom("floor").id: 2.0})]).scan(data)
+    assert np.all(scan.intensity[scan.status != Status.HIT] == 0) and np.any(scan.intensity > 1)
+
+
+# ---------------------------------------------------------------- reproducibility
+
+
+ALL_RANDOM = [fx.Intensity(), fx.RangeNoise(0.02, 0.01), fx.Dropout(0.2), fx.IntensityDropout(0.5, 0.4)]
+
+
+@pytest.mark.parametrize("grid", [False, True])
+def test_batch_and_single_worlds_and_threads_give_identical_draws(model, grid):
+    datas = [posed(model, x) for x in (0.0, 0.7, -1.2)]
+    pattern = patterns.grid(0.05, (6.0, 6.0)) if grid else patterns.spinning(16, (-60, 10), 1024)
+    assert len(pattern) >= 8192  # enough tiles that two threads really split the cast and the effects
+    lidar = rs.Lidar(model, "down", pattern, effects=ALL_RANDOM, seed=11)
+    lidar.frame = 7
+    batch = lidar.scan(datas, threads=2)
+    assert (batch.status == Status.DROPPED).any() and (batch.status == Status.HIT).any()
+    for threads in (1, 2):
+        for w, d in enumerate(datas):
+            lidar.frame = 7
+            alone = lidar.scan(d, world=w, threads=threads)
+            for name in ("range", "status", "intensity", "geomid", "normal"):
+                np.testing.assert_array_equal(getattr(alone, name), getattr(batch, name)[w], err_msg=name)
+    lidar.frame = 7
+    np.testing.assert_array_equal(lidar.scan(datas[::-1], world=[2, 1, 0]).range, batch.range[::-1])
+
+
+def test_frame_counter_seed_and_independent_streams(model):
+    data = posed(model)
+    pattern = patterns.spinning(8, (-60, -10), 200)
+    lidar = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.05)], seed=3)
+    first, second = lidar.scan(data), lidar.scan(data)
+    assert lidar.frame == 2 and not np.array_equal(first.range, second.range)
+    lidar.frame = 0
+    np.testing.assert_array_equal(lidar.scan(data).range, first.range)
+    other = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.05)], seed=4).scan(data)
+    assert not np.array_equal(other.range, first.range)
+    # turning dropout on leaves the noise of the kept rays as it was
+    with_drop = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.05), fx.Dropout(0.5)], seed=3).scan(data)
+    kept = with_drop.status == Status.HIT
+    assert 0.3 < kept.mean() < 0.7
+    np.testing.assert_array_equal(with_drop.range[kept], first.range[kept])
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: fx.RangeNoise(s0=-0.1), "RangeNoise.s0 must be >= 0"),
+    (lambda: fx.RangeNoise(s2=np.nan), "RangeNoise.s2 must not be NaN"),
+    (lambda: fx.RangeNoise(bias=np.inf), "RangeNoise.bias must be finite"),
+    (lambda: fx.Dropout(1.5), r"Dropout.probability must be <= 1"),
+    (lambda: fx.Dropout(-0.1), r"Dropout.probability must be >= 0"),
+    (lambda: fx.IntensityDropout(0.5, 0), "IntensityDropout.limit must be > 0"),
+    (lambda: fx.IntensityDropout(2, 1), "IntensityDropout.zero_intensity must be <= 1"),
+    (lambda: fx.Quantization(0), "Quantization.resolution must be > 0"),
+    (lambda: fx.RangeLimits(5, 1), "min_range .* must not exceed max_range"),
+    (lambda: fx.RangeLimits(-1), "RangeLimits.min_range must be >= 0"),
+    (lambda: fx.Intensity(attenuation=-1), "Intensity.attenuation must be >= 0"),
+    (lambda: fx.Intensity({"ball": -1}), r"Intensity.reflectivity\['ball'\] must be >= 0"),
+])
+def test_bad_parameters(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_bad_effect_lists(model):
+    pattern = patterns.spinning(2, (-10, 10), 8)
+    with pytest.raises(TypeError, match="effects must be a list"):
+        rs.Lidar(model, "down", pattern, effects=fx.Dropout(0.1))
+    with pytest.raises(TypeError, match="effects items must be one of"):
+        rs.Lidar(model, "down", pattern, effects=["noise"])
+    with pytest.raises(ValueError, match="Dropout twice"):
+        rs.Lidar(model, "down", pattern, effects=[fx.Dropout(0.1), fx.Dropout(0.2)])
+    with pytest.raises(ValueError, match="IntensityDropout needs the Intensity effect"):
+        rs.Lidar(model, "down", pattern, effects=[fx.IntensityDropout(0.5, 0.5)])
+    with pytest.raises(ValueError, match="no geom 'nope'"):
+        rs.Lidar(model, "down", pattern, effects=[fx.Intensity({"nope": 1.0})])
+    with pytest.raises(ValueError, match="seed must be in"):
+        rs.Lidar(model, "down", pattern, seed=-1)
+    with pytest.raises(TypeError, match="seed must be an int"):
+        rs.Lidar(model, "down", pattern, seed=1.5)
+    with pytest.raises(ValueError, match="give the limits as RangeLimits"):
+        rs.Lidar(model, "down", pattern, max_range=3.0, effects=[fx.Dropout(0.1)])
+    lidar = rs.Lidar(model, "down", pattern, effects=[fx.Dropout(0.1)])
+    data = posed(model)
+    with pytest.raises(ValueError, match="world must be one int per MjData"):
+        lidar.scan([data, data], world=[0])
+    with pytest.raises(ValueError, match="world must be an int"):
+        lidar.scan(data, world=[0, 1])
