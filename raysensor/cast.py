@@ -4,9 +4,9 @@ One thread handles a tile of ``TILE`` consecutive rays of one world, held in lan
 primitive test runs over the whole tile at once (the loop over lanes is what the CPU vectorises).
 Spheres are sorted per world along a Morton curve and grouped into leaves of ``LEAF`` spheres; a
 complete binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and
-2k+1). A tile walks the tree without a stack, descending only into nodes whose bounding sphere meets
-the tile's bounding cone, tests each member sphere of a reached leaf against the cone too, and only
-then runs the lane test. Culling is conservative — it never drops a sphere that a ray of the tile
+2k+1). A tile walks the tree depth first, nearer child first, descending only into nodes whose
+bounding sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it
+tests each member sphere of a reached leaf the same way, and only then runs the lane test. Culling is conservative — it never drops a sphere that a ray of the tile
 can touch — so results are identical with and without it (tested).
 
 Kernels are specialised per (precision, method, which geometry types the scene has, culling):
@@ -24,7 +24,7 @@ from .intersect import MJ_MINVAL, intersect_funcs
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
-TILE = 16  # rays per thread: 16 float32 lanes fill an AVX-512 register
+TILE = 32  # rays per thread (lanes); measured on a 640x480 camera: 32 beat 16 and 64 at 10-1000 spheres
 LEAF = 4  # spheres per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
 # this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).
@@ -45,6 +45,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     vec2 = wp.types.vector(2, scalar)
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)
+    stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
     ray_sphere = fn.ray_sphere if method == "stable" else fn.ray_sphere_textbook
     ray_plane = fn.ray_plane
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
@@ -143,6 +144,20 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             bad_ray[0] = 1
         nsphere = sphere_radius.shape[1]
 
+        if wp.static(has_planes):
+            for k in range(plane_size.shape[0]):
+                p = plane_pos[w, k]
+                axes = plane_axes[w, k]
+                half = plane_size[k]
+                g = plane_geomid[k]
+                for l in range(TILE):
+                    u = vec3(ux[l], uy[l], uz[l])
+                    t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, half)
+                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
+                    best[l] = wp.where(better, t, best[l])
+                    best_geom[l] = wp.where(better, g, best_geom[l])
+                    best_slot[l] = wp.where(better, nsphere + k, best_slot[l])
+
         if wp.static(has_spheres):
             # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
             oc = vec3()
@@ -158,8 +173,12 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
             nleaf = node_radius.shape[1] // 2
-            far = inf  # the farthest of the tile's nearest hits so far
+            far = best[0]  # the farthest of the tile's nearest hits so far (planes are done)
+            for l in range(TILE):
+                far = wp.max(far, best[l])
             ntest = int(0)
+            stack = stack_t()  # nodes still to visit: depth first, nearer child first
+            depth = int(0)
             node = int(1)
             while node > 0:
                 visit = node_radius[w, node] >= zero
@@ -167,7 +186,12 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     if visit:
                         visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, node_pos[w, node], node_radius[w, node])
                 if visit and node < nleaf:
-                    node = 2 * node  # descend to the first child
+                    near = 2 * node
+                    if wp.dot(node_pos[w, near + 1] - oc, axis) < wp.dot(node_pos[w, near] - oc, axis):
+                        near += 1
+                    stack[depth] = near ^ 1  # its sibling, for later
+                    depth += 1
+                    node = near
                     continue
                 if visit:
                     first = (node - nleaf) * LEAF
@@ -182,7 +206,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                             ntest += TILE
                         for l in range(TILE):
                             t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
-                            # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
+                                # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
                             better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                             best[l] = wp.where(better, t, best[l])
                             best_geom[l] = wp.where(better, g, best_geom[l])
@@ -190,28 +214,13 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     far = best[0]
                     for l in range(TILE):
                         far = wp.max(far, best[l])
-                # next: the right sibling of the nearest ancestor-or-self that is a left child
-                while node % 2 == 1:
-                    node = node // 2
-                if node > 0:
-                    node += 1
+                node = 0
+                if depth > 0:
+                    depth -= 1
+                    node = stack[depth]
 
             if wp.static(count_tests):
                 tests[tile] = ntest
-
-        if wp.static(has_planes):
-            for k in range(plane_size.shape[0]):
-                p = plane_pos[w, k]
-                axes = plane_axes[w, k]
-                half = plane_size[k]
-                g = plane_geomid[k]
-                for l in range(TILE):
-                    u = vec3(ux[l], uy[l], uz[l])
-                    t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, half)
-                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
-                    best[l] = wp.where(better, t, best[l])
-                    best_geom[l] = wp.where(better, g, best_geom[l])
-                    best_slot[l] = wp.where(better, nsphere + k, best_slot[l])
 
         for l in range(TILE):
             i = i0 + l
@@ -250,33 +259,24 @@ def sphere_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.nda
         order = np.argsort(_spread_bits(cells[..., 0]) | _spread_bits(cells[..., 1]) << np.uint64(1)
                            | _spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
     nleaf = 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
-    member = np.full((nworld, nleaf * LEAF), -1)
-    member[:, :n] = order
-    member = member.reshape(nworld, nleaf, LEAF)
-    valid = member >= 0
-    p = np.take_along_axis(pos, np.maximum(member, 0).reshape(nworld, -1, 1), axis=1).reshape(nworld, nleaf, LEAF, 3)
-    r = radius[np.maximum(member, 0)]
-    count = valid.sum(axis=2)
-    centre = np.where(valid[..., None], p, 0).sum(axis=2) / np.maximum(count, 1)[..., None]
-    reach = np.where(valid, np.linalg.norm(p - centre[:, :, None], axis=-1) + r, -np.inf).max(axis=2)
+    sorted_pos = np.zeros((nworld, nleaf * LEAF, 3))
+    sorted_pos[:, :n] = np.take_along_axis(pos, order[..., None], axis=1)
+    sorted_r = np.full((nworld, nleaf * LEAF), -np.inf)
+    sorted_r[:, :n] = radius[order]
     node_pos = np.zeros((nworld, 2 * nleaf, 3))
     node_radius = np.full((nworld, 2 * nleaf), -1.0)
-    node_pos[:, nleaf:] = centre
-    node_radius[:, nleaf:] = np.where(count > 0, reach, -1.0)
-    level = nleaf
-    while level > 1:  # merge pairs of children into their parents' bounding spheres
-        ca, cb = node_pos[:, level:2 * level:2], node_pos[:, level + 1:2 * level:2]
-        ra, rb = node_radius[:, level:2 * level:2], node_radius[:, level + 1:2 * level:2]
-        gap = np.linalg.norm(cb - ca, axis=-1)
-        big = np.maximum((gap + ra + rb) / 2, np.maximum(ra, rb))
-        shift = np.where(gap > 0, (big - ra) / np.where(gap > 0, gap, 1), 0)[..., None]
-        c = np.where((big == ra)[..., None], ca, np.where((big == rb)[..., None], cb, ca + shift * (cb - ca)))
-        r_ = np.where(rb < 0, ra, np.where(ra < 0, rb, big))
-        c = np.where((rb < 0)[..., None], ca, np.where((ra < 0)[..., None], cb, c))
-        half = level // 2
-        node_pos[:, half:level] = c
-        node_radius[:, half:level] = r_
-        level = half
+    level, size = nleaf, LEAF  # nodes on this level, spheres under each
+    while level >= 1:
+        # each node's sphere bounds its member spheres directly (tighter than merging its children's)
+        p = sorted_pos.reshape(nworld, level, size, 3)
+        r = sorted_r.reshape(nworld, level, size)
+        valid = np.isfinite(r)
+        count = valid.sum(axis=2)
+        centre = np.where(valid[..., None], p, 0).sum(axis=2) / np.maximum(count, 1)[..., None]
+        reach = np.where(valid, np.linalg.norm(p - centre[:, :, None], axis=-1) + r, -np.inf).max(axis=2)
+        node_pos[:, level:2 * level] = centre
+        node_radius[:, level:2 * level] = np.where(count > 0, reach, -1.0)
+        level, size = level // 2, size * 2
     return np.ascontiguousarray(order), node_pos, node_radius
 
 
