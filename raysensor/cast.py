@@ -51,29 +51,29 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / TILE)
     minval = scalar(MJ_MINVAL)
-    # Culling slack: cosines are compared with this margin and radii inflated by this factor, far
-    # beyond the rounding of the cone test, so a sphere that can be hit is never culled.
-    cos_slack = scalar(1e-5)
+    # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
+    # far beyond the rounding of the cone test, so a sphere that can be hit is never culled.
+    cos_slack = scalar(1e-4)
     grow = scalar(1.0 + 1e-4)
 
     @wp.func
     def cone_may_hit(axis: vec3, cos_b: scalar, sin_b: scalar, oc: vec3, rho: scalar, far: scalar, c: vec3,
                      r: scalar) -> bool:
-        """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?"""
+        """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?
+
+        Such a ray, moved to start at oc, touches the sphere (c, r + rho); that sphere must then reach
+        the cone (apex oc, axis, half-angle b): its centre lies within r + rho of the cone's surface."""
         d = c - oc
-        dist2 = wp.dot(d, d)
-        big_r = (r + rho) * grow
-        if dist2 <= big_r * big_r:
-            return True
-        dist = wp.sqrt(dist2)
-        if dist - big_r > far * grow:  # every ray of the tile already hit something nearer
+        p = wp.dot(d, axis)  # along the axis
+        q = wp.length(d - p * axis)  # from the axis (from the vector: no cancellation)
+        reach = (r + rho) * grow + cos_slack * (wp.abs(p) + q)
+        if wp.max(wp.abs(p), q) - reach > far * grow:  # beyond every lane's nearest hit so far
             return False
-        inv_dist = one / dist
-        sin_a = big_r * inv_dist
-        cos_a = wp.sqrt(one - sin_a * sin_a)
-        if cos_b < -cos_a:  # the cone and the sphere's angular disc together exceed pi
+        if cos_b <= zero:  # a cone wider than a half-space: no culling
             return True
-        return wp.dot(d, axis) * inv_dist >= cos_b * cos_a - sin_b * sin_a - cos_slack
+        if p * cos_b + q * sin_b >= zero:  # nearest point of the cone is on its side
+            return q * cos_b - p * sin_b <= reach
+        return p * p + q * q <= reach * reach  # nearest point is the apex
 
     # max_unroll 1: the lane loops stay loops, which the CPU compiler vectorises; fuse_fp off: no FMA
     # contraction on CUDA either, so CPU and GPU round alike
