@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -364,12 +365,16 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
 def accuracy(args: argparse.Namespace) -> int:
     """Every accuracy choice over the hard-case families and a typical scene's 640x480 camera rays:
     error against float64 mj_ray, wrong hits, speed; optionally a plot (error vs time)."""
+    try:
+        model, data, cam = _typical(args.model)
+    except ValueError as err:  # also what mujoco raises for a file that does not load
+        print(f"raysensor bench accuracy: error: {err}", file=sys.stderr)
+        return 2
     quick = args.quick
     width, height = (64, 48) if quick else (640, 480)
     repeat = 2 if quick else 15
     cases = hard_cases(n=200 if quick else 2000)
     hard_refs = [mj_ray_reference(c.model, c.data, c.pnt, c.vec) for c in cases]
-    model, data, cam = _typical(args.model)
     pnt, vec = pixel_rays(model, data, cam, width, height)
     pnt = pnt[0] if np.all(pnt == pnt[0]) else pnt  # a perspective camera: one shared origin
     ref = mj_ray_reference(model, data, pnt, vec)  # every pixel: ~2 us per ray here, no need to subsample

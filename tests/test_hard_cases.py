@@ -304,3 +304,12 @@ def test_bench_accuracy_writes_the_plot(tmp_path, capsys):
 
     assert main(["bench", "accuracy", "--quick", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "accuracy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_accuracy_refuses_a_bad_model(capsys, tmp_path):
+    from raysensor.cli import main
+
+    assert main(["bench", "accuracy", "--quick", str(tmp_path / "missing.xml")]) == 2
+    (tmp_path / "blind.xml").write_text('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+    assert main(["bench", "accuracy", "--quick", str(tmp_path / "blind.xml")]) == 2
+    assert "has no camera" in capsys.readouterr().err
