@@ -194,6 +194,19 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
+def world_indices(world, nworld: int, batched: bool) -> np.ndarray:
+    """The effects' world keys of a scan/render: ``world`` (an int, or one int >= 0 per world of a
+    batch), by default 0..nworld-1."""
+    if world is None:
+        return np.arange(nworld, dtype=np.int32)
+    keys = np.asarray(world if batched else [world])
+    if keys.shape != (nworld,) or not np.issubdtype(keys.dtype, np.integer):
+        raise ValueError(f"world must be {'one int per MjData' if batched else 'an int'}, got {world!r}")
+    if np.any(keys < 0) or np.any(keys >= 2**31):
+        raise ValueError(f"world indices must be in [0, 2**31), got {world!r}")
+    return keys.astype(np.int32)
+
+
 def _check_effects(effects) -> dict[type, object]:
     if isinstance(effects, EFFECT_TYPES) or not isinstance(effects, Sequence):
         raise TypeError(f"effects must be a list of effects, got {type(effects).__name__}")

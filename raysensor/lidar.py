@@ -8,7 +8,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from .effects import Status, prepare
+from .effects import Status, prepare, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene
 
@@ -85,19 +85,6 @@ def site_id(model: mujoco.MjModel, site) -> int:
     if not 0 <= site < model.nsite:
         raise ValueError(f"site id must be in [0, {model.nsite - 1}], got {site}")
     return int(site)
-
-
-def world_indices(world, nworld: int, batched: bool) -> np.ndarray:
-    """The effects' world keys of a scan/render: ``world`` (an int, or one int >= 0 per world of a
-    batch), by default 0..nworld-1."""
-    if world is None:
-        return np.arange(nworld, dtype=np.int32)
-    keys = np.asarray(world if batched else [world])
-    if keys.shape != (nworld,) or not np.issubdtype(keys.dtype, np.integer):
-        raise ValueError(f"world must be {'one int per MjData' if batched else 'an int'}, got {world!r}")
-    if np.any(keys < 0) or np.any(keys >= 2**31):
-        raise ValueError(f"world indices must be in [0, 2**31), got {world!r}")
-    return keys.astype(np.int32)
 
 
 def _range_limit(name: str, value) -> float | None:

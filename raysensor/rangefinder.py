@@ -18,6 +18,12 @@ MuJoCo 4.0.1's rules (read from engine_sensor.c and checked by tests/test_rangef
 * ``cutoff > 0`` clamps every value of the sensor to ``[-cutoff, cutoff]`` after casting (the
   sensor's datatype is real).
 
+MuJoCo does not apply a sensor's ``noise`` (``sensor_noise``, a standard deviation). With
+``noise=True`` raysensor applies it as Gaussian range noise along each ray that hits
+(:class:`~raysensor.effects.RangeNoise` with ``s0 = noise``): dist, point and depth move along the
+ray, dir, origin and normal do not, misses keep -1; then ``cutoff`` clamps. The draws are keyed by
+(``seed``, world index, ray index, frame counter), as for the other sensors.
+
 Only sphere and plane geoms are cast against (see :class:`raysensor.Scene`).
 """
 
@@ -29,6 +35,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
+from .effects import RangeNoise, Status, check_seed, prepare, world_indices
 from .scene import Scene, check_device, check_precision
 
 RANGEFINDER = int(mujoco.mjtSensor.mjSENS_RANGEFINDER)
@@ -77,9 +84,13 @@ class Rangefinders:
     for a sequence of W MjData). ``data.sensordata[rf.sensordata_index]`` is MuJoCo's counterpart;
     ``rf.sensor_ids[k]``'s values are ``out[rf.adr[k]:rf.adr[k] + rf.dim[k]]``. Geoms other than
     spheres and planes are not cast against (a Scene warning says so).
+
+    ``noise=True`` applies each sensor's declared ``noise`` (see the module doc); :attr:`frame` counts
+    calls (it advances by one per call; set it to replay a frame) and keys the draws with ``seed``.
     """
 
-    def __init__(self, model: mujoco.MjModel, *, precision: str = "float32", device: str = "cpu") -> None:
+    def __init__(self, model: mujoco.MjModel, *, noise: bool = False, seed: int = 0, precision: str = "float32",
+                 device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self.model = model
@@ -116,6 +127,14 @@ class Rangefinders:
         self._dirs = np.concatenate(dirs) if dirs else np.zeros((0, 3))
         self._groups = group_by_body(np.concatenate(body) if body else np.zeros(0, np.int64))
         self.scenes = {b: Scene(model, None, True, b, precision=precision, device=device) for b in self._groups}
+        if not isinstance(noise, (bool, np.bool_)):
+            raise TypeError(f"noise must be a bool, got {type(noise).__name__}")
+        check_seed(seed)
+        sigma = model.sensor_noise[self.sensor_ids] if noise else np.zeros(len(self.sensor_ids))
+        # one prepared RangeNoise per noisy sensor: (slice of its rays, Effects)
+        self._noise = [(sl, prepare(model, [RangeNoise(s0=float(sd))], seed, precision=precision, device=device))
+                       for sl, sd in zip(self._slices, sigma) if sd > 0]
+        self.frame = 0
 
     def _frames(self, data: mujoco.MjData, s: int) -> tuple[np.ndarray, np.ndarray]:
         obj = int(self.model.sensor_objid[s])
@@ -123,13 +142,16 @@ class Rangefinders:
             return data.site_xpos[obj], data.site_xmat[obj].reshape(3, 3)
         return data.cam_xpos[obj], data.cam_xmat[obj].reshape(3, 3)
 
-    def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> np.ndarray:
-        """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size)."""
+    def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None) -> np.ndarray:
+        """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size).
+        ``world``: the noise's world keys, as :meth:`raysensor.Lidar.scan`."""
         batched = not isinstance(data, mujoco.MjData)
         if batched and not isinstance(data, Sequence):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
         worlds = list(data) if batched else [data]
         W = len(worlds)
+        keys = world_indices(world, W, batched)
+        frame, self.frame = self.frame, self.frame + 1
         out = np.empty((W, self.size), self._dtype)
         if not self.size:
             return out if batched else out[0]
@@ -144,24 +166,33 @@ class Rangefinders:
                 pnt[w, sl] = xpos + self._origins[sl] @ xmat.T
                 vec[w, sl] = self._dirs[sl] @ xmat.T
         dist = np.empty((W, self.nray), self._dtype)
+        geomid = np.empty((W, self.nray), np.int32)
         normal = np.empty((W, self.nray, 3), self._dtype)
         for body, idx in self._groups.items():
             hits = self.scenes[body].cast(pnt[:, idx], vec[:, idx])
-            dist[:, idx], normal[:, idx] = hits.dist, hits.normal
+            dist[:, idx], geomid[:, idx], normal[:, idx] = hits
+        hit = geomid >= 0
+        for sl, effects in self._noise:  # noisy hits move along their ray
+            n = sl.stop - sl.start
+            noisy, status, _ = effects.apply(np.ascontiguousarray(dist[:, sl]), np.ascontiguousarray(geomid[:, sl]),
+                                             np.ascontiguousarray(normal[:, sl]), vec[:, sl], n, np.eye(3)[None], 0,
+                                             keys, frame, ray_offset=sl.start)
+            dist[:, sl] = np.where(status == Status.HIT, noisy, dist[:, sl])
         for w, d in enumerate(worlds):
             for k, s in enumerate(self.sensor_ids):
-                block = self._sensor(d, s, self.fields[k], pnt[w, self._slices[k]], vec[w, self._slices[k]],
-                                     dist[w, self._slices[k]], normal[w, self._slices[k]])
+                sl = self._slices[k]
+                block = self._sensor(d, s, self.fields[k], pnt[w, sl], vec[w, sl], dist[w, sl], hit[w, sl],
+                                     normal[w, sl])
                 cutoff = self.model.sensor_cutoff[s]
                 if cutoff > 0:
                     block = np.clip(block, -cutoff, cutoff)
                 out[w, self.adr[k]:self.adr[k] + self.dim[k]] = block
         return out if batched else out[0]
 
-    def _sensor(self, data, s, fields, pnt, vec, dist, normal) -> np.ndarray:
+    def _sensor(self, data, s, fields, pnt, vec, dist, hit, normal) -> np.ndarray:
         """One sensor's values: per ray, the selected fields in order, flattened ray-major."""
         dist = dist.astype(np.float64)
-        hit = (dist >= 0)[:, None]
+        hit = hit[:, None]
         point = np.where(hit, pnt + dist[:, None] * vec, 0.0)
         if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_CAMERA:
             xpos, xmat = self._frames(data, s)
@@ -173,8 +204,9 @@ class Rangefinders:
         return np.concatenate([values[f] for f in fields], axis=1).ravel()
 
 
-def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], *,
-                 precision: str = "float32", device: str = "cpu") -> np.ndarray:
+def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], *, noise: bool = False,
+                 seed: int = 0, precision: str = "float32", device: str = "cpu") -> np.ndarray:
     """Every rangefinder sensor of ``model`` for ``data`` (see :class:`Rangefinders`; builds one each
-    call, so keep a :class:`Rangefinders` for repeated use)."""
-    return Rangefinders(model, precision=precision, device=device)(data)
+    call, so keep a :class:`Rangefinders` for repeated use: here the noise's frame counter is always 0,
+    so the same ``seed`` gives the same noise)."""
+    return Rangefinders(model, noise=noise, seed=seed, precision=precision, device=device)(data)

@@ -311,3 +311,58 @@ def test_bad_effect_lists(model):
         lidar.scan([data, data], world=[0])
     with pytest.raises(ValueError, match="world must be an int"):
         lidar.scan(data, world=[0, 1])
+
+
+# ---------------------------------------------------------------- MuJoCo-declared rangefinder noise
+
+RF_XML = """<mujoco><worldbody>
+  <geom name="floor" type="plane" size="0 0 1"/>
+  <geom name="ball" type="sphere" size="0.5" pos="1 0 0.5"/>
+  <body name="rig" pos="0 0 3">
+    <site name="down" euler="0 180 0"/>
+    <site name="sky"/>
+    <camera name="cam" pos="0 0 1" xyaxes="0 -1 0 0.5 0 0.87" fovy="100" resolution="40 30"/>
+  </body>
+</worldbody>
+<sensor>
+  <rangefinder site="down" noise="0.05" data="dist point depth"/>
+  <rangefinder site="sky" noise="0.05"/>
+  <rangefinder camera="cam" noise="0.02" data="dist dir point depth"/>
+  <rangefinder site="down" cutoff="2.9" noise="0.3"/>
+</sensor></mujoco>"""
+
+
+def test_rangefinder_noise_is_the_declared_std_around_mujocos_values():
+    model = mujoco.MjModel.from_xml_string(RF_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    truth = data.sensordata.copy()  # MuJoCo's own, noise-free
+    W = 600
+    rf = rs.Rangefinders(model, noise=True, seed=9)
+    noisy = rf([data] * W)
+    assert noisy.shape == (W, model.nsensordata) and rf.frame == 1
+    clean = rs.Rangefinders(model)(data)
+    np.testing.assert_allclose(clean, truth, atol=1e-5)  # noise=False: MuJoCo's numbers
+    down = noisy[:, 0] - truth[0]  # site 'down' hits the floor 3 m below
+    assert abs(down.std() / 0.05 - 1) < 4 / np.sqrt(2 * W) and abs(down.mean()) < 4 * 0.05 / np.sqrt(W)
+    np.testing.assert_allclose(noisy[:, 3], 3 - noisy[:, 0], atol=1e-5)  # the point moves along the ray
+    np.testing.assert_allclose(noisy[:, 4], noisy[:, 0], atol=1e-6)  # site depth = dist
+    assert np.all(noisy[:, 5] == -1)  # 'sky' misses: no noise on a miss
+    cam = model.sensor_adr[2] + 8 * np.arange(40 * 30)  # dist of each pixel (8 values per ray)
+    dist = noisy[:, cam]
+    hits = truth[cam] > 0
+    assert 0.3 < hits.mean() < 0.95
+    err = (dist[:, hits] - truth[cam][hits]).ravel()
+    assert abs(err.std() / 0.02 - 1) < 0.02
+    assert np.all(dist[:, ~hits] == -1)
+    ratio = truth[cam + 7][hits] / truth[cam][hits]  # depth / dist: the pixel's cosine
+    np.testing.assert_allclose(noisy[:, cam + 7][:, hits], dist[:, hits] * ratio, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(noisy[:, cam + 1], np.broadcast_to(clean[cam + 1], (W, len(cam))))  # dir as is
+    cut = noisy[:, model.sensor_adr[3]]
+    assert cut.max() == np.float32(2.9) and (cut < 2.9).any()  # cutoff clamps after the noise
+    # reproducible: a fresh instance with the same seed and frame gives the same numbers; the frame moves them
+    np.testing.assert_array_equal(rs.rangefinders(model, data, noise=True, seed=9), noisy[0])
+    assert not np.array_equal(rf(data), noisy[0])
+    assert not np.array_equal(rs.rangefinders(model, data, noise=True, seed=10), noisy[0])
+    with pytest.raises(TypeError, match="noise must be a bool"):
+        rs.Rangefinders(model, noise=0.1)
