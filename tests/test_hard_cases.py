@@ -166,6 +166,22 @@ def test_exact_ties_go_to_the_lowest_geom_id(precision, reference):
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_finite_plane_edges_are_sharp(precision):
+    """Rays aimed at points 1e-5 or more (relative) inside or outside a finite plane's edges hit it
+    exactly when the point is inside."""
+    case = CASES["finite plane edges and parallel rays"]
+    aimed = np.arange(len(case.vec) // 2)  # the first half aims at points on the plane
+    p, half = case.data.geom_xpos[0], case.model.geom_size[0, :2]
+    local = (case.pnt[aimed] + case.vec[aimed] - p) @ case.data.geom_xmat[0].reshape(3, 3)[:, :2]
+    margin = np.abs(np.abs(local) - half) / half
+    decisive = np.all(margin >= 1e-5, axis=1)
+    inside = np.all(np.abs(local) <= half, axis=1)
+    assert decisive.sum() > 300 and inside[decisive].any() and not inside[decisive].all()
+    hits = cast(case, precision)
+    np.testing.assert_array_equal(hits.geomid[aimed][decisive] == 0, inside[decisive])
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_rays_exactly_parallel_to_a_plane_miss_it(precision):
     case = CASES["finite plane edges and parallel rays"]
     floor = int(np.flatnonzero(case.model.geom_size[:, 0] == 0)[0])
