@@ -304,12 +304,12 @@ CHOICES = {  # name -> Scene keyword arguments
 
 @dataclass
 class Row:
-    """One line of the accuracy table; errors are unit-length distances, ``None`` where not measured."""
+    """One line of the accuracy table; ``None`` where not measured."""
 
     choice: str
-    typical_err: np.ndarray | None  # |dt| (m) over pixels where raysensor and mj_ray hit the same geom
+    typical_err: np.ndarray | None  # |dt| (model length units) where raysensor and mj_ray hit the same geom
     typical_wrong: int | None
-    hard_err: np.ndarray | None  # |dt| / S over hard-case rays where both hit the same geom
+    hard_err: np.ndarray | None  # |dt| / S (relative) over hard-case rays where both hit the same geom
     hard_wrong: int | None
     run: Callable[[], object]  # one cast (or render) of the typical scene's frame, for timing
     nray: int  # rays cast per frame
@@ -317,6 +317,7 @@ class Row:
 
 
 def _typical(path: str | None) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
+    """The typical scene (a model file, or spheres_model(30)) posed by mj_forward, and its camera id."""
     model = mujoco.MjModel.from_xml_path(path) if path else spheres_model(30)
     if model.ncam == 0:
         raise ValueError(f"{path}: the model has no camera to cast pixel rays from")
@@ -417,7 +418,7 @@ def accuracy(args: argparse.Namespace) -> int:
 
 
 def _plot(rows: list[Row], out: Path) -> None:
-    """Error vs time per ray, log axes, as ``out/accuracy.png`` (needs matplotlib: ``pip install raysensor[viz]``)."""
+    """p99 error vs frame time, log axes, as ``out/accuracy.png`` (needs matplotlib: the ``viz`` extra)."""
     try:
         import matplotlib
 
