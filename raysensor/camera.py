@@ -56,7 +56,13 @@ def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tu
     sensor instead takes ``cx = px / sensor_x * width``, ``cy = py / sensor_y * height`` (from the
     top-left corner); a camera with ``principal = sensorsize / 2 - p`` here reproduces a rangefinder
     camera with ``principal = p``.
+    Orthographic cameras (``fovy`` is the view's height in length units): ``fx = fy = height / fovy``
+    pixels per length unit, ``(cx, cy) = (width / 2, height / 2)``. MuJoCo's camera rangefinder instead
+    spreads the width over ``fovy`` too (``fx = width / fovy``); the two agree for square images.
     """
+    if model.cam_projection[camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC:
+        f = height / float(model.cam_fovy[camid])
+        return f, f, width / 2, height / 2
     sensor = model.cam_sensorsize[camid].astype(np.float64)
     if sensor[0] and sensor[1]:
         focal_x, focal_y, px, py = model.cam_intrinsic[camid].astype(np.float64)
@@ -91,6 +97,9 @@ class DepthCamera:
 
     Pixel rays follow MuJoCo: rows from the top, pixel centres at +0.5, the camera looks along -z of
     ``data.cam_xmat`` whose columns are right, up and backward; intrinsics as :func:`intrinsics`.
+    A perspective pixel's ray starts at the camera with camera-frame direction
+    ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, -1)``, normalised; an orthographic pixel's ray
+    starts at ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, 0)`` with direction ``(0, 0, -1)``.
 
     camera: a name or id. width, height: pixels, default the camera's ``resolution`` in the model.
     bodyexclude: ``"auto"`` skips the camera's own body (``cam_bodyid``) unless that is the world body,
@@ -102,7 +111,6 @@ class DepthCamera:
     supersample: k >= 1 casts k x k sub-pixel rays on a regular grid inside each pixel; a pixel is hit
       if any sub-ray hits, and the sub-ray with the smallest depth supplies all of its fields (the
       nearest surface). k = 1 casts exactly MuJoCo's pixel-centre rays.
-    Orthographic cameras are not supported (ValueError).
     """
 
     def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
@@ -112,8 +120,7 @@ class DepthCamera:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self.camid = camera_id(model, camera)
-        if model.cam_projection[self.camid] != mujoco.mjtProjection.mjPROJ_PERSPECTIVE:
-            raise ValueError(f"camera {camera!r} is orthographic; DepthCamera supports perspective cameras only")
+        self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         res = model.cam_resolution[self.camid]
         self.width = _check_size("width", width, res[0])
         self.height = _check_size("height", height, res[1])
@@ -135,13 +142,15 @@ class DepthCamera:
         self.scene = Scene(model, bodyexclude=self.bodyexclude, precision=precision, device=device)
 
         k = self.supersample
-        self.directions = _pixel_rays(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5, self.intrinsics)
-        """(H, W, 3) camera-frame unit directions of the pixel-centre rays."""
+        self.origins, self.directions = self._pixel_rays(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
+        """(H, W, 3) camera-frame origins (zeros for a perspective camera) and unit directions of the
+        pixel-centre rays."""
         sub = (np.arange(k) + 0.5) / k
-        rays = _pixel_rays((np.arange(self.width)[:, None] + sub).ravel(),
-                           (np.arange(self.height)[:, None] + sub).ravel(), self.intrinsics)
+        rays = self._pixel_rays((np.arange(self.width)[:, None] + sub).ravel(),
+                                (np.arange(self.height)[:, None] + sub).ravel())
         # (H*k, W*k, 3) -> (H, W, k, k, 3): the cast rays, a pixel's sub-rays contiguous
-        self._rays = rays.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
+        self._origins, self._rays = (
+            a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
         self._cos = -self._rays[:, 2]  # depth = range * cos
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> DepthFrame:
@@ -155,37 +164,47 @@ class DepthCamera:
         self.scene.update(worlds if batched else data)
         pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
         rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
-        hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays)
+        if self.orthographic:  # parallel rays from the image plane: one origin per ray
+            pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
+            vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
+            hits = self.scene.cast(pnt, vec) if batched else self.scene.cast(pnt[0], vec[0])
+        else:
+            hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays)
         B, P, k2 = len(worlds), self.height * self.width, self.supersample**2
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
-        dist, geomid, normal = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2), hits.normal.reshape(B, P, k2, 3)
+        dist, geomid = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2)
+        normal = hits.normal.reshape(B, P, k2, 3)
         miss = geomid < 0
         if self.max_range is not None:
             miss |= dist > self.max_range
             geomid[miss], normal[miss] = -1, 0
         depth = dist * self._cos.reshape(P, k2)  # float64
-        rays = np.broadcast_to(self._rays.reshape(P, k2, 3), (B, P, k2, 3))
-        if k2 > 1:  # each pixel's nearest hitting sub-ray
-            pick = np.argmin(np.where(miss, np.inf, depth), axis=-1)[..., None]
-            dist, geomid, miss, depth = (np.take_along_axis(a, pick, -1) for a in (dist, geomid, miss, depth))
-            normal, rays = (np.take_along_axis(a, pick[..., None], -2) for a in (normal, rays))
+        rays, starts = self._rays, self._origins  # (P * k2, 3)
+        if k2 > 1:  # each pixel's nearest hitting sub-ray, by flat index into the (B, P, k2) rays
+            pick = np.arange(B * P) * k2 + np.argmin(np.where(miss, np.inf, depth), axis=-1).ravel()
+            dist, geomid, miss, depth = (np.take(a, pick) for a in (dist, geomid, miss, depth))
+            normal = np.take(normal.reshape(-1, 3), pick, axis=0)
+            ray = pick % (P * k2)
+            rays, starts = np.take(rays, ray, axis=0), np.take(starts, ray, axis=0) if self.orthographic else None
         shape = (B, self.height, self.width)
         dist, miss, depth = dist.reshape(shape), miss.reshape(shape), depth.astype(dist.dtype).reshape(shape)
         dist[miss] = np.nan  # NaN points where nothing is hit
-        local = dist.reshape(B, P, 1) * rays.reshape(B, P, 3)  # camera-frame hit points
+        local = dist.reshape(B, P, 1) * rays.reshape(-1, P, 3)  # camera-frame hit points
+        if self.orthographic:
+            local += starts.reshape(-1, P, 3)
         points = (pos[:, None] + local @ rot.transpose(0, 2, 1)).astype(dist.dtype).reshape(*shape, 3)
         depth[miss] = dist[miss] = self.no_hit
         frame = DepthFrame(depth, dist, geomid.reshape(shape), normal.reshape(*shape, 3), points)
         return frame if batched else DepthFrame(*(a[0] for a in frame))
 
-
-def _pixel_rays(cols: np.ndarray, rows: np.ndarray, intr: tuple[float, float, float, float]) -> np.ndarray:
-    """(len(rows), len(cols), 3) camera-frame unit directions through image points (col, row) in pixels."""
-    fx, fy, cx, cy = intr
-    x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
-    return _unit(np.stack([x, y, -np.ones_like(x)], -1))
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    def _pixel_rays(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through
+        image points (col, row) in pixels."""
+        fx, fy, cx, cy = self.intrinsics
+        x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
+        zero, one = np.zeros_like(x), np.ones_like(x)
+        if self.orthographic:
+            return np.stack([x, y, zero], -1), np.stack([zero, zero, -one], -1)
+        d = np.stack([x, y, -one], -1)
+        return np.stack([zero] * 3, -1), d / np.linalg.norm(d, axis=-1, keepdims=True)

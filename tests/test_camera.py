@@ -1,5 +1,6 @@
 """DepthCamera against MuJoCo: its camera rangefinder sensor, mj_ray, and (where OpenGL works) its renderer."""
 
+import copy
 import json
 import subprocess
 import sys
@@ -20,7 +21,7 @@ SENSOR = 'sensorsize="0.036 0.024" focal="0.02 0.022" principal="{px} {py}"'
 def scene_xml(camera: str, width: int, height: int, sensor: bool = True) -> str:
     """A floor, a finite wall and spheres; the camera rides a rotated body on hinge and slide joints
     that also carries a sphere in front of the lens (the rangefinder skips the camera's body)."""
-    rangefinder = '<sensor><rangefinder camera="cam" data="dist dir normal depth"/></sensor>' if sensor else ""
+    rangefinder = '<sensor><rangefinder camera="cam" data="dist dir origin normal depth"/></sensor>' if sensor else ""
     return f"""<mujoco><worldbody>
       <geom name="floor" type="plane" size="0 0 1"/>
       <geom name="wall" type="plane" size="2 1 1" pos="3 0 1" euler="0 -90 0"/>
@@ -42,8 +43,10 @@ def posed(xml: str, qpos=(0.3, 0.2)) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return model, data
 
 
-def world_dirs(cam: rs.DepthCamera, data: mujoco.MjData) -> np.ndarray:
-    return cam.directions.reshape(-1, 3) @ data.cam_xmat[cam.camid].reshape(3, 3).T
+def world_rays(cam: rs.DepthCamera, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """The pixel-centre rays in the world frame: origins (H * W, 3) and unit directions (H * W, 3)."""
+    rot = data.cam_xmat[cam.camid].reshape(3, 3)
+    return data.cam_xpos[cam.camid] + cam.origins.reshape(-1, 3) @ rot.T, cam.directions.reshape(-1, 3) @ rot.T
 
 
 CASES = [  # camera attributes, width, height, the rangefinder's principal (sensor cameras)
@@ -52,12 +55,13 @@ CASES = [  # camera attributes, width, height, the rangefinder's principal (sens
     ('fovy="80"', 8, 21, None),
     (SENSOR, 31, 20, (0.018, 0.012)),   # principal at the centre in the rangefinder's convention
     (SENSOR, 24, 24, (0.012, 0.015)),   # off centre, non-square pixels
+    ('projection="orthographic" fovy="2.5"', 20, 20, None),  # square: the conventions agree (see intrinsics)
 ]
 
 
 @pytest.mark.parametrize("attrs, width, height, principal", CASES)
 def test_matches_camera_rangefinder(attrs, width, height, principal):
-    """Pixel directions, range (dist), depth, normals and misses equal MuJoCo's camera rangefinder."""
+    """Pixel rays, range (dist), depth, normals and misses equal MuJoCo's camera rangefinder."""
     rf_attrs = cam_attrs = attrs
     if principal is not None:
         # the rangefinder measures principal from the corner, the renderer (and DepthCamera) from the
@@ -65,20 +69,21 @@ def test_matches_camera_rangefinder(attrs, width, height, principal):
         rf_attrs = attrs.format(px=principal[0], py=principal[1])
         cam_attrs = attrs.format(px=0.018 - principal[0], py=0.012 - principal[1])
     model, data = posed(scene_xml(rf_attrs, width, height))
-    sensor = data.sensordata.reshape(height, width, 8)  # per pixel, row-major from the top-left
+    sensor = data.sensordata.reshape(height, width, 11)  # per pixel, row-major from the top-left
     cam_model = mujoco.MjModel.from_xml_string(scene_xml(cam_attrs, width, height))
     cam = rs.DepthCamera(cam_model, "cam")  # "auto" skips the camera's body, as the rangefinder does
     assert cam.bodyexclude == model.body("rig").id
     frame = cam.render(data)
     assert frame.depth.shape == (height, width) and frame.depth.dtype == np.float32
 
-    mj_dist, mj_dir, mj_normal, mj_depth = sensor[..., 0], sensor[..., 1:4], sensor[..., 4:7], sensor[..., 7]
+    mj_dist, mj_dir, mj_origin = sensor[..., 0], sensor[..., 1:4], sensor[..., 4:7]
+    mj_normal, mj_depth = sensor[..., 7:10], sensor[..., 10]
     hit = mj_dist >= 0
-    assert 0.2 < hit.mean() < 0.9  # hits and misses both tested
-    dirs = world_dirs(cam, data)
+    assert 0.2 < hit.mean() < 0.95  # hits and misses both tested
+    pnt, dirs = world_rays(cam, data)
     np.testing.assert_allclose(dirs.reshape(height, width, 3)[hit], mj_dir[hit], rtol=0, atol=2 * U32)
+    np.testing.assert_allclose(pnt, mj_origin.reshape(-1, 3), rtol=0, atol=1e-12)
 
-    pnt = data.cam_xpos[cam.camid]
     ref = mj_ray_reference(model, data, pnt, dirs, bodyexclude=cam.bodyexclude)
     ref = rs.RayHits(mj_dist.ravel(), ref.geomid, mj_normal.reshape(-1, 3))  # the sensor's answers
     ours = rs.RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
@@ -125,7 +130,7 @@ def test_cross_check_mj_ray(many_spheres):
     model, data = many_spheres
     cam = rs.DepthCamera(model, "cam", 40, 30)
     frame = cam.render(data)
-    pnt, dirs = data.cam_xpos[cam.camid], world_dirs(cam, data)
+    pnt, dirs = world_rays(cam, data)
     ref = mj_ray_reference(model, data, pnt, dirs)
     ours = rs.RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
                       frame.normal.reshape(-1, 3))
@@ -155,12 +160,23 @@ def test_intrinsics_defaults_and_overrides(many_spheres):
     d = small.directions
     assert d.shape == (7, 33, 3) and d[0, 0, 0] < 0 < d[0, 0, 1]
     np.testing.assert_allclose(d[3, 16], [0, 0, -1], atol=1e-15)
+    assert np.all(small.origins == 0)
+    # orthographic: square pixels of fovy / H, origins on the image plane, parallel rays (MuJoCo's
+    # renderer; its rangefinder spreads the width over fovy instead)
+    ortho = copy.copy(model)
+    ortho.cam_projection[0], ortho.cam_fovy[0] = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC, 2.8
+    cam = rs.DepthCamera(ortho, "cam", 33, 7)
+    np.testing.assert_allclose(cam.intrinsics, (2.5, 2.5, 16.5, 3.5))
+    np.testing.assert_allclose(cam.origins[0, 0], [-16 * 0.4, 3 * 0.4, 0])
+    np.testing.assert_allclose(cam.origins[6, 32], [16 * 0.4, -3 * 0.4, 0])
+    assert np.all(cam.directions == [0, 0, -1])
 
 
-def test_batch_equals_single():
-    model, _ = posed(scene_xml(FOVY, 20, 15, sensor=False))
-    cam = rs.DepthCamera(model, "cam")
-    worlds = [posed(scene_xml(FOVY, 20, 15, sensor=False), q)[1] for q in [(0, 0), (0.4, 0.3), (-0.5, -0.4)]]
+@pytest.mark.parametrize("attrs, k", [(FOVY, 1), (FOVY, 2), ('projection="orthographic" fovy="3"', 2)])
+def test_batch_equals_single(attrs, k):
+    model, _ = posed(scene_xml(attrs, 20, 15, sensor=False))
+    cam = rs.DepthCamera(model, "cam", supersample=k)
+    worlds = [posed(scene_xml(attrs, 20, 15, sensor=False), q)[1] for q in [(0, 0), (0.4, 0.3), (-0.5, -0.4)]]
     batch = cam.render(worlds)
     assert batch.depth.shape == (3, 15, 20) and batch.normal.shape == (3, 15, 20, 3)
     for w, data in enumerate(worlds):
@@ -184,20 +200,28 @@ def test_max_range_and_no_hit(many_spheres):
         np.testing.assert_array_equal(a[kept], b[kept])
 
 
-def test_supersample_nearest_subray(many_spheres):
+@pytest.mark.parametrize("orthographic", [False, True])
+def test_supersample_nearest_subray(many_spheres, orthographic):
     """k x k sub-rays on a regular grid inside each pixel; a pixel takes its nearest hitting sub-ray."""
     model, data = many_spheres
     W, H, k = 12, 9, 3
+    if orthographic:
+        model = copy.copy(model)
+        model.cam_projection[0], model.cam_fovy[0] = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC, 4.0
     cam = rs.DepthCamera(model, "cam", W, H, supersample=k)
     frame = cam.render(data)
-    f = H / (2 * np.tan(np.radians(60) / 2))
+    f = H / 4.0 if orthographic else H / (2 * np.tan(np.radians(60) / 2))
     sub = (np.arange(k) + 0.5) / k
     cols = (np.arange(W)[:, None] + sub).ravel()
     rows = (np.arange(H)[:, None] + sub).ravel()
     x, y = np.meshgrid((cols - W / 2) / f, -(rows - H / 2) / f)
-    d_cam = np.stack([x, y, -np.ones_like(x)], -1)  # (H*k, W*k, 3), z = -1: distances along it are depths
     R = data.cam_xmat[cam.camid].reshape(3, 3)
-    ref = mj_ray_reference(model, data, data.cam_xpos[cam.camid], d_cam.reshape(-1, 3) @ R.T)
+    if orthographic:  # parallel rays from the image plane: distances along them are depths
+        pnt = data.cam_xpos[cam.camid] + np.stack([x, y, np.zeros_like(x)], -1).reshape(-1, 3) @ R.T
+        vec = np.broadcast_to(-R[:, 2], pnt.shape)
+    else:  # rays with camera-frame z = -1: distances along them are depths
+        pnt, vec = data.cam_xpos[cam.camid], np.stack([x, y, -np.ones_like(x)], -1).reshape(-1, 3) @ R.T
+    ref = mj_ray_reference(model, data, pnt, vec)
     depth = np.where(ref.geomid >= 0, ref.dist, np.inf).reshape(H, k, W, k).transpose(0, 2, 1, 3).reshape(H, W, -1)
     gid = ref.geomid.reshape(H, k, W, k).transpose(0, 2, 1, 3).reshape(H, W, -1)
     nearest = depth.min(-1)
@@ -206,7 +230,7 @@ def test_supersample_nearest_subray(many_spheres):
     np.testing.assert_allclose(frame.depth[hit], nearest[hit], rtol=1e-5)
     pick = np.take_along_axis(gid, depth.argmin(-1)[..., None], -1)[..., 0]
     assert (frame.geomid == pick).mean() > 0.98
-    # sub-rays see silhouettes the centre ray misses, and the floor where the centre sees the sky
+    # sub-rays see silhouettes the centre ray misses, or nearer surfaces than the centre ray's
     centre = rs.DepthCamera(model, "cam", W, H).render(data)
     assert np.sum((frame.geomid >= 0) & (centre.geomid < 0)) + np.sum(frame.depth < centre.depth - 1e-3) > 0
     assert np.all(frame.depth <= centre.depth + 1e-5 * np.where(np.isfinite(centre.depth), centre.depth, 0))
@@ -215,15 +239,15 @@ def test_supersample_nearest_subray(many_spheres):
 def test_float64_matches_rangefinder():
     """precision="float64" agrees with the camera rangefinder to float64 rounding."""
     model, data = posed(scene_xml(FOVY, 24, 18))
-    sensor = data.sensordata.reshape(18, 24, 8)
+    sensor = data.sensordata.reshape(18, 24, 11)
     frame = rs.DepthCamera(model, "cam", precision="float64").render(data)
     assert frame.depth.dtype == frame.range.dtype == frame.normal.dtype == frame.points.dtype == np.float64
     assert frame.geomid.dtype == np.int32
     hit = sensor[..., 0] >= 0
     assert np.array_equal(frame.geomid >= 0, hit) and 0.2 < hit.mean() < 1
     np.testing.assert_allclose(frame.range[hit], sensor[..., 0][hit], rtol=1e-12)
-    np.testing.assert_allclose(frame.depth[hit], sensor[..., 7][hit], rtol=1e-12)
-    np.testing.assert_allclose(frame.normal[hit], sensor[..., 4:7][hit], atol=1e-12)
+    np.testing.assert_allclose(frame.depth[hit], sensor[..., 10][hit], rtol=1e-12)
+    np.testing.assert_allclose(frame.normal[hit], sensor[..., 7:10][hit], atol=1e-12)
 
 
 RENDER_SCRIPT = r"""
@@ -245,10 +269,11 @@ print(json.dumps({"depth": renderer.render().tolist()}))
 """
 
 
-@pytest.mark.parametrize("attrs", [FOVY, SENSOR.format(px=0.004, py=-0.003)])
+@pytest.mark.parametrize("attrs", [FOVY, SENSOR.format(px=0.004, py=-0.003), 'projection="orthographic" fovy="2.5"'])
 def test_matches_mujoco_renderer(attrs):
-    """MuJoCo's OpenGL depth image (skipped without an OpenGL context): same intrinsics and principal
-    convention. Its spheres are tessellated, so only pixels off the silhouettes agree closely."""
+    """MuJoCo's OpenGL depth image (skipped without an OpenGL context): same intrinsics, principal
+    convention and orthographic extent (square pixels). Its spheres are tessellated, so only pixels off
+    the silhouettes agree closely."""
     W, H = 36, 24
     xml = scene_xml(attrs, W, H, sensor=False).replace(
         "<mujoco>", f'<mujoco><visual><global offwidth="{W}" offheight="{H}"/><map znear="0.01" zfar="50"/></visual>')
@@ -265,10 +290,15 @@ def test_matches_mujoco_renderer(attrs):
     inner = np.all([g[1:-1, 1:-1] == g[1 + dy:g.shape[0] - 1 + dy, 1 + dx:g.shape[1] - 1 + dx]
                     for dy, dx in [(-1, 0), (1, 0), (0, -1), (0, 1)]], axis=0) & hit  # off the silhouettes
     plane = model.geom_type[frame.geomid] == mujoco.mjtGeom.mjGEOM_PLANE
-    rel = np.abs(gl_depth - frame.depth) / np.where(hit, frame.depth, 1)
+    err = np.abs(gl_depth - frame.depth)
+    depth = np.where(hit, frame.depth, 1)
     assert (inner & plane).sum() > 100 and (inner & ~plane).sum() > 50
-    assert rel[inner & plane].max() < 1e-5  # exact up to the depth buffer's float32 rounding
-    assert rel[inner & ~plane].max() < 0.02  # the renderer's spheres are polyhedra
+    # exact up to the depth buffer's float32 rounding: relative for perspective (reversed z), and for
+    # orthographic cameras linear in z, so absolute: a few 2^-24 of the far clip distance
+    far = model.vis.map.zfar * model.stat.extent
+    slack = 1e-5 * depth + (4 * 2**-24 * far if "orthographic" in attrs else 0)
+    assert np.all(err[inner & plane] < slack[inner & plane])
+    assert np.all(err[inner & ~plane] < 0.02 * depth[inner & ~plane])  # the renderer's spheres are polyhedra
 
 
 def test_bad_input(many_spheres):
@@ -290,10 +320,6 @@ def test_bad_input(many_spheres):
     ]:
         with pytest.raises(err, match=what):
             rs.DepthCamera(model, "cam", **{"width": 8, "height": 6, **kwargs})
-    ortho = mujoco.MjModel.from_xml_string(
-        '<mujoco><worldbody><camera name="top" pos="0 0 5" projection="orthographic" fovy="4"/></worldbody></mujoco>')
-    with pytest.raises(ValueError, match="orthographic"):
-        rs.DepthCamera(ortho, "top")
     cam = rs.DepthCamera(model, "cam", 8, 6)
     other = mujoco.MjModel.from_xml_string(scene_xml(FOVY, 8, 6, sensor=False))
     with pytest.raises(ValueError, match="another model"):
