@@ -1,7 +1,8 @@
 """Benchmarks behind ``raysensor bench``: what accuracy costs in time.
 
-Each benchmark is a function ``name(args) -> int`` (exit status) registered in :data:`BENCHMARKS`;
-they share the small helpers here (best-of timing, camera pixel rays, Markdown tables).
+Each benchmark is a function ``name(args) -> int`` (exit status) registered in :data:`BENCHMARKS`
+with a function that adds its arguments; they share the small helpers here (interleaved best-of
+timing, camera pixel rays, Markdown tables).
 The hard-case families (:func:`hard_cases`) are also what ``tests/test_hard_cases.py`` judges.
 """
 
@@ -446,17 +447,24 @@ def _plot(rows: list[Row], out: Path) -> None:
     print(f"plot: {out / 'accuracy.png'}")
 
 
-BENCHMARKS = {"accuracy": (accuracy, "every accuracy choice: error against mj_ray, wrong hits, speed")}
+def _accuracy_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", nargs="?", help="MJCF file with a camera (default: spheres_model(30), camera 'cam')")
+    parser.add_argument("--out", help="folder for the plot accuracy.png (needs matplotlib)")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 64x48 pixels, 200 rays per family")
+
+
+# name -> (function(args) -> exit status, function adding its arguments to a parser, help)
+BENCHMARKS = {
+    "accuracy": (accuracy, _accuracy_args, "every accuracy choice: error against mj_ray, wrong hits, speed"),
+}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``bench <benchmark>`` to the ``raysensor`` command line."""
     parser = sub.add_parser("bench", help="benchmarks: what accuracy costs in time")
     benchmarks = parser.add_subparsers(dest="benchmark", required=True)
-    acc = benchmarks.add_parser("accuracy", help=BENCHMARKS["accuracy"][1])
-    acc.add_argument("model", nargs="?", help="MJCF file with a camera (default: spheres_model(30), camera 'cam')")
-    acc.add_argument("--out", help="folder for the plot accuracy.png (needs matplotlib)")
-    acc.add_argument("--quick", action="store_true", help="a tiny run: 64x48 pixels, 200 rays per family")
+    for name, (_, add_arguments, help_text) in BENCHMARKS.items():
+        add_arguments(benchmarks.add_parser(name, help=help_text))
 
 
 def run(args: argparse.Namespace) -> int:
