@@ -8,10 +8,19 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from .effects import Status, prepare, world_indices
 from .scene import Scene, _check_bodyexclude
 
 
-class DepthFrame(NamedTuple):
+class _Fields(NamedTuple):
+    depth: np.ndarray
+    range: np.ndarray
+    geomid: np.ndarray
+    normal: np.ndarray
+    points: np.ndarray
+
+
+class DepthFrame(_Fields):
     """One rendered image, (H, W) per field; a batch of worlds adds a leading world axis.
 
     depth: distance along the camera's optical axis (-z of ``cam_xmat``), as MuJoCo's renderer
@@ -20,13 +29,20 @@ class DepthFrame(NamedTuple):
     geomid: int32 id of the geom seen, -1 where nothing is hit.
     normal: (..., 3) unit world-frame surface normal, zeros where nothing is hit.
     points: (..., 3) world-frame hit points, NaN where nothing is hit.
+    status: uint8 :class:`~raysensor.effects.Status` per pixel, only for a camera with effects (else
+      None); then depth and range hold the status's fill where it is not HIT (see :mod:`raysensor.effects`).
+    intensity: per-pixel return intensity with the Intensity effect (0 where not HIT), else None.
+    The tuple holds the first five; status and intensity are attributes.
     """
 
-    depth: np.ndarray
-    range: np.ndarray
-    geomid: np.ndarray
-    normal: np.ndarray
-    points: np.ndarray
+    status: np.ndarray | None = None
+    intensity: np.ndarray | None = None
+
+    @classmethod
+    def with_effects(cls, fields, status: np.ndarray, intensity: np.ndarray | None) -> "DepthFrame":
+        frame = cls(*fields)
+        frame.status, frame.intensity = status, intensity
+        return frame
 
 
 def camera_id(model: mujoco.MjModel, camera: str | int) -> int:
@@ -111,12 +127,18 @@ class DepthCamera:
     supersample: k >= 1 casts k x k sub-pixel rays on a regular grid inside each pixel; a pixel is hit
       if any sub-ray hits, and the sub-ray with the smallest depth supplies all of its fields (the
       nearest surface). k = 1 casts exactly MuJoCo's pixel-centre rays.
+    effects: a list of :mod:`raysensor.effects` applied per pixel (after the supersampling pick) by one
+      kernel built for exactly those effects, their draws keyed by (``seed``, world index, pixel index,
+      :attr:`frame`); range limits and fills then come from :class:`~raysensor.effects.RangeLimits`,
+      not ``max_range``/``no_hit``. Noise acts on the range along the pixel's ray; depth is that range
+      times the ray's cosine to the optical axis (fills are the same in depth and range). No effects:
+      the bare cast. :attr:`frame` counts renders (one per :meth:`render` call; set it to replay one).
     """
 
     def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
                  height: int | None = None, *, bodyexclude: int | str = "auto", max_range: float | None = None,
-                 no_hit: float = np.inf, supersample: int = 1, precision: str = "float32",
-                 device: str = "cpu") -> None:
+                 no_hit: float = np.inf, supersample: int = 1, effects: Sequence = (), seed: int = 0,
+                 precision: str = "float32", device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self.camid = camera_id(model, camera)
@@ -140,6 +162,11 @@ class DepthCamera:
         self.model = model
         self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
         self.scene = Scene(model, bodyexclude=self.bodyexclude, precision=precision, device=device)
+        self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        if self.effects is not None and (self.max_range is not None or self.no_hit != np.inf):
+            raise ValueError("max_range/no_hit: with effects, give them as RangeLimits(max_range=..., no_return=...) "
+                             "in effects")
+        self.frame = 0
 
         k = self.supersample
         self.origins, self.directions = self._pixel_rays(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
@@ -153,23 +180,28 @@ class DepthCamera:
             a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
         self._cos = -self._rays[:, 2]  # depth = range * cos
 
-    def render(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> DepthFrame:
+    def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None,
+               threads: int | None = None) -> DepthFrame:
         """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
 
         The caller has run ``mj_forward`` or ``mj_kinematics``; camera poses are read from
         ``data.cam_xpos`` / ``data.cam_xmat``. All worlds and pixels are cast in one call.
+        world: the world index (an int, or one per MjData) keying the effects' draws; default 0, or
+        0..B-1 for a batch. threads: as :meth:`Scene.cast`.
         """
         batched = not isinstance(data, mujoco.MjData)
         worlds = list(data) if batched else [data]
+        keys = world_indices(world, len(worlds), batched)
+        count, self.frame = self.frame, self.frame + 1
         self.scene.update(worlds if batched else data)
         pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
         rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
         if self.orthographic:  # parallel rays from the image plane: one origin per ray
             pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
             vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
-            hits = self.scene.cast(pnt, vec) if batched else self.scene.cast(pnt[0], vec[0])
+            hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
         else:
-            hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays)
+            hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays, threads=threads)
         B, P, k2 = len(worlds), self.height * self.width, self.supersample**2
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
@@ -187,6 +219,12 @@ class DepthCamera:
             normal = np.take(normal.reshape(-1, 3), pick, axis=0)
             ray = pick % (P * k2)
             rays, starts = np.take(rays, ray, axis=0), np.take(starts, ray, axis=0) if self.orthographic else None
+        if self.effects is not None:
+            frame = self._apply_effects(dist, geomid, normal, rays, starts, pos, rot, keys, count, threads)
+            if batched:
+                return frame
+            return DepthFrame.with_effects((a[0] for a in frame), frame.status[0],
+                                           None if frame.intensity is None else frame.intensity[0])
         shape = (B, self.height, self.width)
         dist, miss, depth = dist.reshape(shape), miss.reshape(shape), depth.astype(dist.dtype).reshape(shape)
         dist[miss] = np.nan  # NaN points where nothing is hit
@@ -197,6 +235,25 @@ class DepthCamera:
         depth[miss] = dist[miss] = self.no_hit
         frame = DepthFrame(depth, dist, geomid.reshape(shape), normal.reshape(*shape, 3), points)
         return frame if batched else DepthFrame(*(a[0] for a in frame))
+
+    def _apply_effects(self, dist, geomid, normal, rays, starts, pos, rot, keys, count, threads) -> DepthFrame:
+        """The batched frame of per-pixel cast results (each pixel's ray: camera-frame ``rays``, (P, 3)
+        shared by the worlds or (B * P, 3)) after the effects."""
+        B, P = len(pos), self.height * self.width
+        rng, status, intensity = self.effects.apply(dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3),
+                                                    rays, 0 if len(rays) == P else P, rot, 1, keys, count,
+                                                    threads=threads)
+        hit = status == Status.HIT
+        rays = rays.reshape(-1, P, 3)
+        depth = np.where(hit, rng * -rays[..., 2], rng).astype(rng.dtype)
+        local = np.where(hit, rng, np.nan)[..., None] * rays  # camera-frame hit points
+        if self.orthographic:
+            local += starts.reshape(-1, P, 3)
+        points = (pos[:, None] + local @ rot.transpose(0, 2, 1)).astype(rng.dtype)
+        shape = (B, self.height, self.width)
+        fields = (depth.reshape(shape), rng.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3),
+                  points.reshape(*shape, 3))
+        return DepthFrame.with_effects(fields, status.reshape(shape), None if intensity is None else intensity.reshape(shape))
 
     def _pixel_rays(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through

@@ -383,6 +383,8 @@ class Effects:
         rot: (1 or W, 3, 3) their rotation into the world frame, world w's at ``w * rot_wstride``;
         worlds: the key's world index of each world; frame: the key's frame counter.
         """
+        if not (geomid.flags.c_contiguous and normal.flags.c_contiguous):
+            raise ValueError("geomid and normal must be C-contiguous (they are edited in place)")
         dev, s, dt = self.device, self._scalar, self._dtype
         vec3 = wp.types.vector(3, s)
         on_cpu = dev.is_cpu

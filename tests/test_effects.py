@@ -16,9 +16,10 @@ XML = """<mujoco>
   <worldbody>
   <geom name="floor" type="plane" size="0 0 1" rgba=".9 .6 .3 1"/>
   <geom name="ball" type="sphere" size="1" pos="6 0 1.5" material="m"/>
-  <geom name="near" type="sphere" size="0.2" pos="0.6 0 2" rgba="1 1 1 1"/>
+  <geom name="near" type="sphere" size="0.2" pos="0.6 0.35 2" rgba="1 1 1 1"/>
   <site name="down" pos="0 0 2"/>
   <site name="ahead" pos="0 0 1.5"/>
+  <camera name="eye" pos="0 0 2" xyaxes="0 -1 0 0.5 0 0.866" fovy="70" resolution="160 120"/>
   <body name="cart" pos="0 0 0"><joint name="x" type="slide" axis="1 0 0"/>
     <geom name="box" type="sphere" size="0.1" pos="-3 0 0.5"/>
   </body>
@@ -82,7 +83,7 @@ def test_range_noise_std_per_distance_band(model):
     err = (scan.range - ref.dist).reshape(len(elevations), n)
     for band, el in enumerate(elevations):
         on = floor.reshape(len(elevations), n)[band]
-        assert on.sum() > 0.9 * n
+        assert on.sum() > 0.8 * n
         d = ref.dist.reshape(len(elevations), n)[band][on]
         sigma = np.mean(noise.s0 + noise.s1 * d + noise.s2 * d**2)
         e = err[band][on]
@@ -366,3 +367,87 @@ def test_rangefinder_noise_is_the_declared_std_around_mujocos_values():
     assert not np.array_equal(rs.rangefinders(model, data, noise=True, seed=10), noisy[0])
     with pytest.raises(TypeError, match="noise must be a bool"):
         rs.Rangefinders(model, noise=0.1)
+
+
+# ---------------------------------------------------------------- depth camera
+
+
+def camera_truth(model, data, cam):
+    """mj_ray's answer for every pixel-centre ray of a DepthCamera, and the world-frame directions."""
+    R = data.cam_xmat[cam.camid].reshape(3, 3)
+    vec = cam.directions.reshape(-1, 3) @ R.T
+    return mj_ray_reference(model, data, data.cam_xpos[cam.camid], vec), vec
+
+
+def test_camera_noise_limits_and_depth(model):
+    data = posed(model)
+    noise = fx.RangeNoise(s0=0.002, s2=0.001)  # stereo-like quadratic growth
+    cam = rs.DepthCamera(model, "eye", effects=[noise, fx.RangeLimits(0.6, 12.0)], seed=8)
+    frame = cam.render(data)
+    ref, vec = camera_truth(model, data, cam)
+    status = frame.status.ravel()
+    d = ref.dist
+    sigma = noise.s0 + noise.s2 * d**2
+    lost = [ref.geomid < 0, d < 0.6 - 6 * sigma, d > 12 + 6 * sigma]  # beyond doubt at 6 sigma
+    expect_lost = np.select(lost, [Status.NO_RETURN, Status.TOO_NEAR, Status.BEYOND_MAX], 99)
+    for s in (Status.NO_RETURN, Status.TOO_NEAR, Status.BEYOND_MAX):
+        assert (expect_lost == s).sum() > 20 and np.all(status[expect_lost == s] == s)
+    assert np.all(frame.range.ravel()[status == Status.TOO_NEAR] == -np.inf)
+    assert np.all(frame.depth.ravel()[status == Status.TOO_NEAR] == -np.inf)
+    hit = status == Status.HIT
+    cos = -cam.directions.reshape(-1, 3)[:, 2]
+    np.testing.assert_allclose(frame.depth.ravel()[hit], frame.range.ravel()[hit] * cos[hit], rtol=1e-6)
+    points = data.cam_xpos[cam.camid] + frame.range.ravel()[hit, None] * vec[hit]
+    np.testing.assert_allclose(frame.points.reshape(-1, 3)[hit], points, atol=1e-5)
+    assert np.all(np.isnan(frame.points.reshape(-1, 3)[~hit]))
+    floor = hit & (ref.geomid == model.geom("floor").id)
+    err = frame.range.ravel() - d
+    for lo, hi in [(2, 3), (3, 5), (5, 8), (8, 11)]:
+        band = floor & (d >= lo) & (d < hi)
+        assert band.sum() > 500, (lo, band.sum())
+        z = err[band] / sigma[band]  # standard normal if the noise follows sigma(d)
+        assert abs(z.mean()) < 4 / np.sqrt(band.sum()) and abs(z.std() - 1) < 4 / np.sqrt(2 * band.sum()), (lo, z.std())
+
+
+def test_camera_intensity_and_dropout(model):
+    data = posed(model)
+    cam = rs.DepthCamera(model, "eye", effects=[fx.Intensity({"near": 0.25}), fx.Dropout(0.25)], seed=1)
+    frame = cam.render(data)
+    ref, vec = camera_truth(model, data, cam)
+    rho = np.array([np.mean(model.geom_rgba[g, :3]) if model.geom_matid[g] < 0 else np.mean(model.mat_rgba[model.geom_matid[g], :3])
+                    for g in range(model.ngeom)])
+    rho[model.geom("near").id] = 0.25
+    hit = frame.status.ravel() == Status.HIT
+    g = ref.geomid[hit]
+    assert len(np.unique(g)) == 3  # floor, ball, near sphere
+    expect = rho[g] * np.abs(np.einsum("ij,ij->i", ref.normal[hit], vec[hit]))
+    np.testing.assert_allclose(frame.intensity.ravel()[hit], expect, rtol=1e-4, atol=1e-6)
+    lit = ref.geomid >= 0
+    rate = (frame.status.ravel()[lit] == Status.DROPPED).mean()
+    assert abs(rate - 0.25) < 4 * np.sqrt(0.25 * 0.75 / lit.sum())
+    assert np.all(np.isnan(frame.depth.ravel()[frame.status.ravel() == Status.DROPPED]))
+    assert rs.DepthCamera(model, "eye").render(data).status is None
+
+
+@pytest.mark.parametrize("supersample", [1, 2])
+def test_camera_batch_and_single_worlds_and_threads_give_identical_draws(model, supersample):
+    datas = [posed(model, x) for x in (0.0, 0.5, -0.8)]
+    cam = rs.DepthCamera(model, "eye", supersample=supersample, effects=ALL_RANDOM, seed=2)
+    cam.frame = 3
+    batch = cam.render(datas, threads=2)
+    assert (batch.status == Status.DROPPED).any()
+    fields = [*rs.DepthFrame._fields, "status", "intensity"]
+    for threads in (1, 2):
+        for w, d in enumerate(datas):
+            cam.frame = 3
+            alone = cam.render(d, world=w, threads=threads)
+            for name in fields:
+                np.testing.assert_array_equal(getattr(alone, name), getattr(batch, name)[w], err_msg=name)
+    assert cam.frame == 4 and not np.array_equal(cam.render(datas[0]).range, batch.range[0], equal_nan=True)
+
+
+def test_camera_effects_refuse_max_range_and_no_hit(model):
+    with pytest.raises(ValueError, match="give them as RangeLimits"):
+        rs.DepthCamera(model, "eye", max_range=3.0, effects=[fx.RangeNoise(0.01)])
+    with pytest.raises(ValueError, match="give them as RangeLimits"):
+        rs.DepthCamera(model, "eye", no_hit=0.0, effects=[fx.RangeNoise(0.01)])
