@@ -18,6 +18,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import warp as wp
 
 from .camera import DepthCamera
 from .check import IN_BAND, compare, mj_ray_reference
@@ -27,19 +28,24 @@ from .scene import Scene
 # ---------------------------------------------------------------- shared helpers
 
 
-def best_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: int = 1) -> dict[str, float]:
-    """Best wall time in seconds of each ``fn()`` over ``repeat`` rounds after ``warmup`` untimed ones.
+def round_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: int = 1) -> dict[str, np.ndarray]:
+    """Wall times in seconds of each ``fn()`` in ``repeat`` rounds after ``warmup`` untimed ones.
     A round runs every function once, so a change in the machine's load hits them all alike."""
     for _ in range(warmup):
         for fn in fns.values():
             fn()
-    best = dict.fromkeys(fns, np.inf)
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeat):
         for name, fn in fns.items():
             t = time.perf_counter()
             fn()
-            best[name] = min(best[name], time.perf_counter() - t)
-    return best
+            times[name].append(time.perf_counter() - t)
+    return {name: np.array(t) for name, t in times.items()}
+
+
+def best_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: int = 1) -> dict[str, float]:
+    """Best wall time in seconds of each ``fn()`` over interleaved rounds (see :func:`round_times`)."""
+    return {name: float(t.min()) for name, t in round_times(fns, repeat, warmup).items()}
 
 
 def pixel_rays(model: mujoco.MjModel, data: mujoco.MjData, camera: int | str, width: int, height: int,
@@ -374,7 +380,7 @@ def accuracy(args: argparse.Namespace) -> int:
         return 2
     quick = args.quick
     width, height = (64, 48) if quick else (640, 480)
-    repeat = 2 if quick else 15
+    repeat = 2 if quick else 40
     cases = hard_cases(n=200 if quick else 2000)
     hard_refs = [mj_ray_reference(c.model, c.data, c.pnt, c.vec) for c in cases]
     pnt, vec = pixel_rays(model, data, cam, width, height)
@@ -454,8 +460,102 @@ def _accuracy_args(parser: argparse.ArgumentParser) -> None:
 
 
 # name -> (function(args) -> exit status, function adding its arguments to a parser, help)
+# ---------------------------------------------------------------- speed: side by side with mj_multiRay
+
+
+def _multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
+    """mj_multiRay over the same rays (MuJoCo's fast C path, one thread): (cast(), its geomid output)."""
+    flat = np.ascontiguousarray(vec, np.float64).ravel()
+    geomid, dist = np.empty(len(vec), np.int32), np.empty(len(vec))
+
+    def cast() -> None:
+        mujoco.mj_multiRay(model, data, pnt, flat, None, 1, -1, geomid, dist, None, len(vec), mujoco.mjMAXVAL)
+
+    return cast, geomid
+
+
+def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray) -> float:
+    """Ray-sphere tests the kernel actually runs per ray (brute force would run one per sphere)."""
+    from .cast import ray_kernel, tile_count
+
+    scene = Scene(model)
+    scene._kernel = ray_kernel("float32", scene.nsphere > 0, scene.nplane > 0, cull=scene._cull, count_tests=True)
+    scene._kernel.module.load(scene.device, 1)
+    scene._tests = wp.zeros(tile_count(1, len(vec)), dtype=wp.int32)
+    scene.update(data)
+    scene.cast(pnt, vec)
+    return float(scene._tests.numpy().sum()) / len(vec)
+
+
+def _rates(nray: int, times: np.ndarray) -> str:
+    rate = nray / times / 1e6
+    return f"{rate.max():.1f} / {np.median(rate):.1f}"
+
+
+def speed(args: argparse.Namespace) -> int:
+    """Mrays/s of the public sensors (``DepthCamera.render``, ``Lidar.scan``) against mj_multiRay on the
+    same rays, alternating in one process; best / median of the rounds."""
+    from .lidar import Lidar
+    from .patterns import spinning
+
+    repeat = 3 if args.quick else args.repeat
+    counts = (10, 100) if args.quick else (10, 100, 1000)
+    width, height = (160, 120) if args.quick else (640, 480)
+    print(f"raysensor bench speed: float32, {width}x{height} depth camera, a floor plane + N spheres "
+          f"(models.spheres_model); Mrays/s best / median of {repeat} alternating rounds")
+    rows = []
+    for n in counts:
+        model = spheres_model(n)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        cam = DepthCamera(model, "cam", width, height)
+        pnt, vec = pixel_rays(model, data, "cam", width, height)
+        pnt = pnt[0]  # a perspective camera: one origin
+        peer, peer_geomid = _multiray(model, data, pnt, vec)
+        times = round_times({"raysensor": lambda: cam.render(data), "mj_multiRay": peer}, repeat)
+        ratio = times["mj_multiRay"].min() / times["raysensor"].min()
+        same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
+        rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
+                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec):.2f}", f"{same:.4%}"])
+    print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "sphere tests per ray",
+                        "same geom as mj_multiRay"], rows))
+
+    model = spheres_model(100)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    samples = 180 if args.quick else 1800
+    lidar = Lidar(model, "lidar", spinning(channels=16, vertical_fov=(-15, 15), horizontal_samples=samples))
+    site = model.site("lidar").id
+    world = lidar.pattern.directions @ data.site_xmat[site].reshape(3, 3).T
+    peer, _ = _multiray(model, data, data.site_xpos[site].copy(), world)
+    times = round_times({"scan": lambda: lidar.scan(data), "mj_multiRay": peer}, repeat * 3)
+    print(f"\nLidar 16 x {samples} on 100 spheres: {1 / times['scan'].min():.0f} scans/s best, "
+          f"{1 / np.median(times['scan']):.0f} median; mj_multiRay {1 / times['mj_multiRay'].min():.0f} scans/s best")
+
+    nworld, side = (16, 32) if args.quick else (256, 64)
+    worlds = []
+    for k in range(nworld):
+        d = mujoco.MjData(model)
+        d.qpos[:] = 0
+        mujoco.mj_forward(model, d)
+        worlds.append(d)
+    batch_cam = DepthCamera(model, "cam", side, side)
+    times = round_times({"batch": lambda: batch_cam.render(worlds)}, repeat)
+    print(f"Batch of {nworld} worlds, {side}x{side} camera, 100 spheres: "
+          f"{_rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
+    print("\nOpen3D, Mitsuba and MuJoCo Warp are not run by this benchmark; see the README for their "
+          "figures from shared/DESIGN.md.")
+    return 0
+
+
+def _speed_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=7, help="rounds (default 7)")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 160x120, 10 and 100 spheres")
+
+
 BENCHMARKS = {
     "accuracy": (accuracy, _accuracy_args, "every accuracy choice: error against mj_ray, wrong hits, speed"),
+    "speed": (speed, _speed_args, "Mrays/s of the sensors against mj_multiRay on the same rays"),
 }
 
 

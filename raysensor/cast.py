@@ -159,61 +159,66 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     best_slot[l] = wp.where(better, nsphere + k, best_slot[l])
 
         if wp.static(has_spheres):
-            # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
-            oc = vec3()
-            for l in range(TILE):
-                oc += vec3(ox[l], oy[l], oz[l])
-            oc = oc * inv_tile
-            rho = zero
-            axis_len = wp.length(axis)
-            axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
-            cos_b = wp.where(axis_len > zero, one, -one)
-            for l in range(TILE):
-                rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
-                cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
-            sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-            nleaf = node_radius.shape[1] // 2
-            far = best[0]  # the farthest of the tile's nearest hits so far (planes are done)
-            for l in range(TILE):
-                far = wp.max(far, best[l])
+            if wp.static(cull):
+                # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
+                oc = vec3()
+                for l in range(TILE):
+                    oc += vec3(ox[l], oy[l], oz[l])
+                oc = oc * inv_tile
+                rho = zero
+                axis_len = wp.length(axis)
+                axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
+                cos_b = wp.where(axis_len > zero, one, -one)
+                for l in range(TILE):
+                    rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
+                    cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
+                sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
+                nleaf = node_radius.shape[1] // 2
+                far = best[0]  # the farthest of the tile's nearest hits so far (planes are done)
+                for l in range(TILE):
+                    far = wp.max(far, best[l])
             ntest = int(0)
             stack = stack_t()  # nodes still to visit: depth first, nearer child first
             depth = int(0)
             node = int(1)
             while node > 0:
-                visit = node_radius[w, node] >= zero
+                first = int(0)  # without culling: one pass over every sphere
+                last = nsphere
                 if wp.static(cull):
+                    visit = node_radius[w, node] >= zero
                     if visit:
                         visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, node_pos[w, node], node_radius[w, node])
-                if visit and node < nleaf:
-                    near = 2 * node
-                    if wp.dot(node_pos[w, near + 1] - oc, axis) < wp.dot(node_pos[w, near] - oc, axis):
-                        near += 1
-                    stack[depth] = near ^ 1  # its sibling, for later
-                    depth += 1
-                    node = near
-                    continue
-                if visit:
-                    first = (node - nleaf) * LEAF
-                    for k in range(first, wp.min(first + LEAF, nsphere)):
-                        c = sphere_pos[w, k]
-                        r = sphere_radius[w, k]
-                        if wp.static(cull):
-                            if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c, r):
-                                continue
-                        g = sphere_geomid[w, k]
-                        if wp.static(count_tests):
-                            ntest += TILE
-                        for l in range(TILE):
-                            t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
-                                # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
-                            better = wp.where(t == best[l], g < best_geom[l], t < best[l])
-                            best[l] = wp.where(better, t, best[l])
-                            best_geom[l] = wp.where(better, g, best_geom[l])
-                            best_slot[l] = wp.where(better, k, best_slot[l])
-                    far = best[0]
+                    if visit and node < nleaf:
+                        near = 2 * node
+                        if wp.dot(node_pos[w, near + 1] - oc, axis) < wp.dot(node_pos[w, near] - oc, axis):
+                            near += 1
+                        stack[depth] = near ^ 1  # its sibling, for later
+                        depth += 1
+                        node = near
+                        continue
+                    first = wp.where(visit, (node - nleaf) * LEAF, 0)  # a leaf: its spheres
+                    last = wp.where(visit, wp.min(first + LEAF, nsphere), 0)
+                for k in range(first, last):
+                    c = sphere_pos[w, k]
+                    r = sphere_radius[w, k]
+                    if wp.static(cull):
+                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c, r):
+                            continue
+                    g = sphere_geomid[w, k]
+                    if wp.static(count_tests):
+                        ntest += TILE
                     for l in range(TILE):
-                        far = wp.max(far, best[l])
+                        t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
+                        # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
+                        better = wp.where(t == best[l], g < best_geom[l], t < best[l])
+                        best[l] = wp.where(better, t, best[l])
+                        best_geom[l] = wp.where(better, g, best_geom[l])
+                        best_slot[l] = wp.where(better, k, best_slot[l])
+                if wp.static(cull):
+                    if last > first:
+                        far = best[0]
+                        for l in range(TILE):
+                            far = wp.max(far, best[l])
                 node = 0
                 if depth > 0:
                     depth -= 1

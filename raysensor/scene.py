@@ -130,8 +130,8 @@ class Scene:
             warnings.warn(msg, stacklevel=2)
 
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method,
-                                  cull=self.nsphere > CULL_ABOVE)
+        self._cull = self.nsphere > CULL_ABOVE
+        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method, cull=self._cull)
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device
@@ -141,6 +141,23 @@ class Scene:
         self.nworld = 0
         self.batched = False
         self._tests = wp.empty(0, dtype=wp.int32, device=dev)  # per-tile test counts, for the benchmark
+        self._buffers: dict[str, tuple[np.ndarray, wp.array]] = {}
+        # trees are built only where the kernel culls; it reads these placeholders otherwise
+        self._node_pos = wp.zeros((1, 2), dtype=wp.types.vector(3, self._scalar), device=dev)
+        self._node_radius = wp.zeros((1, 2), dtype=self._scalar, device=dev)
+
+    def _put(self, name: str, values: np.ndarray, dtype) -> wp.array:
+        """Device array ``name`` holding ``values``; on the CPU a persistent buffer is refilled in place."""
+        if not self.device.is_cpu:
+            return wp.array(values, dtype=dtype, device=self.device)
+        host, arr = self._buffers.get(name, (None, None))
+        if host is None or host.shape != values.shape:
+            inner = len(getattr(dtype, "_shape_", ()))  # 1 for vectors, 2 for matrices
+            arr = wp.empty(values.shape[: values.ndim - inner], dtype=dtype, device=self.device)
+            host = arr.numpy()  # a view on the CPU
+            self._buffers[name] = host, arr
+        host[...] = values
+        return arr
 
     @property
     def nsphere(self) -> int:
@@ -171,19 +188,23 @@ class Scene:
             self._check_data(d)
         xpos = np.stack([d.geom_xpos for d in worlds])  # (W, ngeom, 3)
         xmat = np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
-        dev, s = self.device, self._scalar
+        s = self._scalar
+        vec3, mat33 = wp.types.vector(3, s), wp.types.matrix((3, 3), s)
         sp, pl = self.sphere_ids, self.plane_ids
         radius = self.model.geom_size[sp, 0]
-        order, node_pos, node_radius = sphere_tree(xpos[:, sp], radius)
-        self._sphere_pos = wp.array(np.take_along_axis(xpos[:, sp], order[..., None], 1), dtype=wp.types.vector(3, s),
-                                    device=dev)
-        self._sphere_radius = wp.array(radius[order], dtype=s, device=dev)
-        self._sphere_geomid = wp.array(sp[order], dtype=wp.int32, device=dev)
-        self._node_pos = wp.array(node_pos, dtype=wp.types.vector(3, s), device=dev)
-        self._node_radius = wp.array(node_radius, dtype=s, device=dev)
-        self._plane_pos = wp.array(xpos[:, pl], dtype=wp.types.vector(3, s), device=dev)
+        if self._cull:
+            order, node_pos, node_radius = sphere_tree(xpos[:, sp], radius)
+        else:  # the kernel loops over every sphere and reads no tree
+            order, node_pos, node_radius = np.broadcast_to(np.arange(len(sp)), (len(worlds), len(sp))), None, None
+        self._sphere_pos = self._put("sphere_pos", np.take_along_axis(xpos[:, sp], order[..., None], 1), vec3)
+        self._sphere_radius = self._put("sphere_radius", radius[order], s)
+        self._sphere_geomid = self._put("sphere_geomid", sp[order], wp.int32)
+        if self._cull:
+            self._node_pos = self._put("node_pos", node_pos, vec3)
+            self._node_radius = self._put("node_radius", node_radius, s)
+        self._plane_pos = self._put("plane_pos", xpos[:, pl], vec3)
         # geom_xmat's columns are the local axes; store them as rows
-        self._plane_axes = wp.array(np.swapaxes(xmat[:, pl], -1, -2), dtype=wp.types.matrix((3, 3), s), device=dev)
+        self._plane_axes = self._put("plane_axes", np.swapaxes(xmat[:, pl], -1, -2), mat33)
         self.nworld = len(worlds)
         self.batched = batched
 

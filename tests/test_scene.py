@@ -251,11 +251,12 @@ def test_culling_changes_nothing(nsphere):
     vec = target - cam + rng.normal(size=(20000, 3)) * r  # many rays near silhouettes
     vec = vec[np.argsort(np.arctan2(vec[:, 1], vec[:, 0]))]  # coherent tiles, as a camera's
     scene = rs.Scene(model)
-    scene.update(data)
 
     def use(cull):
+        scene._cull = cull
         scene._kernel = ray_kernel("float32", True, True, "stable", cull=cull)
         scene._kernel.module.load(scene.device, 1)
+        scene.update(data)
 
     use(True)
     culled = scene.cast(cam, vec)
