@@ -553,9 +553,66 @@ def _speed_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a tiny run: 160x120, 10 and 100 spheres")
 
 
+# ---------------------------------------------------------------- what each effect costs
+
+
+def effect_variants() -> dict[str, list]:
+    """The effects benchmarked one at a time (typical parameters), and all of them together."""
+    from . import effects as fx
+
+    each = {"RangeLimits": [fx.RangeLimits(0.5, 8.0)], "RangeNoise": [fx.RangeNoise(0.01, 0.002, 0.0005, 0.001)],
+            "Quantization": [fx.Quantization(0.004)], "Dropout": [fx.Dropout(0.05)],
+            "Intensity": [fx.Intensity(attenuation=0.004)]}
+    return {**each, "Intensity + IntensityDropout": [fx.Intensity(), fx.IntensityDropout(0.4, 0.2)],
+            "all of them": [*(e for group in each.values() for e in group), fx.IntensityDropout(0.4, 0.2)]}
+
+
+def effects(args: argparse.Namespace) -> int:
+    """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
+    without effects and with each effect alone, on the same rays, alternating in one process."""
+    from .lidar import Lidar
+    from .patterns import spinning
+
+    repeat = 3 if args.quick else args.repeat
+    model = spheres_model(30)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    pattern = spinning(16, (-15, 15), 256) if args.quick else spinning(64, (-22.5, 22.5), 2048)
+    width, height = (64, 48) if args.quick else (640, 480)
+    lidar, cam = Lidar(model, "lidar", pattern), DepthCamera(model, "cam", width, height)
+    site, camid = lidar.site, cam.camid
+    sensors = {  # name: (bare cast, the sensor with these effects)
+        f"Lidar, {len(pattern)} rays": (
+            lambda: (lidar.scene.update(data),
+                     lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)),
+            lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data)),
+        f"DepthCamera, {width}x{height}": (
+            lambda: (cam.scene.update(data), cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
+            lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data)),
+    }
+    rows = []
+    for sensor, (bare, make) in sensors.items():
+        fns = {"bare cast": bare, "no effects": make([])}
+        fns.update({name: make(e) for name, e in effect_variants().items()})
+        times = best_times(fns, repeat)
+        base = times["bare cast"]
+        rows += [[sensor if k == 0 else "", name, f"{t * 1e3:.2f}", f"{(t / base - 1) * 100:+.1f}%"]
+                 for k, (name, t) in enumerate(times.items())]
+    print(f"raysensor bench effects: float32, spheres_model(30) (a floor and 30 spheres); best of {repeat} "
+          "rounds, each round running every variant once in turn; bare cast = Scene.update + Scene.cast_frame\n")
+    print(format_table(["sensor", "variant", "ms", "cost vs bare cast"], rows))
+    return 0
+
+
+def _effects_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=15, help="rounds (default 15)")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 16x256 lidar, 64x48 camera")
+
+
 BENCHMARKS = {
     "accuracy": (accuracy, _accuracy_args, "every accuracy choice: error against mj_ray, wrong hits, speed"),
     "speed": (speed, _speed_args, "Mrays/s of the sensors against mj_multiRay on the same rays"),
+    "effects": (effects, _effects_args, "cost of each sensor effect against the bare cast"),
 }
 
 

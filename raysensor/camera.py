@@ -8,6 +8,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from .cast import PRECISIONS
 from .effects import Status, prepare, world_indices
 from .scene import Scene, _check_bodyexclude
 
@@ -179,6 +180,8 @@ class DepthCamera:
         self._origins, self._rays = (
             a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
         self._cos = -self._rays[:, 2]  # depth = range * cos
+        if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
+            self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None,
                threads: int | None = None) -> DepthFrame:
@@ -240,16 +243,17 @@ class DepthCamera:
         """The batched frame of per-pixel cast results (each pixel's ray: camera-frame ``rays``, (P, 3)
         shared by the worlds or (B * P, 3)) after the effects."""
         B, P = len(pos), self.height * self.width
+        shared = rays is self._rays  # one pixel ray each (no supersampling pick): the same in every world
         rng, status, intensity = self.effects.apply(dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3),
-                                                    rays, 0 if len(rays) == P else P, rot, 1, keys, count,
-                                                    threads=threads)
+                                                    self._effect_rays if shared else rays, 0 if shared else P, rot, 1,
+                                                    keys, count, threads=threads)
         hit = status == Status.HIT
         rays = rays.reshape(-1, P, 3)
         depth = np.where(hit, rng * -rays[..., 2], rng).astype(rng.dtype)
         local = np.where(hit, rng, np.nan)[..., None] * rays  # camera-frame hit points
         if self.orthographic:
             local += starts.reshape(-1, P, 3)
-        points = (pos[:, None] + local @ rot.transpose(0, 2, 1)).astype(rng.dtype)
+        points = np.stack([pos[b] + local[b] @ rot[b].T for b in range(B)]).astype(rng.dtype)
         shape = (B, self.height, self.width)
         fields = (depth.reshape(shape), rng.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3),
                   points.reshape(*shape, 3))

@@ -223,45 +223,63 @@ def _check_effects(effects) -> dict[type, object]:
     return chosen
 
 
+TILE = 16  # rays per thread
+
+
+@functools.cache
+def params_struct(precision: str):
+    """The Warp struct of an effects launch's scalar arguments, in one precision."""
+    scalar = PRECISIONS[precision][0]
+
+    @wp.struct
+    class Params:
+        total: int  # rays in the launch (worlds x nray)
+        nray: int
+        vec_wstride: int
+        rot_wstride: int
+        seed: int
+        frame: int
+        ray_offset: int  # the key's ray index is ray_offset + ray
+        attenuation: scalar
+        s0: scalar
+        s1: scalar
+        s2: scalar
+        bias: scalar
+        resolution: scalar
+        p_drop: scalar
+        p_zero_intensity: scalar
+        intensity_limit: scalar
+        min_range: scalar
+        max_range: scalar
+        fill_no_return: scalar
+        fill_beyond: scalar
+        fill_near: scalar
+        fill_dropped: scalar
+
+    return Params
+
+
 @functools.cache
 def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool,
                    intensity_dropout: bool, intensity: bool, falloff: bool) -> wp.Kernel:
-    """The post-processing kernel for one combination of effects (one thread per ray); the code of
-    every effect that is off is not compiled in."""
+    """The post-processing kernel for one combination of effects (a tile of ``TILE`` rays per thread);
+    the code of every effect that is off is not compiled in."""
     scalar = PRECISIONS[precision][0]
     vec3 = wp.types.vector(3, scalar)
     mat33 = wp.types.matrix((3, 3), scalar)
+    Params = params_struct(precision)
     zero, one = scalar(0.0), scalar(1.0)
     hit, no_return, beyond, near, dropped = (wp.uint8(int(s)) for s in Status)
+    random = noise or dropout or intensity_dropout
 
     @wp.kernel(module="unique", enable_backward=False)
     def apply(
+        p: Params,
         dist: wp.array(dtype=scalar),  # the cast's distance along the unit ray, -1 on a miss
-        vec: wp.array(dtype=vec3),  # ray directions (unit), rotated by rot into the world frame
-        vec_wstride: int,
+        vec: wp.array(dtype=vec3),  # unit ray directions, rotated by rot into the world frame
         rot: wp.array(dtype=mat33),
-        rot_wstride: int,
-        nray: int,
         world: wp.array(dtype=wp.int32),  # the key's world index of each world of the batch
-        seed: int,
-        frame: int,
-        ray_offset: int,  # the key's ray index is ray_offset + ray
         refl: wp.array(dtype=scalar),  # per geom
-        attenuation: scalar,
-        s0: scalar,
-        s1: scalar,
-        s2: scalar,
-        bias: scalar,
-        resolution: scalar,
-        p_drop: scalar,
-        p_zero_intensity: scalar,
-        intensity_limit: scalar,
-        min_range: scalar,
-        max_range: scalar,
-        fill_no_return: scalar,
-        fill_beyond: scalar,
-        fill_near: scalar,
-        fill_dropped: scalar,
         start: int,
         geomid: wp.array(dtype=wp.int32),  # read, and set to -1 where the status is not HIT
         normal: wp.array(dtype=vec3),  # read, and zeroed where the status is not HIT
@@ -269,62 +287,66 @@ def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dr
         status: wp.array(dtype=wp.uint8),
         out_intensity: wp.array(dtype=scalar),
     ):
-        k = wp.tid() + start
-        w = k // nray
-        i = k - w * nray
-        d = dist[k]
-        s = hit
-        if geomid[k] < 0:
-            s = no_return
-        key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(seed, world[w])), frame)), ray_offset + i)
-        value = zero
-        if wp.static(intensity):
-            if s == hit:
-                u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
-                value = refl[geomid[k]] * wp.abs(wp.dot(normal[k], u))
-                value = value * wp.exp(-attenuation * d)
-                if wp.static(falloff):
-                    value = value / (d * d)
-        if wp.static(dropout):
-            if s == hit:
-                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
-                if wp.randf(state) < p_drop:
-                    s = dropped
-        if wp.static(intensity_dropout):
-            if s == hit:
-                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
-                p = p_zero_intensity * wp.max(zero, one - value / intensity_limit)
-                if wp.randf(state) < p:
-                    s = dropped
-        if wp.static(noise):
-            if s == hit:
-                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
-                d = d + bias + (s0 + (s1 + s2 * d) * d) * scalar(wp.randn(state))
-        if wp.static(quantize):
-            d = resolution * wp.round(d / resolution)
-        if wp.static(limits):
-            if s == hit:
-                if d > max_range:
-                    s = beyond
-                elif d < min_range:
-                    s = near
-        r = d
-        if s == no_return:
-            r = fill_no_return
-        elif s == beyond:
-            r = fill_beyond
-        elif s == near:
-            r = fill_near
-        elif s == dropped:
-            r = fill_dropped
-        out_range[k] = r
-        status[k] = s
-        if s != hit:
-            geomid[k] = -1
-            normal[k] = vec3()
-            value = zero
-        if wp.static(intensity):
-            out_intensity[k] = value
+        k0 = (wp.tid() + start) * wp.static(TILE)
+        for l in range(wp.static(TILE)):
+            k = k0 + l
+            if k < p.total:
+                w = k // p.nray
+                i = k - w * p.nray
+                d = dist[k]
+                s = hit
+                if geomid[k] < 0:
+                    s = no_return
+                key = wp.uint32(0)
+                if wp.static(random):
+                    key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world[w])), p.frame)),
+                                       p.ray_offset + i)
+                value = zero
+                if wp.static(intensity):
+                    if s == hit:
+                        u = rot[w * p.rot_wstride] * vec[w * p.vec_wstride + i]
+                        value = refl[geomid[k]] * wp.abs(wp.dot(normal[k], u)) * wp.exp(-p.attenuation * d)
+                        if wp.static(falloff):
+                            value = value / (d * d)
+                if wp.static(dropout):
+                    if s == hit:
+                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
+                        if wp.randf(state) < p.p_drop:
+                            s = dropped
+                if wp.static(intensity_dropout):
+                    if s == hit:
+                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
+                        if wp.randf(state) < p.p_zero_intensity * wp.max(zero, one - value / p.intensity_limit):
+                            s = dropped
+                if wp.static(noise):
+                    if s == hit:
+                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
+                        d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
+                if wp.static(quantize):
+                    d = p.resolution * wp.round(d / p.resolution)
+                if wp.static(limits):
+                    if s == hit:
+                        if d > p.max_range:
+                            s = beyond
+                        elif d < p.min_range:
+                            s = near
+                r = d
+                if s == no_return:
+                    r = p.fill_no_return
+                elif s == beyond:
+                    r = p.fill_beyond
+                elif s == near:
+                    r = p.fill_near
+                elif s == dropped:
+                    r = p.fill_dropped
+                out_range[k] = r
+                status[k] = s
+                if s != hit:
+                    geomid[k] = -1
+                    normal[k] = vec3()
+                    value = zero
+                if wp.static(intensity):
+                    out_intensity[k] = value
 
     return apply
 
@@ -356,16 +378,17 @@ class Effects:
         noise = c.get(RangeNoise, RangeNoise())
         inten = c.get(Intensity)
         idrop = c.get(IntensityDropout, IntensityDropout(0.0, 1.0))
-        self._params = [
-            wp.array(reflectivity(model, inten.reflectivity) if inten else np.zeros(0), dtype=self._scalar,
-                     device=self.device),
-            inten.attenuation if inten else 0.0,
-            noise.s0, noise.s1, noise.s2, noise.bias,
-            c[Quantization].resolution if Quantization in c else 1.0,
-            c[Dropout].probability if Dropout in c else 0.0,
-            idrop.zero_intensity, idrop.limit,
-            lim.min_range, lim.max_range, lim.no_return, lim.beyond_max, lim.too_near, lim.dropped,
-        ]
+        self._refl = wp.array(reflectivity(model, inten.reflectivity) if inten else np.zeros(0), dtype=self._scalar,
+                              device=self.device)
+        p = self._params = params_struct(precision)()
+        p.attenuation = inten.attenuation if inten else 0.0
+        p.s0, p.s1, p.s2, p.bias = noise.s0, noise.s1, noise.s2, noise.bias
+        p.resolution = c[Quantization].resolution if Quantization in c else 1.0
+        p.p_drop = c[Dropout].probability if Dropout in c else 0.0
+        p.p_zero_intensity, p.intensity_limit = idrop.zero_intensity, idrop.limit
+        p.min_range, p.max_range = lim.min_range, lim.max_range
+        p.fill_no_return, p.fill_beyond, p.fill_near, p.fill_dropped = lim.no_return, lim.beyond_max, lim.too_near, lim.dropped
+        p.seed = self.seed
         self.kernel = effects_kernel(precision, RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c,
                                      IntensityDropout in c, inten is not None, bool(inten and inten.falloff))
         self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
@@ -394,19 +417,18 @@ class Effects:
         status = np.empty(R, np.uint8)
         inten = np.empty(R if self.intensity else 0, dt)
 
-        outs = [wp.array(geomid.reshape(-1), dtype=wp.int32, device=dev, copy=not on_cpu),
-                wp.array(normal.reshape(-1, 3), dtype=vec3, device=dev, copy=not on_cpu),
-                wp.array(rng, dtype=s, device=dev, copy=not on_cpu),
-                wp.array(status, dtype=wp.uint8, device=dev, copy=not on_cpu),
-                wp.array(inten, dtype=s, device=dev, copy=not on_cpu)]
-        inputs = [wp.array(dist.reshape(-1), dtype=s, device=dev, copy=not on_cpu),
-                  wp.array(np.ascontiguousarray(vec, dt).reshape(-1, 3), dtype=vec3, device=dev),
-                  vec_wstride,
-                  wp.array(np.ascontiguousarray(rot, dt).reshape(-1, 3, 3), dtype=wp.types.matrix((3, 3), s), device=dev),
-                  rot_wstride, nray, wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=dev),
-                  self.seed, int(frame) % 2**31, int(ray_offset), *self._params]
-        launch_sliced(self.kernel, R, inputs, outs, dev, threads)
+        def arr(a, dtype, shape=None):  # zero-copy on the CPU where the dtype matches
+            a = np.ascontiguousarray(a, dtype=None if dtype in (wp.int32, wp.uint8) else dt)
+            return wp.array(a if shape is None else a.reshape(shape), dtype=dtype, device=dev, copy=not on_cpu)
+
+        outs = [arr(geomid, wp.int32, -1), arr(normal, vec3, (-1, 3)), arr(rng, s), arr(status, wp.uint8), arr(inten, s)]
+        p = self._params
+        p.total, p.nray, p.vec_wstride, p.rot_wstride = R, nray, vec_wstride, rot_wstride
+        p.frame, p.ray_offset = int(frame) % 2**31, int(ray_offset)
+        inputs = [p, arr(dist, s, -1), arr(vec, vec3, (-1, 3)), arr(rot, wp.types.matrix((3, 3), s), (-1, 3, 3)),
+                  wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=dev), self._refl]
+        launch_sliced(self.kernel, -(-R // TILE), inputs, outs, dev, threads)
         if not on_cpu:
-            for host, arr in zip((geomid.reshape(-1), normal.reshape(-1, 3), rng, status, inten), outs):
-                host[...] = arr.numpy()
+            for host, out in zip((geomid.reshape(-1), normal.reshape(-1, 3), rng, status, inten), outs):
+                host[...] = out.numpy()
         return rng.reshape(shape), status.reshape(shape), inten.reshape(shape) if self.intensity else None

@@ -8,6 +8,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from .cast import PRECISIONS
 from .effects import Status, prepare, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene
@@ -143,6 +144,8 @@ class Lidar:
         if self.effects is not None and (min_range is not None or max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
         self.frame = 0
+        if self.effects is not None:  # the directions in the kernel's precision, converted once
+            self._directions = self.pattern.directions.astype(PRECISIONS[precision][1])
         self._shared_origin = not np.any(self.pattern.origins)
 
     @property
@@ -180,14 +183,15 @@ class Lidar:
             pnt = pos[..., None, :] + self.pattern.origins @ rot_t
             dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t, threads=threads)
         if self.effects is not None:
-            rng, status, intensity = self.effects.apply(dist, geomid, normal, self.pattern.directions, 0,
+            rng, status, intensity = self.effects.apply(dist, geomid, normal, self._directions, 0,
                                                         rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
             return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity)
-        ok = geomid >= 0
+        # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)
+        lost = geomid < 0
         if self.min_range is not None or self.max_range is not None:
             lo = 0.0 if self.min_range is None else self.min_range
             hi = np.inf if self.max_range is None else self.max_range
-            ok &= (dist >= lo) & (dist <= hi)
-            geomid = np.where(ok, geomid, -1).astype(np.int32)
-            normal = np.where(ok[..., None], normal, 0).astype(dist.dtype)
-        return Scan(np.where(ok, dist, np.inf).astype(dist.dtype), geomid, normal, self.pattern, pos, rot)
+            lost |= (dist < lo) | (dist > hi)
+            geomid[lost], normal[lost] = -1, 0
+        np.copyto(dist, np.inf, where=lost)
+        return Scan(dist, geomid, normal, self.pattern, pos, rot)

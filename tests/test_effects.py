@@ -1,6 +1,8 @@
 """Sensor effects against their formulas, with the true ranges, normals and geoms from mj_ray;
 reproducibility of the random draws; cost-free absence; bad parameters."""
 
+import re
+
 import mujoco
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ XML = """<mujoco>
   <site name="down" pos="0 0 2"/>
   <site name="ahead" pos="0 0 1.5"/>
   <camera name="eye" pos="0 0 2" xyaxes="0 -1 0 0.5 0 0.866" fovy="70" resolution="160 120"/>
+  <camera name="ortho" pos="0 0 1.5" xyaxes="0 -1 0 0 0 1" projection="orthographic" fovy="3" resolution="30 20"/>
   <body name="cart" pos="0 0 0"><joint name="x" type="slide" axis="1 0 0"/>
     <geom name="box" type="sphere" size="0.1" pos="-3 0 0.5"/>
   </body>
@@ -446,8 +449,44 @@ def test_camera_batch_and_single_worlds_and_threads_give_identical_draws(model, 
     assert cam.frame == 4 and not np.array_equal(cam.render(datas[0]).range, batch.range[0], equal_nan=True)
 
 
+@pytest.mark.parametrize("camera, supersample", [("eye", 1), ("eye", 2), ("ortho", 1), ("ortho", 2)])
+def test_camera_with_neutral_effects_equals_the_bare_camera(model, camera, supersample):
+    datas = [posed(model, x) for x in (0.0, 0.6)]
+    bare = rs.DepthCamera(model, camera, supersample=supersample).render(datas)
+    frame = rs.DepthCamera(model, camera, supersample=supersample, effects=[fx.RangeLimits()]).render(datas)
+    hit = bare.geomid >= 0
+    assert hit.any() and (~hit).any()
+    np.testing.assert_array_equal(frame.status, np.where(hit, Status.HIT, Status.NO_RETURN))
+    for name in ("depth", "range", "geomid", "normal"):
+        np.testing.assert_array_equal(getattr(frame, name), getattr(bare, name), err_msg=name)
+    np.testing.assert_allclose(frame.points, bare.points, rtol=1e-6, atol=1e-6)
+
+
 def test_camera_effects_refuse_max_range_and_no_hit(model):
     with pytest.raises(ValueError, match="give them as RangeLimits"):
         rs.DepthCamera(model, "eye", max_range=3.0, effects=[fx.RangeNoise(0.01)])
     with pytest.raises(ValueError, match="give them as RangeLimits"):
         rs.DepthCamera(model, "eye", no_hit=0.0, effects=[fx.RangeNoise(0.01)])
+
+
+# ---------------------------------------------------------------- specialisation and the benchmark
+
+
+def test_one_kernel_per_effect_combination(model):
+    pattern = patterns.spinning(2, (-10, 10), 8)
+    a = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.1), fx.Dropout(0.2)])
+    b = rs.Lidar(model, "down", pattern, effects=[fx.Dropout(0.7), fx.RangeNoise(0.3, bias=1.0)])  # other values, order
+    c = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.1)])
+    assert a.effects.kernel is b.effects.kernel and a.effects.kernel is not c.effects.kernel
+    assert rs.Lidar(model, "down", pattern).effects is None  # no effects: no effects kernel, the bare cast
+
+
+def test_bench_effects_quick_prints_every_variant(capsys):
+    from raysensor.bench import effect_variants
+    from raysensor.cli import main
+
+    assert main(["bench", "effects", "--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "Lidar, 4096 rays" in out and "DepthCamera, 64x48" in out
+    for name in ["bare cast", "no effects", *effect_variants()]:
+        assert len(re.findall(rf"\| {re.escape(name)} +\|", out)) == 2, name
