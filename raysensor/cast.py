@@ -35,10 +35,11 @@ MIN_TILES_PER_THREAD = 256
 
 @functools.cache
 def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str = "stable",
-               cull: bool = True, count_tests: bool = False) -> wp.Kernel:
+               cull: bool = True, count_tests: bool = False, exclude_per_ray: bool = False) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring). ``cull=False`` tests every
     sphere (the reference for the culling); ``count_tests=True`` also writes the number of ray-sphere
-    tests each tile ran into ``tests[tile]`` (for the benchmark)."""
+    tests each tile ran into ``tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for
+    each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray)."""
     scalar = PRECISIONS[precision][0]
     fn = intersect_funcs(scalar)
     vec3, mat33 = fn.vec3, fn.mat33
@@ -82,12 +83,14 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         sphere_pos: wp.array2d(dtype=vec3),  # (world, sphere), spheres in tree order
         sphere_radius: wp.array2d(dtype=scalar),
         sphere_geomid: wp.array2d(dtype=wp.int32),
+        sphere_body: wp.array2d(dtype=wp.int32),  # with exclude_per_ray: each sphere's body
         node_pos: wp.array2d(dtype=vec3),  # (world, node) bounding spheres of the tree, heap order
         node_radius: wp.array2d(dtype=scalar),  # < 0: empty node
         plane_pos: wp.array2d(dtype=vec3),  # (world, plane)
         plane_axes: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
         plane_size: wp.array(dtype=vec2),
         plane_geomid: wp.array(dtype=wp.int32),
+        plane_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each plane's body
         pnt: wp.array(dtype=vec3),
         pnt_wstride: int,
         pnt_nstride: int,
@@ -95,6 +98,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         vec_wstride: int,
         rot: wp.array(dtype=mat33),  # per-world rotation of vec into the world frame (a sensor's xmat)
         rot_wstride: int,
+        ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
         nray: int,
         start: int,
         dist: wp.array(dtype=scalar),
@@ -117,6 +121,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         best = lanes()
         best_geom = lanes_int()
         best_slot = lanes_int()  # sphere index, or nsphere + plane index
+        skip_body = lanes_int()
         axis = vec3()
         length_sum = zero  # inf or NaN if any |vec| is
         length_min = inf
@@ -139,6 +144,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             best[l] = inf
             best_geom[l] = -1
             best_slot[l] = -1
+            if wp.static(exclude_per_ray):
+                skip_body[l] = ray_body[i]
             axis += u
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             bad_ray[0] = 1
@@ -153,6 +160,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 for l in range(TILE):
                     u = vec3(ux[l], uy[l], uz[l])
                     t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, half)
+                    if wp.static(exclude_per_ray):
+                        t = wp.where(skip_body[l] == plane_body[k], inf, t)
                     better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                     best[l] = wp.where(better, t, best[l])
                     best_geom[l] = wp.where(better, g, best_geom[l])
@@ -207,8 +216,13 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     g = sphere_geomid[w, k]
                     if wp.static(count_tests):
                         ntest += TILE
+                    body = int(-2)
+                    if wp.static(exclude_per_ray):
+                        body = sphere_body[w, k]
                     for l in range(TILE):
                         t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
+                        if wp.static(exclude_per_ray):
+                            t = wp.where(skip_body[l] == body, inf, t)
                         # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
                         better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                         best[l] = wp.where(better, t, best[l])

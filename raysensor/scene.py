@@ -132,6 +132,8 @@ class Scene:
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
         self._cull = self.nsphere > CULL_ABOVE
         self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method, cull=self._cull)
+        self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=self.device)
+        self._no_body = wp.zeros(1, dtype=wp.int32, device=self.device)  # ray_body when not excluding per ray
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device
@@ -199,6 +201,7 @@ class Scene:
         self._sphere_pos = self._put("sphere_pos", np.take_along_axis(xpos[:, sp], order[..., None], 1), vec3)
         self._sphere_radius = self._put("sphere_radius", radius[order], s)
         self._sphere_geomid = self._put("sphere_geomid", sp[order], wp.int32)
+        self._sphere_body = self._put("sphere_body", self.model.geom_bodyid[sp][order], wp.int32)
         if self._cull:
             self._node_pos = self._put("node_pos", node_pos, vec3)
             self._node_radius = self._put("node_radius", node_radius, s)
@@ -208,12 +211,14 @@ class Scene:
         self.nworld = len(worlds)
         self.batched = batched
 
-    def cast(self, pnt, vec, *, threads: int | None = None) -> RayHits:
+    def cast(self, pnt, vec, *, bodyexclude=None, threads: int | None = None) -> RayHits:
         """Cast rays ``pnt + x * vec`` (x >= 0) in the world frame; see :class:`RayHits`.
 
         One world: ``pnt`` (3,) or (N, 3), ``vec`` (N, 3) or (3,) -> (N,) or ().
         A batch of W worlds: ``vec`` (W, N, 3) or (N, 3) shared by every world; ``pnt`` anything that
         broadcasts to (W, N, 3): (3,), (N, 3), (W, 1, 3) or (W, N, 3) -> (W, N).
+        bodyexclude: None, or one body id per ray, (N,) ints (-1: none), shared by every world: each
+        ray skips that body's geoms, as mj_ray's ``bodyexclude`` (on top of the Scene's own filter).
         float32 and float64 inputs are read without a copy where the precision matches.
         """
         pnt, vec = self._check_rays(pnt, vec)
@@ -238,15 +243,17 @@ class Scene:
         origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
         vec_wstride = N if (self.batched and vec.ndim == 3) else 0
         return self._run(origins.reshape(-1, 3), origins.shape[1] if per_world else 0, 1 if per_ray else 0,
-                         vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads)
+                         vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads,
+                         self._check_ray_bodies(bodyexclude, N))
 
-    def cast_frame(self, pos, xmat, vec, *, threads: int | None = None) -> RayHits:
+    def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, threads: int | None = None) -> RayHits:
         """Cast rays from a frame (a site or camera): origin ``pos``, rotation ``xmat`` (MuJoCo's
         row-major ``site_xmat``/``cam_xmat``: its columns are the frame's axes in the world frame), and
         directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel.
 
         One world: ``pos`` (3,), ``xmat`` (9,) or (3, 3) -> (N,).
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
+        bodyexclude: as in :meth:`cast`.
         """
         pos, vec = self._check_rays(pos, vec)
         W = self.nworld
@@ -259,7 +266,19 @@ class Scene:
         if xmat.shape not in ((*lead, 9), (*lead, 3, 3)):
             raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
         N = vec.shape[0]
-        return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads)
+        return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads,
+                         self._check_ray_bodies(bodyexclude, N))
+
+    def _check_ray_bodies(self, bodyexclude, nray: int) -> np.ndarray | None:
+        if bodyexclude is None:
+            return None
+        body = np.asarray(bodyexclude)
+        if body.shape != (nray,) or not np.issubdtype(body.dtype, np.integer):
+            raise ValueError(f"bodyexclude must be None or {nray} int body ids (one per ray), got "
+                             f"shape {body.shape} dtype {body.dtype}")
+        if body.size and not (body.min() >= -1 and body.max() < self.model.nbody):
+            raise ValueError(f"bodyexclude must hold -1 or body ids in [0, {self.model.nbody - 1}]")
+        return body.astype(np.int32)
 
     def _check_rays(self, pnt, vec) -> tuple[np.ndarray, np.ndarray]:
         if self.nworld == 0:
@@ -267,23 +286,23 @@ class Scene:
         return _as_float_array("pnt", pnt), _as_float_array("vec", vec)
 
     def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
-             threads) -> RayHits:
+             threads, ray_body=None) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
         R = self.nworld * nray
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
-        if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray,
-                              dist, geomid, normal, threads):
+        if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body,
+                              nray, dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
             raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, dist, geomid,
-                normal, threads) -> bool:
+    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body, nray, dist,
+                geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
@@ -297,11 +316,19 @@ class Scene:
 
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad, self._tests]
-        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._node_pos, self._node_radius,
-                  self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
-                  arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
-                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, nray]
-        launch_sliced(self._kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
+        kernel = self._kernel
+        if ray_body is None:
+            bodies = self._no_body
+        else:  # the variant that skips a body per ray (built once, on first use)
+            kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, self.method, cull=self._cull,
+                                exclude_per_ray=True)
+            kernel.module.load(dev, 1 if on_cpu else None)
+            bodies = wp.array(ray_body, dtype=wp.int32, device=dev)
+        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._sphere_body, self._node_pos,
+                  self._node_radius, self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
+                  self._plane_body, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
+                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray]
+        launch_sliced(kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()

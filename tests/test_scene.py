@@ -304,3 +304,27 @@ def test_cast_frame_matches_mj_ray():
         scene.cast_frame(pos[0], np.eye(4), local)
     with pytest.raises(ValueError, match="vec must be finite"):
         scene.cast_frame(pos[0], np.eye(3), np.zeros((2, 3)))
+
+
+def test_per_ray_bodyexclude_matches_mj_ray():
+    model, data = random_scene(13)
+    supported_only(model)
+    rng = np.random.default_rng(13)
+    pnt, vec, _ = random_rays(model, data, rng, 3000)
+    body = rng.integers(-1, model.nbody, 3000)
+    hits = rs.Scene(model)
+    hits.update(data)
+    got = hits.cast(pnt, vec, bodyexclude=body)
+    for b in np.unique(body):
+        sel = body == b
+        ref = mj_ray_reference(model, data, pnt[sel], vec[sel], bodyexclude=int(b))
+        result = compare(model, data, pnt[sel], vec[sel], rs.RayHits(*(x[sel] for x in got)), ref)
+        assert result.ok, result.summary()
+        # the same as a Scene built with that bodyexclude, bit for bit
+        alone = rs.ray(model, data, pnt[sel], vec[sel], bodyexclude=int(b))
+        for a, c in zip(alone, got):
+            np.testing.assert_array_equal(a, c[sel])
+    with pytest.raises(ValueError, match="one per ray"):
+        hits.cast(pnt, vec, bodyexclude=body[:10])
+    with pytest.raises(ValueError, match="body ids in"):
+        hits.cast(pnt[:2], vec[:2], bodyexclude=[0, model.nbody])
