@@ -71,11 +71,6 @@ def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | N
     return o, np.broadcast_to([0.0, 0.0, -1.0], o.shape).copy()
 
 
-def group_by_body(bodyexclude: np.ndarray) -> dict[int, np.ndarray]:
-    """Ray indices grouped by the body each ray excludes (one Scene per group)."""
-    return {int(b): np.flatnonzero(bodyexclude == b) for b in np.unique(bodyexclude)}
-
-
 class Rangefinders:
     """Every rangefinder sensor of a model, computed with raysensor; build once per model.
 
@@ -125,8 +120,9 @@ class Rangefinders:
         self.nray = start
         self._origins = np.concatenate(origins) if origins else np.zeros((0, 3))
         self._dirs = np.concatenate(dirs) if dirs else np.zeros((0, 3))
-        self._groups = group_by_body(np.concatenate(body) if body else np.zeros(0, np.int64))
-        self.scenes = {b: Scene(model, None, True, b, precision=precision, device=device) for b in self._groups}
+        # each ray skips its sensor's body: one Scene, one cast with a per-ray bodyexclude
+        self._body = np.concatenate(body).astype(np.int32) if body else np.zeros(0, np.int32)
+        self.scene = Scene(model, precision=precision, device=device)
         if not isinstance(noise, (bool, np.bool_)):
             raise TypeError(f"noise must be a bool, got {type(noise).__name__}")
         check_seed(seed)
@@ -155,8 +151,7 @@ class Rangefinders:
         out = np.empty((W, self.size), self._dtype)
         if not self.size:
             return out if batched else out[0]
-        for scene in self.scenes.values():
-            scene.update(worlds)  # checks the data, reads the geom poses
+        self.scene.update(worlds)  # checks the data, reads the geom poses
         # world-frame rays of every rangefinder in every world
         pnt = np.empty((W, self.nray, 3))
         vec = np.empty((W, self.nray, 3))
@@ -165,12 +160,7 @@ class Rangefinders:
                 xpos, xmat = self._frames(d, s)
                 pnt[w, sl] = xpos + self._origins[sl] @ xmat.T
                 vec[w, sl] = self._dirs[sl] @ xmat.T
-        dist = np.empty((W, self.nray), self._dtype)
-        geomid = np.empty((W, self.nray), np.int32)
-        normal = np.empty((W, self.nray, 3), self._dtype)
-        for body, idx in self._groups.items():
-            hits = self.scenes[body].cast(pnt[:, idx], vec[:, idx])
-            dist[:, idx], geomid[:, idx], normal[:, idx] = hits
+        dist, geomid, normal = self.scene.cast(pnt, vec, bodyexclude=self._body)
         hit = geomid >= 0
         for sl, effects in self._noise:  # noisy hits move along their ray
             n = sl.stop - sl.start

@@ -83,8 +83,8 @@ def test_layout(model, rf):
     assert rf.sensordata_index.tolist() == [i for s in rf.sensor_ids for i in range(adr[s], adr[s] + dim[s])]
     assert rf.fields[1] == ("dist", "dir", "origin", "point", "normal", "depth")
     assert rf.fields[5] == ("dist", "origin", "normal") and rf.fields[4] == ("dir", "depth")
-    # rays grouped by excluded body: world (down, up, overhead), arm (tip, tilted, cameras)
-    assert sorted(rf.scenes) == [0, model.body("arm").id]
+    # each ray excludes its sensor's body: world (down, up, overhead), arm (tip, tilted, cameras)
+    assert sorted(set(rf._body.tolist())) == [0, model.body("arm").id]
     assert rf.nray == 6 + 24 + 35 + 12 + 15  # 6 sites, then pixels
 
 
