@@ -581,18 +581,19 @@ def effects(args: argparse.Namespace) -> int:
     width, height = (64, 48) if args.quick else (640, 480)
     lidar, cam = Lidar(model, "lidar", pattern), DepthCamera(model, "cam", width, height)
     site, camid = lidar.site, cam.camid
-    sensors = {  # name: (bare cast, the sensor with these effects)
+    sensors = {  # name: (bare cast, the sensor with these effects, more variants)
         f"Lidar, {len(pattern)} rays": (
             lambda: (lidar.scene.update(data),
                      lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)),
-            lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data)),
+            lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data),
+            {"no effects, reading scan.range": lambda: lidar.scan(data).range}),  # range is made on first access
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data), cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
-            lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data)),
+            lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data), {}),
     }
     rows = []
-    for sensor, (bare, make) in sensors.items():
-        fns = {"bare cast": bare, "no effects": make([])}
+    for sensor, (bare, make, more) in sensors.items():
+        fns = {"bare cast": bare, "no effects": make([]), **more}
         fns.update({name: make(e) for name, e in effect_variants().items()})
         times = best_times(fns, repeat)
         base = times["bare cast"]

@@ -32,15 +32,23 @@ class Scan:
     status: uint8 :class:`~raysensor.effects.Status` per ray, only for a lidar with effects (else None);
       then ``range`` holds the status's fill where there is no return (see :mod:`raysensor.effects`).
     intensity: per-ray return intensity with the Intensity effect (0 where there is no return), else None.
-    The points are computed on first access.
+    range (without effects), points and points_world are computed on first access.
     """
 
-    def __init__(self, range: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
+    def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
                  site_xpos: np.ndarray, site_xmat: np.ndarray, status: np.ndarray | None = None,
                  intensity: np.ndarray | None = None) -> None:
-        self.range, self.geomid, self.normal, self.pattern = range, geomid, normal, pattern
+        # dist: the effects' readings, or without effects (status None) the cast's own array, whose
+        # entries where geomid is -1 become +inf (in place) on first access to range
+        self._dist, self.geomid, self.normal, self.pattern = dist, geomid, normal, pattern
         self.status, self.intensity = status, intensity
         self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
+
+    @cached_property
+    def range(self) -> np.ndarray:
+        if self.status is None:
+            np.copyto(self._dist, np.inf, where=self.geomid < 0)
+        return self._dist
 
     @cached_property
     def points(self) -> np.ndarray:
@@ -56,7 +64,7 @@ class Scan:
     @property
     def hit(self) -> np.ndarray:
         """True where the ray has a return."""
-        return np.isfinite(self.range) if self.status is None else self.status == Status.HIT
+        return self.geomid >= 0 if self.status is None else self.status == Status.HIT
 
     @property
     def ring(self) -> np.ndarray:
@@ -187,11 +195,9 @@ class Lidar:
                                                         rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
             return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity)
         # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)
-        lost = geomid < 0
         if self.min_range is not None or self.max_range is not None:
             lo = 0.0 if self.min_range is None else self.min_range
             hi = np.inf if self.max_range is None else self.max_range
-            lost |= (dist < lo) | (dist > hi)
+            lost = (dist < lo) | (dist > hi)
             geomid[lost], normal[lost] = -1, 0
-        np.copyto(dist, np.inf, where=lost)
         return Scan(dist, geomid, normal, self.pattern, pos, rot)
