@@ -366,7 +366,7 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
         ours = frame.depth.ravel()
         both = np.isfinite(depth) & np.isfinite(ours)
         rows.append(Row(f"DepthCamera supersample={k}", np.abs(ours[both] - depth[both]), None, None, None,
-                        functools.partial(camera.render, data), k * k * width * height))
+                        lambda camera=camera: camera.render(data).depth, k * k * width * height))
     return rows
 
 
@@ -512,7 +512,7 @@ def speed(args: argparse.Namespace) -> int:
         pnt, vec = pixel_rays(model, data, "cam", width, height)
         pnt = pnt[0]  # a perspective camera: one origin
         peer, peer_geomid = _multiray(model, data, pnt, vec)
-        times = round_times({"raysensor": lambda: cam.render(data), "mj_multiRay": peer}, repeat)
+        times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}, repeat)
         ratio = times["mj_multiRay"].min() / times["raysensor"].min()
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
@@ -528,7 +528,7 @@ def speed(args: argparse.Namespace) -> int:
     site = model.site("lidar").id
     world = lidar.pattern.directions @ data.site_xmat[site].reshape(3, 3).T
     peer, _ = _multiray(model, data, data.site_xpos[site].copy(), world)
-    times = round_times({"scan": lambda: lidar.scan(data), "mj_multiRay": peer}, repeat * 3)
+    times = round_times({"scan": lambda: lidar.scan(data).range, "mj_multiRay": peer}, repeat * 3)
     print(f"\nLidar 16 x {samples} on 100 spheres: {1 / times['scan'].min():.0f} scans/s best, "
           f"{1 / np.median(times['scan']):.0f} median; mj_multiRay {1 / times['mj_multiRay'].min():.0f} scans/s best")
 
@@ -540,7 +540,7 @@ def speed(args: argparse.Namespace) -> int:
         mujoco.mj_forward(model, d)
         worlds.append(d)
     batch_cam = DepthCamera(model, "cam", side, side)
-    times = round_times({"batch": lambda: batch_cam.render(worlds)}, repeat)
+    times = round_times({"batch": lambda: batch_cam.render(worlds).depth}, repeat)
     print(f"Batch of {nworld} worlds, {side}x{side} camera, 100 spheres: "
           f"{_rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
     print("\nOpen3D, Mitsuba and MuJoCo Warp are not run by this benchmark; see the README for their "
@@ -589,7 +589,8 @@ def effects(args: argparse.Namespace) -> int:
             {"no effects, reading scan.range": lambda: lidar.scan(data).range}),  # range is made on first access
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data), cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
-            lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data), {}),
+            lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
+            {"no effects, reading frame.depth": lambda: cam.render(data).depth}),  # fields are made on access
     }
     rows = []
     for sensor, (bare, make, more) in sensors.items():

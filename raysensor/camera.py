@@ -3,25 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from functools import cached_property
 
 import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, prepare, world_indices
+from .effects import prepare, world_indices
 from .scene import Scene, _check_bodyexclude
 
 
-class _Fields(NamedTuple):
-    depth: np.ndarray
-    range: np.ndarray
-    geomid: np.ndarray
-    normal: np.ndarray
-    points: np.ndarray
-
-
-class DepthFrame(_Fields):
+class DepthFrame:
     """One rendered image, (H, W) per field; a batch of worlds adds a leading world axis.
 
     depth: distance along the camera's optical axis (-z of ``cam_xmat``), as MuJoCo's renderer
@@ -33,17 +25,72 @@ class DepthFrame(_Fields):
     status: uint8 :class:`~raysensor.effects.Status` per pixel, only for a camera with effects (else
       None); then depth and range hold the status's fill where it is not HIT (see :mod:`raysensor.effects`).
     intensity: per-pixel return intensity with the Intensity effect (0 where not HIT), else None.
-    The tuple holds the first five; status and intensity are attributes.
+
+    depth, range and points are computed on first access (range in place in the cast's own array);
+    a frame iterates, unpacks and indexes like a tuple of its five ``_fields``.
     """
 
-    status: np.ndarray | None = None
-    intensity: np.ndarray | None = None
+    _fields = ("depth", "range", "geomid", "normal", "points")
 
-    @classmethod
-    def with_effects(cls, fields, status: np.ndarray, intensity: np.ndarray | None) -> "DepthFrame":
-        frame = cls(*fields)
-        frame.status, frame.intensity = status, intensity
-        return frame
+    def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: np.ndarray,
+                 starts: np.ndarray | None, pos: np.ndarray, rot: np.ndarray, no_hit: float, batched: bool,
+                 status: np.ndarray | None = None, intensity: np.ndarray | None = None) -> None:
+        # Per world (B, H, W): dist (the cast's, -1 where geomid is -1; or with status the effects'
+        # readings), geomid, normal (..., 3), status, intensity. rays/starts: camera-frame unit ray and
+        # origin of each pixel's chosen ray, (H, W, 3) shared by the worlds or (B, H, W, 3); starts None
+        # for a perspective camera. pos (B, 3), rot (B, 3, 3): the camera poses.
+        self._dist, self._geomid, self._normal, self._status, self._intensity = dist, geomid, normal, status, intensity
+        self._rays, self._starts, self._pos, self._rot, self._no_hit = rays, starts, pos, rot, no_hit
+        self._one = (lambda a: a) if batched else (lambda a: None if a is None else a[0])
+
+    def __iter__(self):
+        return (getattr(self, name) for name in self._fields)
+
+    def __len__(self) -> int:
+        return len(self._fields)
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        return getattr(self, self._fields[index])
+
+    @property
+    def geomid(self) -> np.ndarray:
+        return self._one(self._geomid)
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self._one(self._normal)
+
+    @property
+    def status(self) -> np.ndarray | None:
+        return self._one(self._status)
+
+    @property
+    def intensity(self) -> np.ndarray | None:
+        return self._one(self._intensity)
+
+    @cached_property
+    def _range(self) -> np.ndarray:
+        if self._status is None:
+            np.copyto(self._dist, self._no_hit, where=self._geomid < 0)
+        return self._dist
+
+    @property
+    def range(self) -> np.ndarray:
+        return self._one(self._range)
+
+    @cached_property
+    def depth(self) -> np.ndarray:
+        rng = self._range
+        return self._one(np.where(self._geomid >= 0, rng * -self._rays[..., 2], rng).astype(rng.dtype))
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        rng = self._range
+        local = np.where(self._geomid >= 0, rng, np.nan)[..., None] * self._rays  # camera frame
+        if self._starts is not None:
+            local = local + self._starts
+        world = [self._pos[b] + local[b] @ self._rot[b].T for b in range(len(local))]  # 2-D products: BLAS
+        return self._one(np.stack(world).astype(rng.dtype))
 
 
 def camera_id(model: mujoco.MjModel, camera: str | int) -> int:
@@ -210,54 +257,29 @@ class DepthCamera:
         # geomid -1 and normal 0
         dist, geomid = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2)
         normal = hits.normal.reshape(B, P, k2, 3)
-        miss = geomid < 0
         if self.max_range is not None:
-            miss |= dist > self.max_range
-            geomid[miss], normal[miss] = -1, 0
-        depth = dist * self._cos.reshape(P, k2)  # float64
-        rays, starts = self._rays, self._origins  # (P * k2, 3)
+            far = dist > self.max_range
+            geomid[far], normal[far] = -1, 0
+        rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
         if k2 > 1:  # each pixel's nearest hitting sub-ray, by flat index into the (B, P, k2) rays
-            pick = np.arange(B * P) * k2 + np.argmin(np.where(miss, np.inf, depth), axis=-1).ravel()
-            dist, geomid, miss, depth = (np.take(a, pick) for a in (dist, geomid, miss, depth))
+            depth = np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2))
+            pick = np.arange(B * P) * k2 + np.argmin(depth, axis=-1).ravel()
+            dist, geomid = np.take(dist, pick), np.take(geomid, pick)
             normal = np.take(normal.reshape(-1, 3), pick, axis=0)
             ray = pick % (P * k2)
-            rays, starts = np.take(rays, ray, axis=0), np.take(starts, ray, axis=0) if self.orthographic else None
+            rays, starts = np.take(rays, ray, axis=0), None if starts is None else np.take(starts, ray, axis=0)
+        status = intensity = None
         if self.effects is not None:
-            frame = self._apply_effects(dist, geomid, normal, rays, starts, pos, rot, keys, count, threads)
-            if batched:
-                return frame
-            return DepthFrame.with_effects((a[0] for a in frame), frame.status[0],
-                                           None if frame.intensity is None else frame.intensity[0])
+            shared = k2 == 1  # one pixel ray each: the same in every world
+            dist, status, intensity = self.effects.apply(
+                dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3), self._effect_rays if shared else rays,
+                0 if shared else P, rot, 1, keys, count, threads=threads)
         shape = (B, self.height, self.width)
-        dist, miss, depth = dist.reshape(shape), miss.reshape(shape), depth.astype(dist.dtype).reshape(shape)
-        dist[miss] = np.nan  # NaN points where nothing is hit
-        local = dist.reshape(B, P, 1) * rays.reshape(-1, P, 3)  # camera-frame hit points
-        if self.orthographic:
-            local += starts.reshape(-1, P, 3)
-        points = (pos[:, None] + local @ rot.transpose(0, 2, 1)).astype(dist.dtype).reshape(*shape, 3)
-        depth[miss] = dist[miss] = self.no_hit
-        frame = DepthFrame(depth, dist, geomid.reshape(shape), normal.reshape(*shape, 3), points)
-        return frame if batched else DepthFrame(*(a[0] for a in frame))
-
-    def _apply_effects(self, dist, geomid, normal, rays, starts, pos, rot, keys, count, threads) -> DepthFrame:
-        """The batched frame of per-pixel cast results (each pixel's ray: camera-frame ``rays``, (P, 3)
-        shared by the worlds or (B * P, 3)) after the effects."""
-        B, P = len(pos), self.height * self.width
-        shared = rays is self._rays  # one pixel ray each (no supersampling pick): the same in every world
-        rng, status, intensity = self.effects.apply(dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3),
-                                                    self._effect_rays if shared else rays, 0 if shared else P, rot, 1,
-                                                    keys, count, threads=threads)
-        hit = status == Status.HIT
-        rays = rays.reshape(-1, P, 3)
-        depth = np.where(hit, rng * -rays[..., 2], rng).astype(rng.dtype)
-        local = np.where(hit, rng, np.nan)[..., None] * rays  # camera-frame hit points
-        if self.orthographic:
-            local += starts.reshape(-1, P, 3)
-        points = np.stack([pos[b] + local[b] @ rot[b].T for b in range(B)]).astype(rng.dtype)
-        shape = (B, self.height, self.width)
-        fields = (depth.reshape(shape), rng.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3),
-                  points.reshape(*shape, 3))
-        return DepthFrame.with_effects(fields, status.reshape(shape), None if intensity is None else intensity.reshape(shape))
+        image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
+        return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),
+                          None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
+                          None if status is None else status.reshape(shape),
+                          None if intensity is None else intensity.reshape(shape))
 
     def _pixel_rays(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through

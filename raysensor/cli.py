@@ -61,7 +61,7 @@ def _demo_files(model: mujoco.MjModel, data: mujoco.MjData, out: str) -> bool:
     os.makedirs(out, exist_ok=True)
     cam = DepthCamera(model, "depth", 640, 480)
     frame = cam.render(data)
-    seconds = 1 / _rays_per_second(lambda: cam.render(data), 1)
+    seconds = 1 / _rays_per_second(lambda: cam.render(data).depth, 1)  # the frame's fields are made on access
     depth_png, preview_png = os.path.join(out, "depth.png"), os.path.join(out, "depth_preview.png")
     save_depth_png(depth_png, frame.depth)
     save_depth_preview(preview_png, frame.depth)
