@@ -32,15 +32,16 @@ class DepthFrame:
 
     _fields = ("depth", "range", "geomid", "normal", "points")
 
-    def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: np.ndarray,
+    def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: np.ndarray, cos: np.ndarray,
                  starts: np.ndarray | None, pos: np.ndarray, rot: np.ndarray, no_hit: float, batched: bool,
                  status: np.ndarray | None = None, intensity: np.ndarray | None = None) -> None:
         # Per world (B, H, W): dist (the cast's, -1 where geomid is -1; or with status the effects'
         # readings), geomid, normal (..., 3), status, intensity. rays/starts: camera-frame unit ray and
         # origin of each pixel's chosen ray, (H, W, 3) shared by the worlds or (B, H, W, 3); starts None
-        # for a perspective camera. pos (B, 3), rot (B, 3, 3): the camera poses.
+        # for a perspective camera; cos: the rays' cosine to the optical axis in dist's dtype, (H, W) or
+        # (B, H, W). pos (B, 3), rot (B, 3, 3): the camera poses.
         self._dist, self._geomid, self._normal, self._status, self._intensity = dist, geomid, normal, status, intensity
-        self._rays, self._starts, self._pos, self._rot, self._no_hit = rays, starts, pos, rot, no_hit
+        self._rays, self._cos, self._starts, self._pos, self._rot, self._no_hit = rays, cos, starts, pos, rot, no_hit
         self._one = (lambda a: a) if batched else (lambda a: None if a is None else a[0])
 
     def __iter__(self):
@@ -81,7 +82,9 @@ class DepthFrame:
     @cached_property
     def depth(self) -> np.ndarray:
         rng = self._range
-        return self._one(np.where(self._geomid >= 0, rng * -self._rays[..., 2], rng).astype(rng.dtype))
+        depth = rng * self._cos
+        np.copyto(depth, rng, where=self._geomid < 0)  # the no-hit fills are the same in depth and range
+        return self._one(depth)
 
     @cached_property
     def points(self) -> np.ndarray:
@@ -227,6 +230,8 @@ class DepthCamera:
         self._origins, self._rays = (
             a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
         self._cos = -self._rays[:, 2]  # depth = range * cos
+        # without supersampling, the pixel rays' cosines in the output precision (for depth)
+        self._cos_image = self._cos.reshape(self.height, self.width).astype(PRECISIONS[precision][1]) if k == 1 else None
         if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
             self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
 
@@ -276,8 +281,9 @@ class DepthCamera:
                 0 if shared else P, rot, 1, keys, count, threads=threads)
         shape = (B, self.height, self.width)
         image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
+        cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)
         return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),
-                          None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
+                          cos, None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
                           None if status is None else status.reshape(shape),
                           None if intensity is None else intensity.reshape(shape))
 
