@@ -21,7 +21,8 @@ ray direction; n: the surface normal; g: the geom hit):
 
 Reproducibility: every draw is keyed by (seed, world index, ray index, frame counter) through
 ``wp.rand_init`` and a separate stream per effect, so the numbers do not depend on the batch size,
-the thread count, the slicing or which other effects are on.
+the thread count, the slicing or which other effects are on (tested on the CPU; the kernel is built
+with ``fuse_fp=False`` as the cast is, so CUDA should give the same bits, untested here).
 """
 
 import functools
@@ -272,7 +273,7 @@ def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dr
     hit, no_return, beyond, near, dropped = (wp.uint8(int(s)) for s in Status)
     random = noise or dropout or intensity_dropout
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options={"fuse_fp": False})  # as the cast: no FMA
     def apply(
         p: Params,
         dist: wp.array(dtype=scalar),  # the cast's distance along the unit ray, -1 on a miss
