@@ -490,3 +490,18 @@ def test_bench_effects_quick_prints_every_variant(capsys):
     assert "Lidar, 4096 rays" in out and "DepthCamera, 64x48" in out
     for name in ["bare cast", "no effects", *effect_variants()]:
         assert len(re.findall(rf"\| {re.escape(name)} +\|", out)) == 2, name
+
+
+def test_float64_effects(model):
+    data = posed(model)
+    pattern = patterns.spinning(8, (-60, 20), 64)
+    effects = [fx.RangeLimits(0.5, 9.0), fx.RangeNoise(0.01), fx.Intensity(), fx.Dropout(0.1)]
+    single = rs.Lidar(model, "down", pattern, effects=effects, seed=5).scan(data)
+    double = rs.Lidar(model, "down", pattern, effects=effects, seed=5, precision="float64").scan(data)
+    assert double.range.dtype == double.intensity.dtype == np.float64
+    np.testing.assert_array_equal(double.status, single.status)  # the same draws in both precisions
+    hit = double.status == Status.HIT
+    assert hit.sum() > 100
+    np.testing.assert_allclose(double.range[hit], single.range[hit], rtol=1e-5)
+    cam = rs.DepthCamera(model, "eye", 32, 24, effects=effects, precision="float64").render(data)
+    assert cam.depth.dtype == cam.range.dtype == cam.points.dtype == np.float64
