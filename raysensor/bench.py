@@ -557,19 +557,21 @@ def _speed_args(parser: argparse.ArgumentParser) -> None:
 
 
 def effect_variants() -> dict[str, list]:
-    """The effects benchmarked one at a time (typical parameters), and all of them together."""
+    """The effects benchmarked one at a time (typical parameters), and the per-ray ones together."""
     from . import effects as fx
 
     each = {"RangeLimits": [fx.RangeLimits(0.5, 8.0)], "RangeNoise": [fx.RangeNoise(0.01, 0.002, 0.0005, 0.001)],
             "Quantization": [fx.Quantization(0.004)], "Dropout": [fx.Dropout(0.05)],
             "Intensity": [fx.Intensity(attenuation=0.004)]}
     return {**each, "Intensity + IntensityDropout": [fx.Intensity(), fx.IntensityDropout(0.4, 0.2)],
-            "all of them": [*(e for group in each.values() for e in group), fx.IntensityDropout(0.4, 0.2)]}
+            "all of the above": [*(e for group in each.values() for e in group), fx.IntensityDropout(0.4, 0.2)],
+            **{f"BeamDivergence, {1 + 3 * n * (n + 1)} sub-rays": [fx.BeamDivergence(0.0015, n)] for n in (1, 2)}}
 
 
 def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
+    from .effects import BeamDivergence
     from .lidar import Lidar
     from .patterns import spinning
 
@@ -592,16 +594,22 @@ def effects(args: argparse.Namespace) -> int:
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
             {"no effects, reading frame.depth": lambda: cam.render(data).depth}),  # fields are made on access
     }
+    # beam divergence casts S rays a beam and allocates S times the arrays: timed in rounds of their
+    # own, each against the bare cast again, so that they do not slow the other variants down
+    variants = effect_variants()
+    divergent = {name for name, e in variants.items() if any(isinstance(x, BeamDivergence) for x in e)}
     rows = []
     for sensor, (bare, make, more) in sensors.items():
-        fns = {"bare cast": bare, "no effects": make([]), **more}
-        fns.update({name: make(e) for name, e in effect_variants().items()})
-        times = best_times(fns, repeat)
-        base = times["bare cast"]
-        rows += [[sensor if k == 0 else "", name, f"{t * 1e3:.2f}", f"{(t / base - 1) * 100:+.1f}%"]
-                 for k, (name, t) in enumerate(times.items())]
+        rows.append([sensor, "", "", ""])
+        for group in ({"no effects": make([]), **more, **{n: make(e) for n, e in variants.items() if n not in divergent}},
+                      {n: make(e) for n, e in variants.items() if n in divergent}):
+            times = best_times({"bare cast": bare, **group}, repeat)
+            base = times.pop("bare cast")
+            rows += [["", name, f"{t * 1e3:.2f}", f"{(t / base - 1) * 100:+.1f}%"]
+                     for name, t in {"bare cast": base, **times}.items()]
     print(f"raysensor bench effects: float32, spheres_model(30) (a floor and 30 spheres); best of {repeat} "
-          "rounds, each round running every variant once in turn; bare cast = Scene.update + Scene.cast_frame\n")
+          "rounds, each round running every variant once in turn; bare cast = Scene.update + Scene.cast_frame; "
+          "the BeamDivergence rows are timed in rounds of their own against the bare cast again\n")
     print(format_table(["sensor", "variant", "ms", "cost vs bare cast"], rows))
     return 0
 

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import prepare, world_indices
+from .effects import cone_rays, pick_return, prepare, world_indices
 from .scene import Scene, _check_bodyexclude
 
 
@@ -184,6 +184,8 @@ class DepthCamera:
       not ``max_range``/``no_hit``. Noise acts on the range along the pixel's ray; depth is that range
       times the ray's cosine to the optical axis (fills are the same in depth and range). No effects:
       the bare cast. :attr:`frame` counts renders (one per :meth:`render` call; set it to replay one).
+      With :class:`~raysensor.effects.BeamDivergence` (``supersample`` must be 1) each pixel casts the
+      sub-rays of its cone and keeps the return the mode picks: range, depth and point of that sub-ray.
     """
 
     def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
@@ -229,9 +231,17 @@ class DepthCamera:
         # (H*k, W*k, 3) -> (H, W, k, k, 3): the cast rays, a pixel's sub-rays contiguous
         self._origins, self._rays = (
             a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
+        self._nsub = k * k  # cast rays per pixel
+        div = None if self.effects is None else self.effects.divergence
+        if div is not None:  # each pixel's sub-rays in its divergence cone
+            if k > 1:
+                raise ValueError("supersample: with BeamDivergence each pixel already casts its sub-rays; use 1")
+            self._rays, self._origins = cone_rays(self._rays, div), np.repeat(self._origins, div.subrays, axis=0)
+            self._nsub = div.subrays
         self._cos = -self._rays[:, 2]  # depth = range * cos
-        # without supersampling, the pixel rays' cosines in the output precision (for depth)
-        self._cos_image = self._cos.reshape(self.height, self.width).astype(PRECISIONS[precision][1]) if k == 1 else None
+        # one ray per pixel: their cosines in the output precision (for depth)
+        self._cos_image = (self._cos.reshape(self.height, self.width).astype(PRECISIONS[precision][1])
+                           if self._nsub == 1 else None)
         if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
             self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
 
@@ -257,7 +267,7 @@ class DepthCamera:
             hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
         else:
             hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays, threads=threads)
-        B, P, k2 = len(worlds), self.height * self.width, self.supersample**2
+        B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
         dist, geomid = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2)
@@ -266,9 +276,13 @@ class DepthCamera:
             far = dist > self.max_range
             geomid[far], normal[far] = -1, 0
         rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
-        if k2 > 1:  # each pixel's nearest hitting sub-ray, by flat index into the (B, P, k2) rays
-            depth = np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2))
-            pick = np.arange(B * P) * k2 + np.argmin(depth, axis=-1).ravel()
+        if k2 > 1:  # each pixel's nearest hitting sub-ray (or the return divergence picks), by flat index
+            div = None if self.effects is None else self.effects.divergence
+            if div is None:
+                sub = np.argmin(np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2)), axis=-1)
+            else:
+                sub = pick_return(dist, geomid, div.mode)
+            pick = np.arange(B * P) * k2 + sub.ravel()
             dist, geomid = np.take(dist, pick), np.take(geomid, pick)
             normal = np.take(normal.reshape(-1, 3), pick, axis=0)
             ray = pick % (P * k2)

@@ -7,6 +7,8 @@ and one launch of the effects kernel over its outputs. A sensor with no effects 
 Per ray, in this order (d: the cast's distance along the unit ray, metres; u: the world-frame unit
 ray direction; n: the surface normal; g: the geom hit):
 
+0. :class:`BeamDivergence` (done by the sensor, before the kernel): the ray is the sub-ray hit that
+   the return mode picks among the beam's sub-rays;
 1. no hit -> status ``NO_RETURN`` (no effect draws anything for it);
 2. :class:`Intensity`: ``I = reflectivity[g] * |n . u| * exp(-attenuation * d) [/ d^2]`` (true d);
 3. :class:`Dropout`, then :class:`IntensityDropout` -> status ``DROPPED``;
@@ -166,7 +168,58 @@ class Intensity:
             raise TypeError(f"Intensity.falloff must be a bool, got {type(self.falloff).__name__}")
 
 
-EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity)
+RETURN_MODES = ("first", "last")
+
+
+@dataclass(frozen=True)
+class BeamDivergence:
+    """Each beam (a lidar ray, a camera pixel) is sampled by sub-rays in rings within its divergence
+    cone: the axis, then ring k = 1..rings of 6k sub-rays at ``k / rings * half_angle`` from the axis,
+    evenly spaced around it (1, 7, 19, 37 sub-rays for rings = 0..3; HELIOS++'s layout). The beam's
+    return is the sub-ray hit ``mode`` picks: ``"first"`` (nearest) or ``"last"`` (farthest); its
+    range is along that sub-ray. half_angle in radians, in (0, pi/2). Costs one cast per sub-ray."""
+
+    half_angle: float
+    rings: int = 1
+    mode: str = "first"
+
+    def __post_init__(self) -> None:
+        _validate(self, half_angle=dict(low=0.0, strict_low=True, high=math.pi / 2 - 1e-9))
+        if isinstance(self.rings, (bool, np.bool_)) or not isinstance(self.rings, (int, np.integer)):
+            raise TypeError(f"BeamDivergence.rings must be an int, got {type(self.rings).__name__}")
+        if self.rings < 0:
+            raise ValueError(f"BeamDivergence.rings must be >= 0, got {self.rings}")
+        if self.mode not in RETURN_MODES:
+            raise ValueError(f"BeamDivergence.mode must be one of {list(RETURN_MODES)}, got {self.mode!r}")
+
+    @property
+    def subrays(self) -> int:
+        return 1 + 3 * self.rings * (self.rings + 1)
+
+
+def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:
+    """(N * S, 3) unit sub-ray directions of (N, 3) unit beams, beam-major (S = ``divergence.subrays``):
+    each beam's axis first, then its rings from the inside out, azimuths from a perpendicular axis."""
+    d = np.asarray(directions, np.float64)
+    helper = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    e1 = np.cross(d, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(d, e1)
+    n = divergence.rings
+    alpha = np.concatenate([[0.0], *(np.full(6 * k, k / n * divergence.half_angle) for k in range(1, n + 1))])
+    phi = np.concatenate([[0.0], *(2 * np.pi * np.arange(6 * k) / (6 * k) for k in range(1, n + 1))])
+    side = np.cos(phi)[:, None, None] * e1 + np.sin(phi)[:, None, None] * e2  # (S, N, 3)
+    sub = np.cos(alpha)[:, None, None] * d + np.sin(alpha)[:, None, None] * side
+    return np.ascontiguousarray(sub.transpose(1, 0, 2)).reshape(-1, 3)
+
+
+def pick_return(dist: np.ndarray, geomid: np.ndarray, mode: str) -> np.ndarray:
+    """Index along the last axis (a beam's sub-rays) of the return ``mode`` picks among the hits
+    (geomid >= 0): the nearest for "first", the farthest for "last"; any index where none hits."""
+    return np.argmin(np.where(geomid >= 0, dist if mode == "first" else -dist, np.inf), axis=-1)
+
+
+EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity, BeamDivergence)
 # one random stream per drawing effect, so turning one effect on does not change another's numbers
 _STREAM_DROPOUT, _STREAM_INTENSITY_DROPOUT, _STREAM_NOISE = 1, 2, 3
 
@@ -397,6 +450,11 @@ class Effects:
     @property
     def intensity(self) -> bool:
         return Intensity in self.chosen
+
+    @property
+    def divergence(self) -> BeamDivergence | None:
+        """The sensor expands its rays into sub-rays and picks a return per beam before :meth:`apply`."""
+        return self.chosen.get(BeamDivergence)
 
     def apply(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray, vec_wstride: int,
               rot: np.ndarray, rot_wstride: int, worlds: np.ndarray, frame: int, *, ray_offset: int = 0,

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, prepare, world_indices
+from .effects import Status, cone_rays, pick_return, prepare, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene
 
@@ -125,6 +125,9 @@ class Lidar:
     draws are keyed by (``seed``, world index, ray index, :attr:`frame`). With effects, range limits
     are :class:`~raysensor.effects.RangeLimits`, not ``min_range``/``max_range``. No effects: the bare cast.
     :attr:`frame` counts scans (it advances by one per :meth:`scan` call; set it to replay a frame).
+    With :class:`~raysensor.effects.BeamDivergence` each beam casts its sub-rays and reads the range of
+    the return its mode picks (along that sub-ray); ``Scan.points`` put it on the beam's axis, as a
+    lidar reports range and beam angles.
     """
 
     def __init__(self, model: mujoco.MjModel, site, pattern, *, bodyexclude="auto", min_range: float | None = None,
@@ -152,8 +155,12 @@ class Lidar:
         if self.effects is not None and (min_range is not None or max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
         self.frame = 0
+        div = None if self.effects is None else self.effects.divergence
+        # the cast's site-frame rays: the pattern's, or with BeamDivergence each beam's sub-rays (beam-major)
+        self._rays = self.pattern.directions if div is None else cone_rays(self.pattern.directions, div)
+        self._origins = self.pattern.origins if div is None else np.repeat(self.pattern.origins, div.subrays, axis=0)
         if self.effects is not None:  # the directions in the kernel's precision, converted once
-            self._directions = self.pattern.directions.astype(PRECISIONS[precision][1])
+            self._directions = self._rays.astype(PRECISIONS[precision][1])
         self._shared_origin = not np.any(self.pattern.origins)
 
     @property
@@ -185,13 +192,22 @@ class Lidar:
         if not batched:
             pos, rot = pos[0], rot[0]
         if self._shared_origin:  # rotated in the kernel
-            dist, geomid, normal = self.scene.cast_frame(pos, rot, self.pattern.directions, threads=threads)
+            dist, geomid, normal = self.scene.cast_frame(pos, rot, self._rays, threads=threads)
         else:
             rot_t = np.swapaxes(rot, -1, -2)
-            pnt = pos[..., None, :] + self.pattern.origins @ rot_t
-            dist, geomid, normal = self.scene.cast(pnt, self.pattern.directions @ rot_t, threads=threads)
+            pnt = pos[..., None, :] + self._origins @ rot_t
+            dist, geomid, normal = self.scene.cast(pnt, self._rays @ rot_t, threads=threads)
         if self.effects is not None:
-            rng, status, intensity = self.effects.apply(dist, geomid, normal, self._directions, 0,
+            vec, vec_wstride = self._directions, 0
+            div = self.effects.divergence
+            if div is not None:  # each beam's return: the sub-ray hit its mode picks
+                N, S = self.nray, div.subrays
+                shape = (*dist.shape[:-1], N)
+                pick = np.arange(dist.size // S) * S + pick_return(dist.reshape(-1, S), geomid.reshape(-1, S), div.mode)
+                dist, geomid = np.take(dist, pick).reshape(shape), np.take(geomid, pick).reshape(shape)
+                normal = np.take(normal.reshape(-1, 3), pick, axis=0).reshape(*shape, 3)
+                vec, vec_wstride = np.take(self._directions, pick % (N * S), axis=0), N
+            rng, status, intensity = self.effects.apply(dist, geomid, normal, vec, vec_wstride,
                                                         rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
             return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity)
         # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)

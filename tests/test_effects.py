@@ -488,8 +488,8 @@ def test_bench_effects_quick_prints_every_variant(capsys):
     assert main(["bench", "effects", "--quick"]) == 0
     out = capsys.readouterr().out
     assert "Lidar, 4096 rays" in out and "DepthCamera, 64x48" in out
-    for name in ["bare cast", "no effects", *effect_variants()]:
-        assert len(re.findall(rf"\| {re.escape(name)} +\|", out)) == 2, name
+    for name, count in [("bare cast", 4), ("no effects", 2), *((name, 2) for name in effect_variants())]:
+        assert len(re.findall(rf"\| {re.escape(name)} +\|", out)) == count, name
 
 
 def test_float64_effects(model):
@@ -505,3 +505,72 @@ def test_float64_effects(model):
     np.testing.assert_allclose(double.range[hit], single.range[hit], rtol=1e-5)
     cam = rs.DepthCamera(model, "eye", 32, 24, effects=effects, precision="float64").render(data)
     assert cam.depth.dtype == cam.range.dtype == cam.points.dtype == np.float64
+
+
+# ---------------------------------------------------------------- beam divergence
+
+EDGE_XML = """<mujoco><worldbody>
+  <geom name="wall" type="plane" size="0 0 1" pos="9 0 0" zaxis="-1 0 0"/>
+  <geom name="ball" type="sphere" size="0.5" pos="5 0 0"/>
+  <site name="s" pos="0 0 0"/>
+  <camera name="c" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="12" resolution="24 16"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("rings", [0, 1, 2])
+def test_cone_rays_layout(rings):
+    div = fx.BeamDivergence(0.01, rings)
+    beams = np.array([[1.0, 0, 0], [0, 0, -1.0], [0.6, 0.8, 0]])
+    sub = fx.cone_rays(beams, div).reshape(3, -1, 3)
+    assert sub.shape[1] == div.subrays == [1, 7, 19][rings]
+    np.testing.assert_allclose(np.linalg.norm(sub, axis=-1), 1, rtol=1e-12)
+    angle = np.arccos(np.clip(np.einsum("bsj,bj->bs", sub, beams), -1, 1))
+    expect = np.concatenate([[0.0], *(np.full(6 * k, k / rings * 0.01) for k in range(1, rings + 1))])
+    np.testing.assert_allclose(angle, np.broadcast_to(expect, angle.shape), atol=1e-7)
+
+
+@pytest.mark.parametrize("mode", ["first", "last"])
+def test_beam_grazing_a_sphere_edge_returns_sphere_first_and_wall_last(mode):
+    model = mujoco.MjModel.from_xml_string(EDGE_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    edge = np.arcsin(0.5 / 5)  # the beam's axis is tangent to the ball
+    beams = np.array([[np.cos(edge), np.sin(edge), 0.0], [1.0, 0, 0], [np.cos(0.3), np.sin(0.3), 0]])
+    div = fx.BeamDivergence(0.01, 2, mode)
+    scan = rs.Lidar(model, "s", beams, effects=[div]).scan(data)
+    sub = fx.cone_rays(beams, div)
+    ref = mj_ray_reference(model, data, np.zeros(3), sub)
+    d, g = ref.dist.reshape(3, -1), ref.geomid.reshape(3, -1)
+    assert set(g[0]) == {model.geom("ball").id, model.geom("wall").id}  # the cone straddles the edge
+    pick = np.where(g >= 0, d if mode == "first" else -d, np.inf).argmin(axis=1)
+    np.testing.assert_array_equal(scan.geomid, g[np.arange(3), pick])
+    np.testing.assert_allclose(scan.range, d[np.arange(3), pick], rtol=1e-5)
+    assert scan.geomid[0] == model.geom("ball" if mode == "first" else "wall").id
+    np.testing.assert_allclose(scan.points, scan.range[:, None] * beams, rtol=1e-5)  # on the beam's axis
+    cam = rs.DepthCamera(model, "c", effects=[div]).render(data)
+    pixels = rs.DepthCamera(model, "c").directions.reshape(-1, 3) @ data.cam_xmat[0].reshape(3, 3).T
+    ref = mj_ray_reference(model, data, np.zeros(3), fx.cone_rays(pixels, div))
+    d, g = ref.dist.reshape(len(pixels), -1), ref.geomid.reshape(len(pixels), -1)
+    straddle = (g == model.geom("ball").id).any(1) & (g == model.geom("wall").id).any(1)
+    assert straddle.sum() >= 4
+    pick = np.where(g >= 0, d if mode == "first" else -d, np.inf).argmin(axis=1)
+    np.testing.assert_array_equal(cam.geomid.ravel(), g[np.arange(len(pixels)), pick])
+    np.testing.assert_allclose(cam.range.ravel(), d[np.arange(len(pixels)), pick], rtol=1e-5)
+
+
+def test_divergence_bad_input_and_reproducibility(model):
+    for make, match in [(lambda: fx.BeamDivergence(0), "half_angle must be > 0"),
+                        (lambda: fx.BeamDivergence(0.01, -1), "rings must be >= 0"),
+                        (lambda: fx.BeamDivergence(0.01, 1, "strongest"), "mode must be one of")]:
+        with pytest.raises(ValueError, match=match):
+            make()
+    with pytest.raises(ValueError, match="supersample: with BeamDivergence"):
+        rs.DepthCamera(model, "eye", supersample=2, effects=[fx.BeamDivergence(0.01)])
+    datas = [posed(model, x) for x in (0.0, 0.7)]
+    lidar = rs.Lidar(model, "down", patterns.spinning(8, (-60, 10), 256),
+                     effects=[fx.BeamDivergence(0.02, 1, "last"), *ALL_RANDOM], seed=3)
+    batch = lidar.scan(datas, threads=2)
+    lidar.frame = 0
+    alone = lidar.scan(datas[1], world=1, threads=1)
+    np.testing.assert_array_equal(alone.range, batch.range[1])
+    np.testing.assert_array_equal(alone.intensity, batch.intensity[1])
