@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import cone_rays, pick_return, prepare, world_indices
+from .effects import cone_rays, prepare, world_indices
 from .scene import Scene, _check_bodyexclude
 
 
@@ -277,12 +277,12 @@ class DepthCamera:
             geomid[far], normal[far] = -1, 0
         rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
         if k2 > 1:  # each pixel's nearest hitting sub-ray (or the return divergence picks), by flat index
-            div = None if self.effects is None else self.effects.divergence
-            if div is None:
+            if self.effects is None or self.effects.divergence is None:
                 sub = np.argmin(np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2)), axis=-1)
+                pick = np.arange(B * P) * k2 + sub.ravel()
             else:
-                sub = pick_return(dist, geomid, div.mode)
-            pick = np.arange(B * P) * k2 + sub.ravel()
+                pick = self.effects.pick_returns(dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
+                                                 self._effect_rays, rot, threads)
             dist, geomid = np.take(dist, pick), np.take(geomid, pick)
             normal = np.take(normal.reshape(-1, 3), pick, axis=0)
             ray = pick % (P * k2)

@@ -1,5 +1,6 @@
 """Opt-in sensor effects: range limits with a per-ray status, range noise, quantisation, dropout and
-intensity, applied after the cast by one Warp kernel built for exactly the effects a sensor uses.
+intensity, applied after the cast by one Warp kernel built for exactly the effects a sensor uses;
+beam divergence, which changes the rays a sensor casts.
 
 A sensor given ``effects=[...]`` builds an :class:`Effects` once; each scan/render then runs the cast
 and one launch of the effects kernel over its outputs. A sensor with no effects runs the bare cast.
@@ -168,7 +169,7 @@ class Intensity:
             raise TypeError(f"Intensity.falloff must be a bool, got {type(self.falloff).__name__}")
 
 
-RETURN_MODES = ("first", "last")
+RETURN_MODES = ("first", "last", "strongest")
 
 
 @dataclass(frozen=True)
@@ -176,8 +177,9 @@ class BeamDivergence:
     """Each beam (a lidar ray, a camera pixel) is sampled by sub-rays in rings within its divergence
     cone: the axis, then ring k = 1..rings of 6k sub-rays at ``k / rings * half_angle`` from the axis,
     evenly spaced around it (1, 7, 19, 37 sub-rays for rings = 0..3; HELIOS++'s layout). The beam's
-    return is the sub-ray hit ``mode`` picks: ``"first"`` (nearest) or ``"last"`` (farthest); its
-    range is along that sub-ray. half_angle in radians, in (0, pi/2). Costs one cast per sub-ray."""
+    return is the sub-ray hit ``mode`` picks: ``"first"`` (nearest), ``"last"`` (farthest) or
+    ``"strongest"`` (the highest :class:`Intensity`, which must be among the effects); its range is
+    along that sub-ray. half_angle in radians, in (0, pi/2). Costs one cast per sub-ray."""
 
     half_angle: float
     rings: int = 1
@@ -211,12 +213,6 @@ def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:
     side = np.cos(phi)[:, None, None] * e1 + np.sin(phi)[:, None, None] * e2  # (S, N, 3)
     sub = np.cos(alpha)[:, None, None] * d + np.sin(alpha)[:, None, None] * side
     return np.ascontiguousarray(sub.transpose(1, 0, 2)).reshape(-1, 3)
-
-
-def pick_return(dist: np.ndarray, geomid: np.ndarray, mode: str) -> np.ndarray:
-    """Index along the last axis (a beam's sub-rays) of the return ``mode`` picks among the hits
-    (geomid >= 0): the nearest for "first", the farthest for "last"; any index where none hits."""
-    return np.argmin(np.where(geomid >= 0, dist if mode == "first" else -dist, np.inf), axis=-1)
 
 
 EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity, BeamDivergence)
@@ -274,6 +270,8 @@ def _check_effects(effects) -> dict[type, object]:
         chosen[type(e)] = e
     if IntensityDropout in chosen and Intensity not in chosen:
         raise ValueError("effects: IntensityDropout needs the Intensity effect in the same list")
+    if BeamDivergence in chosen and chosen[BeamDivergence].mode == "strongest" and Intensity not in chosen:
+        raise ValueError("effects: BeamDivergence(mode='strongest') needs the Intensity effect in the same list")
     return chosen
 
 
@@ -446,6 +444,10 @@ class Effects:
         self.kernel = effects_kernel(precision, RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c,
                                      IntensityDropout in c, inten is not None, bool(inten and inten.falloff))
         self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
+        div = self.divergence
+        # the sub-rays' intensities, for the strongest return: the same Intensity, alone
+        self._strength = (Effects(model, [inten], precision=precision, device=device)
+                          if div is not None and div.mode == "strongest" else None)
 
     @property
     def intensity(self) -> bool:
@@ -455,6 +457,23 @@ class Effects:
     def divergence(self) -> BeamDivergence | None:
         """The sensor expands its rays into sub-rays and picks a return per beam before :meth:`apply`."""
         return self.chosen.get(BeamDivergence)
+
+    def pick_returns(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray,
+                     rot: np.ndarray, threads: int | None = None) -> np.ndarray:
+        """:class:`BeamDivergence`: the flat index into ``dist`` of each beam's chosen sub-ray.
+
+        dist, geomid: (W, M) cast outputs (normal (W, M, 3)) for M = beams x S sub-rays, beam-major;
+        vec: (M, 3) the sub-rays' unit directions, turned into world w's frame by ``rot[w]``.
+        """
+        W, S = len(dist), self.divergence.subrays
+        hit = geomid >= 0
+        if self._strength is None:
+            key = np.where(hit, dist if self.divergence.mode == "first" else -dist, np.inf)
+        else:
+            strength = self._strength.apply(dist, geomid, normal, vec, 0, rot, 1, np.zeros(W, np.int32), 0,
+                                            threads=threads)[2]
+            key = np.where(hit, -strength, np.inf)
+        return np.arange(dist.size // S) * S + np.argmin(key.reshape(-1, S), axis=-1)
 
     def apply(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray, vec_wstride: int,
               rot: np.ndarray, rot_wstride: int, worlds: np.ndarray, frame: int, *, ray_offset: int = 0,

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, cone_rays, pick_return, prepare, world_indices
+from .effects import Status, cone_rays, prepare, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene
 
@@ -201,9 +201,10 @@ class Lidar:
             vec, vec_wstride = self._directions, 0
             div = self.effects.divergence
             if div is not None:  # each beam's return: the sub-ray hit its mode picks
-                N, S = self.nray, div.subrays
+                N, S, W = self.nray, div.subrays, len(keys)
                 shape = (*dist.shape[:-1], N)
-                pick = np.arange(dist.size // S) * S + pick_return(dist.reshape(-1, S), geomid.reshape(-1, S), div.mode)
+                pick = self.effects.pick_returns(dist.reshape(W, -1), geomid.reshape(W, -1), normal.reshape(W, -1, 3),
+                                                 self._directions, rot.reshape(-1, 3, 3), threads)
                 dist, geomid = np.take(dist, pick).reshape(shape), np.take(geomid, pick).reshape(shape)
                 normal = np.take(normal.reshape(-1, 3), pick, axis=0).reshape(*shape, 3)
                 vec, vec_wstride = np.take(self._directions, pick % (N * S), axis=0), N

@@ -529,41 +529,54 @@ def test_cone_rays_layout(rings):
     np.testing.assert_allclose(angle, np.broadcast_to(expect, angle.shape), atol=1e-7)
 
 
-@pytest.mark.parametrize("mode", ["first", "last"])
+def assert_picked(ref, vec, S, mode, rho, dist, geomid):
+    """Each beam's return (dist, geomid) is a sub-ray hit that ``mode`` picks from mj_ray's answers
+    for every sub-ray (world-frame vec), up to float32 rounding of the key (near-equal sub-rays may
+    swap). Returns mj_ray's geom ids, (beams, S)."""
+    d, g = ref.dist.reshape(-1, S), ref.geomid.reshape(-1, S)
+    strength = rho[g] * np.abs(np.einsum("ij,ij->i", ref.normal, vec)).reshape(-1, S)
+    key = np.where(g >= 0, {"first": d, "last": -d, "strongest": -strength}[mode], np.inf)
+    best = key <= key.min(axis=1, keepdims=True) + 1e-5 * np.maximum(1, np.abs(key.min(axis=1, keepdims=True)))
+    same = best & (g == geomid.ravel()[:, None]) & np.isclose(d, dist.ravel()[:, None], rtol=1e-5)
+    assert same.any(axis=1).all(), np.flatnonzero(~same.any(axis=1))
+    return g
+
+
+@pytest.mark.parametrize("mode", ["first", "last", "strongest"])
 def test_beam_grazing_a_sphere_edge_returns_sphere_first_and_wall_last(mode):
     model = mujoco.MjModel.from_xml_string(EDGE_XML)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    edge = np.arcsin(0.5 / 5)  # the beam's axis is tangent to the ball
+    ball, wall = model.geom("ball").id, model.geom("wall").id
+    rho = np.zeros(model.ngeom)
+    rho[ball], rho[wall] = 0.05, 1.0  # a dark ball before a bright wall: the strongest return is the wall's
+    effects = [fx.BeamDivergence(0.01, 2, mode), fx.Intensity({"ball": 0.05, "wall": 1.0})]
+    div = effects[0]
+    edge = np.arcsin(0.49 / 5)  # the beam's axis passes 1 cm inside the ball's edge (no sub-ray grazes it)
     beams = np.array([[np.cos(edge), np.sin(edge), 0.0], [1.0, 0, 0], [np.cos(0.3), np.sin(0.3), 0]])
-    div = fx.BeamDivergence(0.01, 2, mode)
-    scan = rs.Lidar(model, "s", beams, effects=[div]).scan(data)
+    scan = rs.Lidar(model, "s", beams, effects=effects).scan(data)
     sub = fx.cone_rays(beams, div)
     ref = mj_ray_reference(model, data, np.zeros(3), sub)
-    d, g = ref.dist.reshape(3, -1), ref.geomid.reshape(3, -1)
-    assert set(g[0]) == {model.geom("ball").id, model.geom("wall").id}  # the cone straddles the edge
-    pick = np.where(g >= 0, d if mode == "first" else -d, np.inf).argmin(axis=1)
-    np.testing.assert_array_equal(scan.geomid, g[np.arange(3), pick])
-    np.testing.assert_allclose(scan.range, d[np.arange(3), pick], rtol=1e-5)
-    assert scan.geomid[0] == model.geom("ball" if mode == "first" else "wall").id
+    g = assert_picked(ref, sub, div.subrays, mode, rho, scan.range, scan.geomid)
+    assert set(g[0]) == {ball, wall}  # the cone straddles the edge
+    assert scan.geomid[0] == (ball if mode == "first" else wall)
     np.testing.assert_allclose(scan.points, scan.range[:, None] * beams, rtol=1e-5)  # on the beam's axis
-    cam = rs.DepthCamera(model, "c", effects=[div]).render(data)
+    cam = rs.DepthCamera(model, "c", effects=effects).render(data)
     pixels = rs.DepthCamera(model, "c").directions.reshape(-1, 3) @ data.cam_xmat[0].reshape(3, 3).T
-    ref = mj_ray_reference(model, data, np.zeros(3), fx.cone_rays(pixels, div))
-    d, g = ref.dist.reshape(len(pixels), -1), ref.geomid.reshape(len(pixels), -1)
-    straddle = (g == model.geom("ball").id).any(1) & (g == model.geom("wall").id).any(1)
-    assert straddle.sum() >= 4
-    pick = np.where(g >= 0, d if mode == "first" else -d, np.inf).argmin(axis=1)
-    np.testing.assert_array_equal(cam.geomid.ravel(), g[np.arange(len(pixels)), pick])
-    np.testing.assert_allclose(cam.range.ravel(), d[np.arange(len(pixels)), pick], rtol=1e-5)
+    sub = fx.cone_rays(pixels, div)
+    ref = mj_ray_reference(model, data, np.zeros(3), sub)
+    g = assert_picked(ref, sub, div.subrays, mode, rho, cam.range, cam.geomid)
+    assert ((g == ball).any(1) & (g == wall).any(1)).sum() >= 4  # pixels straddling the ball's edge
 
 
 def test_divergence_bad_input_and_reproducibility(model):
     for make, match in [(lambda: fx.BeamDivergence(0), "half_angle must be > 0"),
                         (lambda: fx.BeamDivergence(0.01, -1), "rings must be >= 0"),
-                        (lambda: fx.BeamDivergence(0.01, 1, "strongest"), "mode must be one of")]:
+                        (lambda: fx.BeamDivergence(0.01, 1, "brightest"), "mode must be one of")]:
         with pytest.raises(ValueError, match=match):
             make()
+    with pytest.raises(ValueError, match="'strongest'\\) needs the Intensity effect"):
+        rs.Lidar(model, "down", [[1.0, 0, 0]], effects=[fx.BeamDivergence(0.01, 1, "strongest")])
     with pytest.raises(ValueError, match="supersample: with BeamDivergence"):
         rs.DepthCamera(model, "eye", supersample=2, effects=[fx.BeamDivergence(0.01)])
     datas = [posed(model, x) for x in (0.0, 0.7)]
