@@ -121,7 +121,7 @@ class Lidar:
     always start at the site; ``Scan.points`` are in this pattern frame.
 
     ``effects``: a list of :mod:`raysensor.effects` (range limits, noise, quantisation, dropout,
-    intensity) applied after each cast by one kernel built for exactly those effects; their random
+    intensity, beam divergence) applied after each cast by one kernel built for exactly those effects; their random
     draws are keyed by (``seed``, world index, ray index, :attr:`frame`). With effects, range limits
     are :class:`~raysensor.effects.RangeLimits`, not ``min_range``/``max_range``. No effects: the bare cast.
     :attr:`frame` counts scans (it advances by one per :meth:`scan` call; set it to replay a frame).
