@@ -590,7 +590,8 @@ def effects(args: argparse.Namespace) -> int:
             lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data),
             {"no effects, reading scan.range": lambda: lidar.scan(data).range}),  # range is made on first access
         f"DepthCamera, {width}x{height}": (
-            lambda: (cam.scene.update(data), cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
+            lambda: (cam.scene.update(data),
+                     cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
             {"no effects, reading frame.depth": lambda: cam.render(data).depth}),  # fields are made on access
     }
@@ -601,7 +602,8 @@ def effects(args: argparse.Namespace) -> int:
     rows = []
     for sensor, (bare, make, more) in sensors.items():
         rows.append([sensor, "", "", ""])
-        for group in ({"no effects": make([]), **more, **{n: make(e) for n, e in variants.items() if n not in divergent}},
+        per_ray = {n: make(e) for n, e in variants.items() if n not in divergent}
+        for group in ({"no effects": make([]), **more, **per_ray},
                       {n: make(e) for n, e in variants.items() if n in divergent}):
             times = best_times({"bare cast": bare, **group}, repeat)
             base = times.pop("bare cast")

@@ -291,8 +291,8 @@ class DepthCamera:
         if self.effects is not None:
             shared = k2 == 1  # one pixel ray each: the same in every world
             dist, status, intensity = self.effects.apply(
-                dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3), self._effect_rays if shared else rays,
-                0 if shared else P, rot, 1, keys, count, threads=threads)
+                dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3),
+                self._effect_rays if shared else rays, 0 if shared else P, rot, 1, keys, count, threads=threads)
         shape = (B, self.height, self.width)
         image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
         cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)

@@ -88,7 +88,8 @@ class RangeLimits:
 
     def __post_init__(self) -> None:
         _validate(self, min_range=dict(low=0.0), max_range=dict(low=0.0, allow_inf=True),
-                  **{f: dict(allow_inf=True, allow_nan=True) for f in ("no_return", "beyond_max", "too_near", "dropped")})
+                  **{f: dict(allow_inf=True, allow_nan=True)
+                     for f in ("no_return", "beyond_max", "too_near", "dropped")})
         if self.min_range > self.max_range:
             raise ValueError(f"RangeLimits.min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
 
@@ -439,7 +440,8 @@ class Effects:
         p.p_drop = c[Dropout].probability if Dropout in c else 0.0
         p.p_zero_intensity, p.intensity_limit = idrop.zero_intensity, idrop.limit
         p.min_range, p.max_range = lim.min_range, lim.max_range
-        p.fill_no_return, p.fill_beyond, p.fill_near, p.fill_dropped = lim.no_return, lim.beyond_max, lim.too_near, lim.dropped
+        p.fill_no_return, p.fill_beyond = lim.no_return, lim.beyond_max
+        p.fill_near, p.fill_dropped = lim.too_near, lim.dropped
         p.seed = self.seed
         self.kernel = effects_kernel(precision, RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c,
                                      IntensityDropout in c, inten is not None, bool(inten and inten.falloff))
@@ -499,7 +501,8 @@ class Effects:
             a = np.ascontiguousarray(a, dtype=None if dtype in (wp.int32, wp.uint8) else dt)
             return wp.array(a if shape is None else a.reshape(shape), dtype=dtype, device=dev, copy=not on_cpu)
 
-        outs = [arr(geomid, wp.int32, -1), arr(normal, vec3, (-1, 3)), arr(rng, s), arr(status, wp.uint8), arr(inten, s)]
+        outs = [arr(geomid, wp.int32, -1), arr(normal, vec3, (-1, 3)), arr(rng, s), arr(status, wp.uint8),
+                arr(inten, s)]
         p = self._params
         p.total, p.nray, p.vec_wstride, p.rot_wstride = R, nray, vec_wstride, rot_wstride
         p.frame, p.ray_offset = int(frame) % 2**31, int(ray_offset)

@@ -147,7 +147,8 @@ def test_range_limits_status_and_fills(model):
     np.testing.assert_array_equal(custom.range[~ok], np.choose(expect[~ok] - 1, [0.0, hi, -1.0]).astype(np.float32))
     np.testing.assert_array_equal(custom.hit, ok)
     dropped = rs.Lidar(model, "ahead", pattern, effects=[fx.Dropout(1.0)]).scan(data)
-    assert np.all(dropped.status[ref.geomid >= 0] == Status.DROPPED) and np.all(np.isnan(dropped.range[ref.geomid >= 0]))
+    lit = ref.geomid >= 0
+    assert np.all(dropped.status[lit] == Status.DROPPED) and np.all(np.isnan(dropped.range[lit]))
 
 
 # ---------------------------------------------------------------- dropout
@@ -417,8 +418,8 @@ def test_camera_intensity_and_dropout(model):
     cam = rs.DepthCamera(model, "eye", effects=[fx.Intensity({"near": 0.25}), fx.Dropout(0.25)], seed=1)
     frame = cam.render(data)
     ref, vec = camera_truth(model, data, cam)
-    rho = np.array([np.mean(model.geom_rgba[g, :3]) if model.geom_matid[g] < 0 else np.mean(model.mat_rgba[model.geom_matid[g], :3])
-                    for g in range(model.ngeom)])
+    rgba = np.where((model.geom_matid >= 0)[:, None], model.mat_rgba[np.maximum(model.geom_matid, 0)], model.geom_rgba)
+    rho = rgba[:, :3].mean(axis=1)  # the material's colour where the geom has one
     rho[model.geom("near").id] = 0.25
     hit = frame.status.ravel() == Status.HIT
     g = ref.geomid[hit]
