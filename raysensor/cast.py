@@ -35,11 +35,14 @@ MIN_TILES_PER_THREAD = 256
 
 @functools.cache
 def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str = "stable",
-               cull: bool = True, count_tests: bool = False, exclude_per_ray: bool = False) -> wp.Kernel:
+               cull: bool = True, count_tests: bool = False, exclude_per_ray: bool = False,
+               moving: bool = False) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring). ``cull=False`` tests every
     sphere (the reference for the culling); ``count_tests=True`` also writes the number of ray-sphere
     tests each tile ran into ``tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for
-    each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray)."""
+    each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
+    ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
+    between two states: positions interpolated linearly, plane orientations by slerp."""
     scalar = PRECISIONS[precision][0]
     fn = intersect_funcs(scalar)
     vec3, mat33 = fn.vec3, fn.mat33
@@ -47,6 +50,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
+    quat = wp.types.quaternion(scalar)
+    half = scalar(0.5)
     ray_sphere = fn.ray_sphere if method == "stable" else fn.ray_sphere_textbook
     ray_plane = fn.ray_plane
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
@@ -91,6 +96,11 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         plane_size: wp.array(dtype=vec2),
         plane_geomid: wp.array(dtype=wp.int32),
         plane_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each plane's body
+        sphere_pos_end: wp.array2d(dtype=vec3),  # with moving: the second state, (world, sphere)
+        plane_pos_end: wp.array2d(dtype=vec3),  # with moving: (world, plane)
+        plane_quat: wp.array2d(dtype=quat),  # with moving: plane orientations at the first state
+        plane_quat_end: wp.array2d(dtype=quat),  # ... and at the second
+        ray_time: wp.array(dtype=scalar),  # with moving: each ray's time between the states, in [0, 1]
         pnt: wp.array(dtype=vec3),
         pnt_wstride: int,
         pnt_nstride: int,
@@ -122,6 +132,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         best_geom = lanes_int()
         best_slot = lanes_int()  # sphere index, or nsphere + plane index
         skip_body = lanes_int()
+        tau = lanes()
         axis = vec3()
         length_sum = zero  # inf or NaN if any |vec| is
         length_min = inf
@@ -146,6 +157,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             best_slot[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = ray_body[i]
+            if wp.static(moving):
+                tau[l] = ray_time[i]
             axis += u
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             bad_ray[0] = 1
@@ -155,11 +168,15 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             for k in range(plane_size.shape[0]):
                 p = plane_pos[w, k]
                 axes = plane_axes[w, k]
-                half = plane_size[k]
+                size = plane_size[k]
                 g = plane_geomid[k]
                 for l in range(TILE):
                     u = vec3(ux[l], uy[l], uz[l])
-                    t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, half)
+                    if wp.static(moving):  # this ray's plane pose
+                        p = plane_pos[w, k] + tau[l] * (plane_pos_end[w, k] - plane_pos[w, k])
+                        q = wp.quat_slerp(plane_quat[w, k], plane_quat_end[w, k], tau[l])
+                        axes = wp.transpose(wp.quat_to_matrix(q))
+                    t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, size)
                     if wp.static(exclude_per_ray):
                         t = wp.where(skip_body[l] == plane_body[k], inf, t)
                     better = wp.where(t == best[l], g < best_geom[l], t < best[l])
@@ -210,8 +227,12 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 for k in range(first, last):
                     c = sphere_pos[w, k]
                     r = sphere_radius[w, k]
-                    if wp.static(cull):
-                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c, r):
+                    move = vec3()
+                    if wp.static(moving):
+                        move = sphere_pos_end[w, k] - c
+                    if wp.static(cull):  # a moving sphere stays inside this one
+                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c + half * move,
+                                            r + half * wp.length(move)):
                             continue
                     g = sphere_geomid[w, k]
                     if wp.static(count_tests):
@@ -220,7 +241,10 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     if wp.static(exclude_per_ray):
                         body = sphere_body[w, k]
                     for l in range(TILE):
-                        t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), c, r)
+                        centre = c
+                        if wp.static(moving):
+                            centre = c + tau[l] * move
+                        t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), centre, r)
                         if wp.static(exclude_per_ray):
                             t = wp.where(skip_body[l] == body, inf, t)
                         # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
@@ -251,8 +275,14 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                 nrm = vec3()
                 if s >= nsphere:
                     nrm = plane_axes[w, s - nsphere][2]
+                    if wp.static(moving):
+                        q = wp.quat_slerp(plane_quat[w, s - nsphere], plane_quat_end[w, s - nsphere], tau[l])
+                        nrm = wp.quat_rotate(q, vec3(zero, zero, one))
                 elif s >= 0:
-                    nrm = wp.normalize((o - sphere_pos[w, s]) + best[l] * u)
+                    centre = sphere_pos[w, s]
+                    if wp.static(moving):
+                        centre = centre + tau[l] * (sphere_pos_end[w, s] - centre)
+                    nrm = wp.normalize((o - centre) + best[l] * u)
                 dist[out] = wp.where(s >= 0, best[l] / length[l], scalar(-1.0))
                 geomid[out] = best_geom[l]
                 normal[out] = nrm
@@ -263,7 +293,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
 def sphere_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Order each world's spheres along a Morton curve and build the culling tree over them.
 
-    pos: (W, n, 3) centres, radius: (n,). Returns the per-world sphere order (W, n) and the tree's
+    pos: (W, n, 3) centres, radius: (n,) or (W, n). Returns the per-world sphere order (W, n) and the tree's
     bounding spheres in heap order: centres (W, 2L, 3) and radii (W, 2L) with L leaves (a power of
     two; leaf j, node L + j, holds sorted spheres [j LEAF, (j+1) LEAF)); empty nodes have radius -1.
     """
@@ -281,7 +311,7 @@ def sphere_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.nda
     sorted_pos = np.zeros((nworld, nleaf * LEAF, 3))
     sorted_pos[:, :n] = np.take_along_axis(pos, order[..., None], axis=1)
     sorted_r = np.full((nworld, nleaf * LEAF), -np.inf)
-    sorted_r[:, :n] = radius[order]
+    sorted_r[:, :n] = np.take_along_axis(np.broadcast_to(radius, (nworld, n)), order, axis=1)
     node_pos = np.zeros((nworld, 2 * nleaf, 3))
     node_radius = np.full((nworld, 2 * nleaf), -1.0)
     level, size = nleaf, LEAF  # nodes on this level, spheres under each

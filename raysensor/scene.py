@@ -134,6 +134,10 @@ class Scene:
         self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method, cull=self._cull)
         self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=self.device)
         self._no_body = wp.zeros(1, dtype=wp.int32, device=self.device)  # ray_body when not excluding per ray
+        # the moving kernel's inputs, unread by the others
+        self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(self._scalar), device=self.device)
+        self._no_time = wp.zeros(1, dtype=self._scalar, device=self.device)
+        self.moving = False
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         dev = self.device
@@ -169,6 +173,15 @@ class Scene:
     def nplane(self) -> int:
         return len(self.plane_ids)
 
+    def _worlds(self, data, name: str) -> tuple[list[mujoco.MjData], bool]:
+        batched = not isinstance(data, mujoco.MjData)
+        worlds = list(data) if batched else [data]
+        if batched and not worlds:
+            raise ValueError(f"{name} must hold at least one MjData")
+        for d in worlds:
+            self._check_data(d)
+        return worlds, batched
+
     def _check_data(self, data) -> None:
         if not isinstance(data, mujoco.MjData):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
@@ -177,25 +190,30 @@ class Scene:
                                               or not np.array_equal(data.model.geom_type, self.model.geom_type)):
             raise ValueError("data belongs to another model (geoms differ from the Scene's model)")
 
-    def update(self, data: mujoco.MjData | Sequence[mujoco.MjData]) -> None:
+    def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
+               end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
         """Read geom poses (``geom_xpos``, ``geom_xmat``) from one MjData or a sequence (a batch of worlds).
 
-        The caller has run ``mj_forward`` or ``mj_kinematics`` on each.
+        The caller has run ``mj_forward`` or ``mj_kinematics`` on each. With ``end`` (the same worlds at
+        a later time), casts take each ray's ``time`` in [0, 1] between the two states: geoms move
+        linearly from ``data``'s pose to ``end``'s, planes turn by slerp (motion distortion).
         """
-        batched = not isinstance(data, mujoco.MjData)
-        worlds = list(data) if batched else [data]
-        if batched and not worlds:
-            raise ValueError("data must hold at least one MjData")
-        for d in worlds:
-            self._check_data(d)
-        xpos = np.stack([d.geom_xpos for d in worlds])  # (W, ngeom, 3)
-        xmat = np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
+        worlds, batched = self._worlds(data, "data")
+        xpos, xmat = _poses(worlds)
+        if end is not None:
+            ends, end_batched = self._worlds(end, "end")
+            if end_batched != batched or len(ends) != len(worlds):
+                raise ValueError(f"end must match data: {'a sequence of ' + str(len(worlds)) if batched else 'one'} "
+                                 f"MjData, got {'a sequence of ' + str(len(ends)) if end_batched else 'one'}")
+            xpos_end, xmat_end = _poses(ends)
         s = self._scalar
         vec3, mat33 = wp.types.vector(3, s), wp.types.matrix((3, 3), s)
         sp, pl = self.sphere_ids, self.plane_ids
         radius = self.model.geom_size[sp, 0]
-        if self._cull:
-            order, node_pos, node_radius = sphere_tree(xpos[:, sp], radius)
+        if self._cull:  # a moving sphere's path stays inside the sphere at its midpoint, grown by half the move
+            move = xpos_end[:, sp] - xpos[:, sp] if end is not None else np.zeros((len(worlds), len(sp), 3))
+            order, node_pos, node_radius = sphere_tree(xpos[:, sp] + move / 2,
+                                                       radius + np.linalg.norm(move, axis=-1) / 2)
         else:  # the kernel loops over every sphere and reads no tree
             order, node_pos, node_radius = np.broadcast_to(np.arange(len(sp)), (len(worlds), len(sp))), None, None
         self._sphere_pos = self._put("sphere_pos", np.take_along_axis(xpos[:, sp], order[..., None], 1), vec3)
@@ -208,10 +226,18 @@ class Scene:
         self._plane_pos = self._put("plane_pos", xpos[:, pl], vec3)
         # geom_xmat's columns are the local axes; store them as rows
         self._plane_axes = self._put("plane_axes", np.swapaxes(xmat[:, pl], -1, -2), mat33)
+        self.moving = end is not None
+        if self.moving:
+            quat = wp.types.quaternion(s)
+            self._sphere_pos_end = self._put("sphere_pos_end", np.take_along_axis(xpos_end[:, sp], order[..., None], 1),
+                                             vec3)
+            self._plane_pos_end = self._put("plane_pos_end", xpos_end[:, pl], vec3)
+            self._plane_quat = self._put("plane_quat", _warp_quats(xmat[:, pl]), quat)
+            self._plane_quat_end = self._put("plane_quat_end", _warp_quats(xmat_end[:, pl]), quat)
         self.nworld = len(worlds)
         self.batched = batched
 
-    def cast(self, pnt, vec, *, bodyexclude=None, threads: int | None = None) -> RayHits:
+    def cast(self, pnt, vec, *, bodyexclude=None, time=None, threads: int | None = None) -> RayHits:
         """Cast rays ``pnt + x * vec`` (x >= 0) in the world frame; see :class:`RayHits`.
 
         One world: ``pnt`` (3,) or (N, 3), ``vec`` (N, 3) or (3,) -> (N,) or ().
@@ -219,6 +245,8 @@ class Scene:
         broadcasts to (W, N, 3): (3,), (N, 3), (W, 1, 3) or (W, N, 3) -> (W, N).
         bodyexclude: None, or one body id per ray, (N,) ints (-1: none), shared by every world: each
         ray skips that body's geoms, as mj_ray's ``bodyexclude`` (on top of the Scene's own filter).
+        time: after ``update(data, end)``, each ray's time between the two states, (N,) in [0, 1],
+        shared by every world; required then, and refused otherwise.
         float32 and float64 inputs are read without a copy where the precision matches.
         """
         pnt, vec = self._check_rays(pnt, vec)
@@ -244,16 +272,16 @@ class Scene:
         vec_wstride = N if (self.batched and vec.ndim == 3) else 0
         return self._run(origins.reshape(-1, 3), origins.shape[1] if per_world else 0, 1 if per_ray else 0,
                          vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads,
-                         self._check_ray_bodies(bodyexclude, N))
+                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N))
 
-    def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, threads: int | None = None) -> RayHits:
+    def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, time=None, threads: int | None = None) -> RayHits:
         """Cast rays from a frame (a site or camera): origin ``pos``, rotation ``xmat`` (MuJoCo's
         row-major ``site_xmat``/``cam_xmat``: its columns are the frame's axes in the world frame), and
         directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel.
 
         One world: ``pos`` (3,), ``xmat`` (9,) or (3, 3) -> (N,).
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
-        bodyexclude: as in :meth:`cast`.
+        bodyexclude, time: as in :meth:`cast`.
         """
         pos, vec = self._check_rays(pos, vec)
         W = self.nworld
@@ -267,7 +295,7 @@ class Scene:
             raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
         N = vec.shape[0]
         return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads,
-                         self._check_ray_bodies(bodyexclude, N))
+                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N))
 
     def _check_ray_bodies(self, bodyexclude, nray: int) -> np.ndarray | None:
         if bodyexclude is None:
@@ -280,13 +308,27 @@ class Scene:
             raise ValueError(f"bodyexclude must hold -1 or body ids in [0, {self.model.nbody - 1}]")
         return body.astype(np.int32)
 
+    def _check_time(self, time, nray: int) -> np.ndarray | None:
+        if time is None:
+            if self.moving:
+                raise ValueError("time is required after update(data, end): one value in [0, 1] per ray")
+            return None
+        if not self.moving:
+            raise ValueError("time needs two states: call update(data, end) first")
+        tau = np.asarray(time, dtype=np.float64)
+        if tau.shape != (nray,):
+            raise ValueError(f"time must have shape ({nray},), one per ray, got {tau.shape}")
+        if not np.all((tau >= 0) & (tau <= 1)):
+            raise ValueError("time must lie in [0, 1] (0: data's state, 1: end's)")
+        return tau
+
     def _check_rays(self, pnt, vec) -> tuple[np.ndarray, np.ndarray]:
         if self.nworld == 0:
             raise RuntimeError("call Scene.update(data) before casting")
         return _as_float_array("pnt", pnt), _as_float_array("vec", vec)
 
     def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
-             threads, ray_body=None) -> RayHits:
+             threads, ray_body=None, ray_time=None) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
@@ -294,15 +336,15 @@ class Scene:
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
         if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body,
-                              nray, dist, geomid, normal, threads):
+                              ray_time, nray, dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
             raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body, nray, dist,
-                geomid, normal, threads) -> bool:
+    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body, ray_time,
+                nray, dist, geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
@@ -317,17 +359,20 @@ class Scene:
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad, self._tests]
         kernel = self._kernel
-        if ray_body is None:
-            bodies = self._no_body
-        else:  # the variant that skips a body per ray (built once, on first use)
+        if ray_body is not None or ray_time is not None:  # a variant, built once on first use
             kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, self.method, cull=self._cull,
-                                exclude_per_ray=True)
+                                exclude_per_ray=ray_body is not None, moving=ray_time is not None)
             kernel.module.load(dev, 1 if on_cpu else None)
-            bodies = wp.array(ray_body, dtype=wp.int32, device=dev)
+        bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
+        if ray_time is None:
+            moving = [self._sphere_pos, self._plane_pos, self._no_quat, self._no_quat, self._no_time]
+        else:
+            moving = [self._sphere_pos_end, self._plane_pos_end, self._plane_quat, self._plane_quat_end,
+                      arg(ray_time, s)]
         inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._sphere_body, self._node_pos,
                   self._node_radius, self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
-                  self._plane_body, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
-                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray]
+                  self._plane_body, *moving, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3),
+                  vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray]
         launch_sliced(kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
@@ -336,6 +381,20 @@ class Scene:
 
 
 _IDENTITY = np.eye(3)[None]
+
+
+def _poses(worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+    """(geom_xpos (W, ngeom, 3), geom_xmat (W, ngeom, 3, 3)) of each world."""
+    return np.stack([d.geom_xpos for d in worlds]), np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
+
+
+def _warp_quats(xmat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4) in Warp's (x, y, z, w) order."""
+    flat = xmat.reshape(-1, 9)
+    out = np.empty((len(flat), 4))
+    for k, m in enumerate(flat):
+        mujoco.mju_mat2Quat(out[k], m)  # (w, x, y, z)
+    return np.roll(out, -1, axis=1).reshape(*xmat.shape[:-2], 4)
 
 
 def _check_directions(vec: np.ndarray) -> None:

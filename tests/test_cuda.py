@@ -10,9 +10,9 @@ from raysensor.cast import ray_kernel
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-@pytest.mark.parametrize("cull", [False, True])
-def test_kernels_compile_for_cuda(precision, cull, tmp_path):
-    kernel = ray_kernel(precision, True, True, cull=cull)
+@pytest.mark.parametrize("cull, variants", [(False, False), (True, False), (True, True)])
+def test_kernels_compile_for_cuda(precision, cull, variants, tmp_path):
+    kernel = ray_kernel(precision, True, True, cull=cull, exclude_per_ray=variants, moving=variants)
     try:
         built = wp.compile_aot_module(kernel.module, arch=90, module_dir=tmp_path)
     except RuntimeError as err:  # a Warp build without NVRTC

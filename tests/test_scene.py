@@ -328,3 +328,75 @@ def test_per_ray_bodyexclude_matches_mj_ray():
         hits.cast(pnt, vec, bodyexclude=body[:10])
     with pytest.raises(ValueError, match="body ids in"):
         hits.cast(pnt[:2], vec[:2], bodyexclude=[0, model.nbody])
+
+
+MOVING = """<mujoco><worldbody>
+  <geom type="plane" size="0 0 1"/>
+  <body name="ball" mocap="true" pos="-2 3 1"><geom size="0.5"/></body>
+  <body name="panel" mocap="true" pos="0 -3 1" euler="80 0 0"><geom type="plane" size="1.5 1 1"/></body>
+  {extra}
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("nextra", [0, 40])  # without and with the culling tree
+def test_moving_geoms_are_where_they_were_at_each_rays_time(nextra):
+    extra = "".join(f'<body mocap="true" pos="{x} {y} 2.5"><geom size="0.2"/></body>'
+                    for x, y in np.random.default_rng(1).uniform(-4, 4, (nextra, 2)))
+    model = mujoco.MjModel.from_xml_string(MOVING.format(extra=extra))
+    start, end = mujoco.MjData(model), mujoco.MjData(model)
+    mujoco.mj_forward(model, start)
+    end.mocap_pos[:] = start.mocap_pos + np.random.default_rng(2).normal(size=start.mocap_pos.shape)
+    end.mocap_pos[0] = [2, 3, 1]  # the ball crosses the view
+    end.mocap_quat[1] = [np.cos(0.3), 0, 0, np.sin(0.3)]  # the panel turns
+    mujoco.mj_forward(model, end)
+    rng = np.random.default_rng(3)
+    n = 4000
+    tau = np.repeat(np.linspace(0, 1, 8), n // 8)
+    vec = rng.normal(size=(n, 3))
+    vec[: n // 2] = np.array([0, 3, 1]) - [0, 0, 4] + rng.normal(size=(n // 2, 3)) * [2, 0.5, 0.5]
+    pnt = np.array([0.0, 0.0, 4.0])
+    scene = rs.Scene(model)
+    scene.update(start, end)
+    hits = scene.cast(pnt, vec, time=tau)
+    posed = mujoco.MjData(model)
+    for t in np.unique(tau):  # the reference: mocap bodies posed at each time
+        posed.mocap_pos[:] = (1 - t) * start.mocap_pos + t * end.mocap_pos
+        for b in range(model.nmocap):  # slerp: turn from start's orientation by t of the way to end's
+            turn = np.zeros(3)
+            mujoco.mju_subQuat(turn, end.mocap_quat[b], start.mocap_quat[b])
+            posed.mocap_quat[b] = start.mocap_quat[b]
+            mujoco.mju_quatIntegrate(posed.mocap_quat[b], turn, t)
+        mujoco.mj_forward(model, posed)
+        sel = tau == t
+        ref = mj_ray_reference(model, posed, pnt, vec[sel])
+        result = compare(model, posed, pnt, vec[sel], rs.RayHits(*(x[sel] for x in hits)), ref)
+        assert result.ok, f"t={t}: {result.summary()}"
+        assert (result.status == 0).mean() > 0.99
+        agree = (result.status == 0) & (ref.geomid >= 0)
+        np.testing.assert_allclose(hits.normal[sel][agree], ref.normal[agree], atol=1e-4)
+    assert len(set(hits.geomid[tau == 0]) ^ set(hits.geomid[tau == 1])) > 0  # the motion shows
+    # two equal states: exactly the static cast
+    scene.update(start, start)
+    still = rs.Scene(model)
+    still.update(start)
+    for a, b in zip(scene.cast(pnt, vec, time=tau), still.cast(pnt, vec)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_time_needs_two_states():
+    model = mujoco.MjModel.from_xml_string(MOVING.format(extra=""))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = rs.Scene(model)
+    scene.update(data)
+    with pytest.raises(ValueError, match="two states"):
+        scene.cast([0, 0, 1], [[0, 0, -1]], time=[0.5])
+    scene.update(data, data)
+    with pytest.raises(ValueError, match="time is required"):
+        scene.cast([0, 0, 1], [[0, 0, -1]])
+    with pytest.raises(ValueError, match=r"time must lie in \[0, 1\]"):
+        scene.cast([0, 0, 1], [[0, 0, -1]], time=[1.5])
+    with pytest.raises(ValueError, match="time must have shape"):
+        scene.cast([0, 0, 1], [[0, 0, -1]], time=[0.5, 0.5])
+    with pytest.raises(ValueError, match="end must match data"):
+        scene.update([data, data], [data])
