@@ -565,7 +565,8 @@ def effect_variants() -> dict[str, list]:
             "Intensity": [fx.Intensity(attenuation=0.004)]}
     return {**each, "Intensity + IntensityDropout": [fx.Intensity(), fx.IntensityDropout(0.4, 0.2)],
             "all of the above": [*(e for group in each.values() for e in group), fx.IntensityDropout(0.4, 0.2)],
-            **{f"BeamDivergence, {1 + 3 * n * (n + 1)} sub-rays": [fx.BeamDivergence(0.0015, n)] for n in (1, 2)}}
+            **{f"BeamDivergence, {1 + 3 * n * (n + 1)} sub-rays": [fx.BeamDivergence(0.0015, n)] for n in (1, 2)},
+            "BeamDivergence, 7 sub-rays, all returns": [fx.BeamDivergence(0.0015, 1, "all")]}
 
 
 def effects(args: argparse.Namespace) -> int:

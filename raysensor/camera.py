@@ -26,6 +26,7 @@ class DepthFrame:
       None); then depth and range hold the status's fill where it is not HIT (see :mod:`raysensor.effects`).
     intensity: per-pixel return intensity with the Intensity effect (0 where not HIT), else None.
 
+    With BeamDivergence(mode="all") every field has a trailing axis of ``max_returns`` returns.
     depth, range and points are computed on first access (range in place in the cast's own array);
     a frame iterates, unpacks and indexes like a tuple of its five ``_fields``.
     """
@@ -276,24 +277,30 @@ class DepthCamera:
             far = dist > self.max_range
             geomid[far], normal[far] = -1, 0
         rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
-        if k2 > 1:  # each pixel's nearest hitting sub-ray (or the return divergence picks), by flat index
+        shape = (B, self.height, self.width)
+        if k2 > 1:  # each pixel's nearest hitting sub-ray (or the returns divergence picks), by flat index
             if self.effects is None or self.effects.divergence is None:
                 sub = np.argmin(np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2)), axis=-1)
-                pick = np.arange(B * P) * k2 + sub.ravel()
+                pick, found = np.arange(B * P) * k2 + sub.ravel(), None
             else:
-                pick = self.effects.pick_returns(dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
-                                                 self._effect_rays, rot, threads)
+                pick, found = self.effects.pick_returns(dist.reshape(B, -1), geomid.reshape(B, -1),
+                                                        normal.reshape(B, -1, 3), self._effect_rays, rot, threads)
+                if self.effects.divergence.returns is not None:  # a trailing axis of returns
+                    shape = (*shape, self.effects.divergence.returns)
+                pick = pick.ravel()
             dist, geomid = np.take(dist, pick), np.take(geomid, pick)
             normal = np.take(normal.reshape(-1, 3), pick, axis=0)
+            if found is not None:
+                geomid[~found.ravel()], normal[~found.ravel()] = -1, 0
             ray = pick % (P * k2)
             rays, starts = np.take(rays, ray, axis=0), None if starts is None else np.take(starts, ray, axis=0)
         status = intensity = None
         if self.effects is not None:
             shared = k2 == 1  # one pixel ray each: the same in every world
             dist, status, intensity = self.effects.apply(
-                dist.reshape(B, P), geomid.reshape(B, P), normal.reshape(B, P, 3),
-                self._effect_rays if shared else rays, 0 if shared else P, rot, 1, keys, count, threads=threads)
-        shape = (B, self.height, self.width)
+                dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
+                self._effect_rays if shared else rays, 0 if shared else dist.size // B, rot, 1, keys, count,
+                threads=threads)
         image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
         cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)
         return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),

@@ -170,7 +170,7 @@ class Intensity:
             raise TypeError(f"Intensity.falloff must be a bool, got {type(self.falloff).__name__}")
 
 
-RETURN_MODES = ("first", "last", "strongest")
+RETURN_MODES = ("first", "last", "strongest", "all")
 
 
 @dataclass(frozen=True)
@@ -180,11 +180,16 @@ class BeamDivergence:
     evenly spaced around it (1, 7, 19, 37 sub-rays for rings = 0..3; HELIOS++'s layout). The beam's
     return is the sub-ray hit ``mode`` picks: ``"first"`` (nearest), ``"last"`` (farthest) or
     ``"strongest"`` (the highest :class:`Intensity`, which must be among the effects); its range is
-    along that sub-ray. half_angle in radians, in (0, pi/2). Costs one cast per sub-ray."""
+    along that sub-ray. ``"all"``: up to ``max_returns`` returns per beam, near to far, a new one
+    wherever the beam's sorted sub-ray ranges jump by more than ``separation`` (metres), each the
+    nearest sub-ray of its group; the sensor's outputs gain a trailing axis of ``max_returns``
+    (missing returns read NO_RETURN). half_angle in radians, in (0, pi/2). Costs one cast per sub-ray."""
 
     half_angle: float
     rings: int = 1
     mode: str = "first"
+    max_returns: int = 2
+    separation: float = 0.1
 
     def __post_init__(self) -> None:
         _validate(self, half_angle=dict(low=0.0, strict_low=True, high=math.pi / 2 - 1e-9))
@@ -194,6 +199,17 @@ class BeamDivergence:
             raise ValueError(f"BeamDivergence.rings must be >= 0, got {self.rings}")
         if self.mode not in RETURN_MODES:
             raise ValueError(f"BeamDivergence.mode must be one of {list(RETURN_MODES)}, got {self.mode!r}")
+        if isinstance(self.max_returns, (bool, np.bool_)) or not isinstance(self.max_returns, (int, np.integer)):
+            raise TypeError(f"BeamDivergence.max_returns must be an int, got {type(self.max_returns).__name__}")
+        top = self.subrays if self.mode == "all" else np.inf  # "all": at most one return per sub-ray
+        if not 1 <= self.max_returns <= top:
+            raise ValueError(f"BeamDivergence.max_returns must be in [1, {top}], got {self.max_returns}")
+        _validate(self, separation=dict(low=0.0))
+
+    @property
+    def returns(self) -> int | None:
+        """Returns per beam for mode "all" (a trailing axis of the outputs), else None."""
+        return self.max_returns if self.mode == "all" else None
 
     @property
     def subrays(self) -> int:
@@ -461,21 +477,33 @@ class Effects:
         return self.chosen.get(BeamDivergence)
 
     def pick_returns(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray,
-                     rot: np.ndarray, threads: int | None = None) -> np.ndarray:
-        """:class:`BeamDivergence`: the flat index into ``dist`` of each beam's chosen sub-ray.
+                     rot: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:class:`BeamDivergence`: the flat indices into ``dist`` of each beam's returns, (beams, K)
+        with K = ``max_returns`` for mode "all", else 1, and whether each return exists.
 
         dist, geomid: (W, M) cast outputs (normal (W, M, 3)) for M = beams x S sub-rays, beam-major;
         vec: (M, 3) the sub-rays' unit directions, turned into world w's frame by ``rot[w]``.
         """
-        W, S = len(dist), self.divergence.subrays
-        hit = geomid >= 0
+        div = self.divergence
+        W, S = len(dist), div.subrays
+        hit = (geomid >= 0).reshape(-1, S)
+        first = (np.arange(dist.size // S) * S)[:, None]  # each beam's first sub-ray
+        if div.mode == "all":  # sorted ranges; a return starts at the first hit and at every gap
+            order = np.argsort(np.where(hit, dist.reshape(-1, S), np.inf), axis=1, kind="stable")
+            ranges = np.take_along_axis(np.where(hit, dist.reshape(-1, S), np.inf), order, 1)
+            with np.errstate(invalid="ignore"):  # inf - inf between misses: NaN, no gap
+                gap = np.diff(ranges, axis=1, prepend=-np.inf) > div.separation
+            start = gap & np.isfinite(ranges)
+            slots = np.argsort(~start, axis=1, kind="stable")[:, :div.max_returns]  # the first K starts
+            return first + np.take_along_axis(order, slots, 1), np.take_along_axis(start, slots, 1)
         if self._strength is None:
-            key = np.where(hit, dist if self.divergence.mode == "first" else -dist, np.inf)
+            key = np.where(hit, (dist if div.mode == "first" else -dist).reshape(-1, S), np.inf)
         else:
             strength = self._strength.apply(dist, geomid, normal, vec, 0, rot, 1, np.zeros(W, np.int32), 0,
                                             threads=threads)[2]
-            key = np.where(hit, -strength, np.inf)
-        return np.arange(dist.size // S) * S + np.argmin(key.reshape(-1, S), axis=-1)
+            key = np.where(hit, -strength.reshape(-1, S), np.inf)
+        sub = np.argmin(key, axis=1)[:, None]
+        return first + sub, np.take_along_axis(hit, sub, 1)
 
     def apply(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, vec: np.ndarray, vec_wstride: int,
               rot: np.ndarray, rot_wstride: int, worlds: np.ndarray, frame: int, *, ray_offset: int = 0,

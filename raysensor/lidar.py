@@ -32,17 +32,20 @@ class Scan:
     status: uint8 :class:`~raysensor.effects.Status` per ray, only for a lidar with effects (else None);
       then ``range`` holds the status's fill where there is no return (see :mod:`raysensor.effects`).
     intensity: per-ray return intensity with the Intensity effect (0 where there is no return), else None.
+    returns: with BeamDivergence(mode="all") each beam's count of returns, else None; then every
+      per-ray field has a trailing axis of ``max_returns`` returns, near to far.
     range (without effects), points and points_world are computed on first access.
     """
 
     def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
                  site_xpos: np.ndarray, site_xmat: np.ndarray, status: np.ndarray | None = None,
-                 intensity: np.ndarray | None = None) -> None:
+                 intensity: np.ndarray | None = None, multi: bool = False) -> None:
         # dist: the effects' readings, or without effects (status None) the cast's own array, whose
         # entries where geomid is -1 become +inf (in place) on first access to range
         self._dist, self.geomid, self.normal, self.pattern = dist, geomid, normal, pattern
         self.status, self.intensity = status, intensity
         self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
+        self._multi = multi  # a trailing axis of returns per beam (BeamDivergence mode "all")
 
     @cached_property
     def range(self) -> np.ndarray:
@@ -53,13 +56,21 @@ class Scan:
     @cached_property
     def points(self) -> np.ndarray:
         t = np.where(self.hit, self.range, np.nan)[..., None]
-        return (self.pattern.origins + t * self.pattern.directions).astype(self.range.dtype)
+        origins, directions = self.pattern.origins, self.pattern.directions
+        if self._multi:
+            origins, directions = origins[:, None], directions[:, None]
+        return (origins + t * directions).astype(self.range.dtype)
 
     @cached_property
     def points_world(self) -> np.ndarray:
-        local = self.points.astype(np.float64)
+        local = self.points.astype(np.float64).reshape(*self._pos.shape[:-1], -1, 3)  # (..., rays [x returns], 3)
         world = self._pos[..., None, :] + local @ np.swapaxes(self._rot, -1, -2)
-        return world.astype(self.range.dtype)
+        return world.astype(self.range.dtype).reshape(self.points.shape)
+
+    @property
+    def returns(self) -> np.ndarray | None:
+        """With BeamDivergence mode "all": each beam's count of returns (status HIT), else None."""
+        return self.hit.sum(axis=-1) if self._multi else None
 
     @property
     def hit(self) -> np.ndarray:
@@ -200,17 +211,21 @@ class Lidar:
         if self.effects is not None:
             vec, vec_wstride = self._directions, 0
             div = self.effects.divergence
-            if div is not None:  # each beam's return: the sub-ray hit its mode picks
+            if div is not None:  # each beam's returns: the sub-ray hits its mode picks
                 N, S, W = self.nray, div.subrays, len(keys)
-                shape = (*dist.shape[:-1], N)
-                pick = self.effects.pick_returns(dist.reshape(W, -1), geomid.reshape(W, -1), normal.reshape(W, -1, 3),
-                                                 self._directions, rot.reshape(-1, 3, 3), threads)
+                pick, found = self.effects.pick_returns(dist.reshape(W, -1), geomid.reshape(W, -1),
+                                                        normal.reshape(W, -1, 3), self._directions,
+                                                        rot.reshape(-1, 3, 3), threads)
+                shape = (*dist.shape[:-1], N, *([] if div.returns is None else [div.returns]))
                 dist, geomid = np.take(dist, pick).reshape(shape), np.take(geomid, pick).reshape(shape)
                 normal = np.take(normal.reshape(-1, 3), pick, axis=0).reshape(*shape, 3)
-                vec, vec_wstride = np.take(self._directions, pick % (N * S), axis=0), N
+                lost = ~found.reshape(shape)
+                geomid[lost], normal[lost] = -1, 0
+                vec, vec_wstride = np.take(self._directions, pick.ravel() % (N * S), axis=0), pick.size // W
             rng, status, intensity = self.effects.apply(dist, geomid, normal, vec, vec_wstride,
                                                         rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
-            return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity)
+            return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity,
+                        multi=div is not None and div.returns is not None)
         # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)
         if self.min_range is not None or self.max_range is not None:
             lo = 0.0 if self.min_range is None else self.min_range

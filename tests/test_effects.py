@@ -570,10 +570,65 @@ def test_beam_grazing_a_sphere_edge_returns_sphere_first_and_wall_last(mode):
     assert ((g == ball).any(1) & (g == wall).any(1)).sum() >= 4  # pixels straddling the ball's edge
 
 
-def test_divergence_bad_input_and_reproducibility(model):
+def expected_returns(ref, S, K, separation):
+    """Each beam's returns from mj_ray's answers for its sub-rays: sorted ranges, a new return at the
+    first hit and wherever the range jumps by more than ``separation``; (range, geomid), (beams, K)."""
+    d = np.where(ref.geomid >= 0, ref.dist, np.inf).reshape(-1, S)
+    g = ref.geomid.reshape(-1, S)
+    rng, geom = np.full((len(d), K), np.inf), np.full((len(d), K), -1)
+    for b in range(len(d)):
+        order = np.argsort(d[b], kind="stable")
+        starts = [i for k, i in enumerate(order)
+                  if np.isfinite(d[b, i]) and (k == 0 or d[b, i] - d[b, order[k - 1]] > separation)]
+        for j, i in enumerate(starts[:K]):
+            rng[b, j], geom[b, j] = d[b, i], g[b, i]
+    return rng, geom
+
+
+def test_all_returns_of_a_beam_grazing_a_sphere_edge():
+    model = mujoco.MjModel.from_xml_string(EDGE_XML)
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    for d in datas:
+        mujoco.mj_forward(model, d)
+    ball, wall = model.geom("ball").id, model.geom("wall").id
+    div = fx.BeamDivergence(0.01, 2, "all", max_returns=3, separation=1.0)
+    edge = np.arcsin(0.49 / 5)
+    beams = np.array([[np.cos(edge), np.sin(edge), 0.0], [1.0, 0, 0], [np.cos(0.3), np.sin(0.3), 0]])
+    lidar = rs.Lidar(model, "s", beams, effects=[div])
+    scan = lidar.scan(datas[0])
+    assert scan.range.shape == scan.status.shape == (3, 3) and scan.points.shape == (3, 3, 3)
+    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), fx.cone_rays(beams, div)),
+                                 div.subrays, 3, 1.0)
+    np.testing.assert_array_equal(scan.geomid, geom)
+    np.testing.assert_allclose(scan.range, rng, rtol=1e-5)
+    np.testing.assert_array_equal(scan.geomid[:, 0], [ball, ball, wall])
+    np.testing.assert_array_equal(scan.geomid[0, :2], [ball, wall])  # two returns: the ball, the wall behind
+    np.testing.assert_array_equal(scan.returns, [2, 1, 1])
+    assert np.all(scan.status[geom < 0] == Status.NO_RETURN) and np.all(np.isinf(scan.range[geom < 0]))
+    hit = geom >= 0
+    axes = np.broadcast_to(beams[:, None], (3, 3, 3))[hit]  # each return on its beam's axis
+    np.testing.assert_allclose(scan.points[hit], scan.range[hit][:, None] * axes, rtol=1e-5)
+    np.testing.assert_allclose(scan.points_world[hit], scan.points[hit], atol=1e-6)  # the site is the world frame
+    batch = lidar.scan(datas)
+    assert batch.range.shape == (2, 3, 3) and batch.points_world.shape == (2, 3, 3, 3)
+    np.testing.assert_array_equal(batch.range[1], scan.range)
+    cam = rs.DepthCamera(model, "c", effects=[div]).render(datas[0])
+    assert cam.depth.shape == (16, 24, 3) and cam.points.shape == (16, 24, 3, 3)
+    pixels = rs.DepthCamera(model, "c").directions.reshape(-1, 3) @ datas[0].cam_xmat[0].reshape(3, 3).T
+    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), fx.cone_rays(pixels, div)),
+                                 div.subrays, 3, 1.0)
+    np.testing.assert_array_equal(cam.geomid.reshape(-1, 3), geom)
+    np.testing.assert_allclose(cam.range.reshape(-1, 3), rng, rtol=1e-5)
+    assert ((geom[:, 0] == ball) & (geom[:, 1] == wall)).sum() >= 4
+
+
+@pytest.mark.parametrize("mode", ["last", "all"])
+def test_divergence_bad_input_and_reproducibility(model, mode):
     for make, match in [(lambda: fx.BeamDivergence(0), "half_angle must be > 0"),
                         (lambda: fx.BeamDivergence(0.01, -1), "rings must be >= 0"),
-                        (lambda: fx.BeamDivergence(0.01, 1, "brightest"), "mode must be one of")]:
+                        (lambda: fx.BeamDivergence(0.01, 1, "brightest"), "mode must be one of"),
+                        (lambda: fx.BeamDivergence(0.01, 0, "all"), r"max_returns must be in \[1, 1\]"),
+                        (lambda: fx.BeamDivergence(0.01, 1, "all", separation=-1), "separation must be >= 0")]:
         with pytest.raises(ValueError, match=match):
             make()
     with pytest.raises(ValueError, match="'strongest'\\) needs the Intensity effect"):
@@ -582,7 +637,7 @@ def test_divergence_bad_input_and_reproducibility(model):
         rs.DepthCamera(model, "eye", supersample=2, effects=[fx.BeamDivergence(0.01)])
     datas = [posed(model, x) for x in (0.0, 0.7)]
     lidar = rs.Lidar(model, "down", patterns.spinning(8, (-60, 10), 256),
-                     effects=[fx.BeamDivergence(0.02, 1, "last"), *ALL_RANDOM], seed=3)
+                     effects=[fx.BeamDivergence(0.02, 1, mode, separation=0.05), *ALL_RANDOM], seed=3)
     batch = lidar.scan(datas, threads=2)
     lidar.frame = 0
     alone = lidar.scan(datas[1], world=1, threads=1)
