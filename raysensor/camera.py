@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import cone_rays, prepare, world_indices
+from .effects import cone_rays, prepare, split_motion, sweep_poses, world_indices
 from .scene import Scene, _check_bodyexclude
 
 
@@ -25,6 +25,8 @@ class DepthFrame:
     status: uint8 :class:`~raysensor.effects.Status` per pixel, only for a camera with effects (else
       None); then depth and range hold the status's fill where it is not HIT (see :mod:`raysensor.effects`).
     intensity: per-pixel return intensity with the Intensity effect (0 where not HIT), else None.
+    time: with MotionDistortion (a rolling shutter) each pixel's time in seconds (``data.time`` + its
+      row's offset), else None; points then use the camera's pose at that time.
 
     With BeamDivergence(mode="all") every field has a trailing axis of ``max_returns`` returns.
     depth, range and points are computed on first access (range in place in the cast's own array);
@@ -35,7 +37,8 @@ class DepthFrame:
 
     def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: np.ndarray, cos: np.ndarray,
                  starts: np.ndarray | None, pos: np.ndarray, rot: np.ndarray, no_hit: float, batched: bool,
-                 status: np.ndarray | None = None, intensity: np.ndarray | None = None) -> None:
+                 status: np.ndarray | None = None, intensity: np.ndarray | None = None,
+                 time: np.ndarray | None = None) -> None:
         # Per world (B, H, W): dist (the cast's, -1 where geomid is -1; or with status the effects'
         # readings), geomid, normal (..., 3), status, intensity. rays/starts: camera-frame unit ray and
         # origin of each pixel's chosen ray, (H, W, 3) shared by the worlds or (B, H, W, 3); starts None
@@ -44,6 +47,7 @@ class DepthFrame:
         self._dist, self._geomid, self._normal, self._status, self._intensity = dist, geomid, normal, status, intensity
         self._rays, self._cos, self._starts, self._pos, self._rot, self._no_hit = rays, cos, starts, pos, rot, no_hit
         self._one = (lambda a: a) if batched else (lambda a: None if a is None else a[0])
+        self._time = time
 
     def __iter__(self):
         return (getattr(self, name) for name in self._fields)
@@ -70,6 +74,10 @@ class DepthFrame:
     def intensity(self) -> np.ndarray | None:
         return self._one(self._intensity)
 
+    @property
+    def time(self) -> np.ndarray | None:
+        return self._one(self._time)
+
     @cached_property
     def _range(self) -> np.ndarray:
         if self._status is None:
@@ -93,6 +101,9 @@ class DepthFrame:
         local = np.where(self._geomid >= 0, rng, np.nan)[..., None] * self._rays  # camera frame
         if self._starts is not None:
             local = local + self._starts
+        if self._time is not None:  # a pose per row
+            world = self._pos[:, :, None] + np.einsum("bhij,bhw...j->bhw...i", self._rot, local)
+            return self._one(world.astype(rng.dtype))
         world = [self._pos[b] + local[b] @ self._rot[b].T for b in range(len(local))]  # 2-D products: BLAS
         return self._one(np.stack(world).astype(rng.dtype))
 
@@ -216,7 +227,13 @@ class DepthCamera:
         self.model = model
         self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
         self.scene = Scene(model, bodyexclude=self.bodyexclude, precision=precision, device=device)
+        self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        if self.motion is not None:
+            if self.motion.readout_time is None:
+                raise ValueError("a DepthCamera's MotionDistortion takes readout_time (seconds), not rotation_rate")
+            if self.effects is not None and self.effects.divergence is not None:
+                raise ValueError("MotionDistortion works without BeamDivergence")
         if self.effects is not None and (self.max_range is not None or self.no_hit != np.inf):
             raise ValueError("max_range/no_hit: with effects, give them as RangeLimits(max_range=..., no_return=...) "
                              "in effects")
@@ -245,29 +262,48 @@ class DepthCamera:
                            if self._nsub == 1 else None)
         if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
             self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
+        if self.motion is not None:  # a rolling shutter: each cast ray's row, read top to bottom
+            row = np.arange(len(self._rays)) // self._nsub // self.width
+            self._offsets = row / self.height * self.motion.readout_time
 
-    def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None,
+    def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
         """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
 
         The caller has run ``mj_forward`` or ``mj_kinematics``; camera poses are read from
         ``data.cam_xpos`` / ``data.cam_xmat``. All worlds and pixels are cast in one call.
+        end: with MotionDistortion, the MjData (one per world) when the last row is read; required then.
         world: the world index (an int, or one per MjData) keying the effects' draws; default 0, or
         0..B-1 for a batch. threads: as :meth:`Scene.cast`.
         """
         batched = not isinstance(data, mujoco.MjData)
         worlds = list(data) if batched else [data]
+        if self.motion is None and end is not None:
+            raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
         keys = world_indices(world, len(worlds), batched)
         count, self.frame = self.frame, self.frame + 1
-        self.scene.update(worlds if batched else data)
-        pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
-        rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
-        if self.orthographic:  # parallel rays from the image plane: one origin per ray
-            pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
-            vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
-            hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
+        times = world_dirs = None
+        if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
+            fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.cam_xpos[self.camid],
+                                                    lambda d: d.cam_xmat[self.camid])
+            self.scene.update(worlds if batched else data, end)
+            world_dirs = np.einsum("bnij,nj->bni", rot, self._rays)
+            pnt = pos + np.einsum("bnij,nj->bni", rot, self._origins)
+            one = slice(None) if batched else 0
+            hits = self.scene.cast(pnt[one], world_dirs[one], time=fraction, threads=threads)
+            row = slice(None, None, self.width * self._nsub)  # the first ray of each row
+            pos, rot, times = pos[:, row], rot[:, row], np.repeat(times[:, row], self.width, axis=1)
         else:
-            hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays, threads=threads)
+            self.scene.update(worlds if batched else data)
+            pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
+            rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
+            if self.orthographic:  # parallel rays from the image plane: one origin per ray
+                pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
+                vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
+                hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
+            else:
+                hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays,
+                                             threads=threads)
         B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
@@ -295,7 +331,14 @@ class DepthCamera:
             ray = pick % (P * k2)
             rays, starts = np.take(rays, ray, axis=0), None if starts is None else np.take(starts, ray, axis=0)
         status = intensity = None
-        if self.effects is not None:
+        if self.effects is not None and world_dirs is not None:  # world-frame directions: no rotation
+            chosen = world_dirs.reshape(B, P, k2, 3)[:, :, 0] if k2 == 1 else \
+                np.take(world_dirs.reshape(-1, 3), pick, axis=0)
+            dist, status, intensity = self.effects.apply(
+                dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
+                chosen.reshape(-1, 3).astype(self._effect_rays.dtype), P, np.eye(3)[None], 0, keys, count,
+                threads=threads)
+        elif self.effects is not None:
             shared = k2 == 1  # one pixel ray each: the same in every world
             dist, status, intensity = self.effects.apply(
                 dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
@@ -306,7 +349,8 @@ class DepthCamera:
         return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),
                           cos, None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
                           None if status is None else status.reshape(shape),
-                          None if intensity is None else intensity.reshape(shape))
+                          None if intensity is None else intensity.reshape(shape),
+                          None if times is None else times.reshape(shape))
 
     def _pixel_rays(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through

@@ -216,6 +216,79 @@ class BeamDivergence:
         return 1 + 3 * self.rings * (self.rings + 1)
 
 
+@dataclass(frozen=True)
+class MotionDistortion:
+    """Each ray is cast at its own time within the sweep, from the sensor's pose at that time,
+    against every geom posed at that time: both the sensor's and the targets' motion skew the scan.
+    The sensor is given the states at the start and the end of the sweep (``scan(data, end=...)``);
+    poses in between are interpolated (positions linearly, orientations by slerp).
+
+    rotation_rate (Lidar, Hz > 0): the pattern spins counter-clockwise about the site's z at this rate,
+    starting at its first ray's azimuth: a ray's time is its azimuth offset / (360 deg x rate).
+    readout_time (DepthCamera, seconds >= 0): a rolling shutter reads the rows top to bottom over this
+    time: row r's time is r / height x readout_time.
+    """
+
+    rotation_rate: float | None = None
+    readout_time: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.rotation_rate is None) == (self.readout_time is None):
+            raise ValueError("MotionDistortion takes one of rotation_rate (a lidar) or readout_time (a camera)")
+        if self.rotation_rate is not None:
+            _validate(self, rotation_rate=dict(low=0.0, strict_low=True))
+        else:
+            _validate(self, readout_time=dict(low=0.0))
+
+
+def split_motion(effects) -> tuple[MotionDistortion | None, list]:
+    """(the MotionDistortion among ``effects`` or None, the other effects)."""
+    if isinstance(effects, MotionDistortion):
+        raise TypeError("effects must be a list of effects, got MotionDistortion")
+    if not isinstance(effects, Sequence) or isinstance(effects, str):
+        return None, effects  # prepare() names the error
+    motion = [e for e in effects if isinstance(e, MotionDistortion)]
+    if len(motion) > 1:
+        raise ValueError("effects holds MotionDistortion twice")
+    return (motion[0] if motion else None), [e for e in effects if not isinstance(e, MotionDistortion)]
+
+
+def sweep_poses(start: list[mujoco.MjData], end, offsets: np.ndarray, pos_of, xmat_of):
+    """Per-ray sensor poses for a sweep: (fraction (N,) in [0, 1], pos (W, N, 3), xmat (W, N, 3, 3),
+    times (W, N) in seconds). ``offsets``: each ray's time after the sweep starts (seconds);
+    ``pos_of(d)``/``xmat_of(d)`` read the sensor's pose from an MjData."""
+    if end is None:
+        raise ValueError("end is required with MotionDistortion: the MjData at the end of the sweep")
+    ends = [end] if isinstance(end, mujoco.MjData) else list(end)
+    if len(ends) != len(start):
+        raise ValueError(f"end must hold one MjData per world ({len(start)}), got {len(ends)}")
+    span = np.array([e.time - d.time for d, e in zip(start, ends)])
+    if not np.all(span > 0) or np.ptp(span) > 1e-9 * span.max():
+        raise ValueError(f"end.time - data.time must be positive and the same in every world, got {span}")
+    if offsets.max(initial=0.0) > span[0] * (1 + 1e-9):
+        raise ValueError(f"the sweep lasts {offsets.max():.6g} s, longer than end.time - data.time = {span[0]:.6g} s")
+    fraction = np.clip(offsets / span[0], 0.0, 1.0)
+    pos0, pos1 = (np.stack([pos_of(d) for d in s]) for s in (start, ends))
+    rot0, rot1 = (np.stack([xmat_of(d).reshape(3, 3) for d in s]) for s in (start, ends))
+    pos = pos0[:, None] + fraction[:, None] * (pos1 - pos0)[:, None]
+    # slerp: turn from rot0 about the axis of rot0^T rot1 by the fraction of its angle
+    rel = np.swapaxes(rot0, -1, -2) @ rot1
+    turn = np.zeros((len(start), 3))
+    for w, m in enumerate(rel):
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, m.ravel())
+        mujoco.mju_quat2Vel(turn[w], quat, 1.0)  # axis * angle
+    angle = np.linalg.norm(turn, axis=1, keepdims=True)  # (W, 1)
+    axis = np.divide(turn, angle, out=np.zeros_like(turn), where=angle > 0)
+    cross = np.zeros((len(start), 3, 3))  # the cross-product matrix of each axis
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    cross -= np.swapaxes(cross, -1, -2)
+    a = (fraction[None] * angle)[..., None, None]  # (W, N, 1, 1): Rodrigues' formula per ray
+    step = np.eye(3) + np.sin(a) * cross[:, None] + (1 - np.cos(a)) * (cross @ cross)[:, None]
+    xmat = rot0[:, None] @ step
+    return fraction, pos, xmat, np.stack([d.time for d in start])[:, None] + offsets
+
+
 def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:
     """(N * S, 3) unit sub-ray directions of (N, 3) unit beams, beam-major (S = ``divergence.subrays``):
     each beam's axis first, then its rings from the inside out, azimuths from a perpendicular axis."""

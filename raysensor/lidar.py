@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, cone_rays, prepare, world_indices
+from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene
 
@@ -34,17 +34,21 @@ class Scan:
     intensity: per-ray return intensity with the Intensity effect (0 where there is no return), else None.
     returns: with BeamDivergence(mode="all") each beam's count of returns, else None; then every
       per-ray field has a trailing axis of ``max_returns`` returns, near to far.
+    time: with MotionDistortion each ray's time in seconds (``data.time`` + its offset in the sweep),
+      else None; then ``points`` are in the site frame at that time (as a spinning lidar reports
+      them) and ``points_world`` use the site's pose at that time.
     range (without effects), points and points_world are computed on first access.
     """
 
     def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
                  site_xpos: np.ndarray, site_xmat: np.ndarray, status: np.ndarray | None = None,
-                 intensity: np.ndarray | None = None, multi: bool = False) -> None:
+                 intensity: np.ndarray | None = None, multi: bool = False, time: np.ndarray | None = None) -> None:
         # dist: the effects' readings, or without effects (status None) the cast's own array, whose
         # entries where geomid is -1 become +inf (in place) on first access to range
         self._dist, self.geomid, self.normal, self.pattern = dist, geomid, normal, pattern
         self.status, self.intensity = status, intensity
         self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
+        self.time = time  # with motion, the poses are per ray: (..., N, 3), (..., N, 3, 3)
         self._multi = multi  # a trailing axis of returns per beam (BeamDivergence mode "all")
 
     @cached_property
@@ -63,6 +67,9 @@ class Scan:
 
     @cached_property
     def points_world(self) -> np.ndarray:
+        if self.time is not None:  # each ray from the site's pose at its own time
+            world = self._pos + np.einsum("...ij,...j->...i", self._rot, self.points.astype(np.float64))
+            return world.astype(self.range.dtype)
         local = self.points.astype(np.float64).reshape(*self._pos.shape[:-1], -1, 3)  # (..., rays [x returns], 3)
         world = self._pos[..., None, :] + local @ np.swapaxes(self._rot, -1, -2)
         return world.astype(self.range.dtype).reshape(self.points.shape)
@@ -162,7 +169,16 @@ class Lidar:
             bodyexclude = body if body != 0 else -1
         self.bodyexclude = bodyexclude
         self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
+        self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        if self.motion is not None:
+            if self.motion.rotation_rate is None:
+                raise ValueError("a Lidar's MotionDistortion takes rotation_rate (Hz), not readout_time")
+            if alignment != "site" or (self.effects is not None and self.effects.divergence is not None):
+                raise ValueError("MotionDistortion works with alignment='site' and without BeamDivergence")
+            # seconds after the sweep starts: the azimuth turned from the first ray, counter-clockwise
+            turned = np.mod(self.pattern.azimuth - self.pattern.azimuth[0], 360.0)
+            self._offsets = turned / 360.0 / self.motion.rotation_rate
         if self.effects is not None and (min_range is not None or max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
         self.frame = 0
@@ -178,18 +194,24 @@ class Lidar:
     def nray(self) -> int:
         return len(self.pattern)
 
-    def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None, threads: int | None = None) -> Scan:
+    def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
+             threads: int | None = None) -> Scan:
         """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
         a sequence of MjData is one batched cast with a leading world axis.
 
+        end: with MotionDistortion, the MjData (one per world) at the end of the sweep; required then.
         world: the world index (an int, or one per MjData) that keys the effects' random draws;
         default 0, or 0..W-1 for a batch. threads: as :meth:`Scene.cast`.
         """
         batched = not isinstance(data, mujoco.MjData)
         if batched and not isinstance(data, Sequence):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        self.scene.update(data)
+        if self.motion is None and end is not None:
+            raise ValueError("end is for a Lidar with MotionDistortion among its effects")
         worlds = list(data) if batched else [data]
+        if self.motion is not None:
+            return self._scan_moving(worlds, batched, end, world, threads)
+        self.scene.update(data)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
@@ -233,3 +255,28 @@ class Lidar:
             lost = (dist < lo) | (dist > hi)
             geomid[lost], normal[lost] = -1, 0
         return Scan(dist, geomid, normal, self.pattern, pos, rot)
+
+    def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads) -> Scan:
+        """The scan with MotionDistortion: each ray from the site's pose at its time, against the
+        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`)."""
+        fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.site_xpos[self.site],
+                                                lambda d: d.site_xmat[self.site])
+        ends = [end] if isinstance(end, mujoco.MjData) else list(end)
+        self.scene.update(worlds if batched else worlds[0], ends if batched else ends[0])
+        keys = world_indices(world, len(worlds), batched)
+        frame, self.frame = self.frame, self.frame + 1
+        pnt = pos + np.einsum("wnij,nj->wni", rot, self.pattern.origins)
+        vec = np.einsum("wnij,nj->wni", rot, self.pattern.directions)  # (W, N, 3) world frame
+        one = slice(None) if batched else 0
+        dist, geomid, normal = self.scene.cast(pnt[one], vec[one], time=fraction, threads=threads)
+        status = intensity = None
+        if self.effects is not None:  # world-frame directions per ray, so no rotation
+            dirs = vec.reshape(-1, 3).astype(self._directions.dtype)
+            dist, status, intensity = self.effects.apply(dist, geomid, normal, dirs, self.nray, np.eye(3)[None], 0,
+                                                         keys, frame, threads=threads)
+        elif self.min_range is not None or self.max_range is not None:
+            lo = 0.0 if self.min_range is None else self.min_range
+            hi = np.inf if self.max_range is None else self.max_range
+            lost = (dist < lo) | (dist > hi)
+            geomid[lost], normal[lost] = -1, 0
+        return Scan(dist, geomid, normal, self.pattern, pos[one], rot[one], status, intensity, time=times[one])
