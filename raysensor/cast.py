@@ -29,8 +29,9 @@ LEAF = 4  # spheres per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
 # this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).
 CULL_ABOVE = 16
-# Below this many tiles a launch is too short to be worth splitting across threads.
-MIN_TILES_PER_THREAD = 256
+# Below this many tiles per thread a launch is too short to be worth splitting (measured: a 160x120
+# camera, 600 tiles, ran slower on two threads than on one; 320x240, 2400 tiles, faster).
+MIN_TILES_PER_THREAD = 1024
 
 
 @functools.cache
@@ -110,7 +111,8 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         rot_wstride: int,
         ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
         nray: int,
-        start: int,
+        start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
+        stride: int,
         dist: wp.array(dtype=scalar),
         geomid: wp.array(dtype=wp.int32),
         normal: wp.array(dtype=vec3),
@@ -118,7 +120,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         tests: wp.array(dtype=wp.int32),  # with count_tests: ray-sphere tests per tile
     ):
         ntile = (nray + wp.static(TILE - 1)) // wp.static(TILE)
-        tile = wp.tid() + start
+        tile = wp.tid() * stride + start
         w = tile // ntile
         i0 = (tile - w * ntile) * wp.static(TILE)
         ox = lanes()
@@ -348,9 +350,11 @@ def _pool(nthreads: int) -> ThreadPoolExecutor:
 
 def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, device: wp.Device,
                   threads: int | None = None) -> None:
-    """Launch ``kernel`` over ``total`` threads; on the CPU, split into slices run by a thread pool.
+    """Launch ``kernel`` over ``total`` tiles; on the CPU, split into slices run by a thread pool.
 
-    The kernel takes its slice offset as the last input; each slice writes disjoint outputs.
+    The kernel's last two inputs are ``start`` and ``stride``: its thread i takes tile
+    ``i * stride + start``. Slice k takes tiles k, k + n, k + 2n, ... of n slices, so the cheap and
+    the dear parts of an image (sky and ground) are shared out evenly; slices write disjoint outputs.
     One Warp CPU launch runs on one core, and a launch releases the GIL, so slices run in parallel.
     """
     if total == 0:
@@ -358,13 +362,12 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
     nthreads = threads or os.cpu_count() or 1
     nslice = 1 if not device.is_cpu else max(1, min(nthreads, total // MIN_TILES_PER_THREAD))
     if nslice == 1:
-        wp.launch(kernel, dim=total, inputs=[*inputs, 0], outputs=outputs, device=device)
+        wp.launch(kernel, dim=total, inputs=[*inputs, 0, 1], outputs=outputs, device=device)
         return
-    bounds = np.linspace(0, total, nslice + 1).astype(int)
 
     def run(k: int) -> None:
-        lo, hi = int(bounds[k]), int(bounds[k + 1])
-        wp.launch(kernel, dim=hi - lo, inputs=[*inputs, lo], outputs=outputs, device=device)
+        wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*inputs, k, nslice], outputs=outputs,
+                  device=device)
 
     pending = [_pool(nthreads).submit(run, k) for k in range(1, nslice)]
     run(0)  # the calling thread takes a slice too

@@ -422,14 +422,15 @@ def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dr
         rot: wp.array(dtype=mat33),
         world: wp.array(dtype=wp.int32),  # the key's world index of each world of the batch
         refl: wp.array(dtype=scalar),  # per geom
-        start: int,
+        start: int,  # this launch's tiles: start, start + stride, ... (see cast.launch_sliced)
+        stride: int,
         geomid: wp.array(dtype=wp.int32),  # read, and set to -1 where the status is not HIT
         normal: wp.array(dtype=vec3),  # read, and zeroed where the status is not HIT
         out_range: wp.array(dtype=scalar),
         status: wp.array(dtype=wp.uint8),
         out_intensity: wp.array(dtype=scalar),
     ):
-        k0 = (wp.tid() + start) * wp.static(TILE)
+        k0 = (wp.tid() * stride + start) * wp.static(TILE)
         for l in range(wp.static(TILE)):
             k = k0 + l
             if k < p.total:
