@@ -431,6 +431,7 @@ def _plot(rows: list[Row], out: Path) -> None:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker
     except ImportError:
         print("matplotlib is not installed: no plot (pip install 'raysensor[viz]')")
         return
@@ -446,6 +447,7 @@ def _plot(rows: list[Row], out: Path) -> None:
     ax.scatter([], [], marker="s", color="grey", label="hard cases: p99 |dt| / S")
     ax.set(xscale="log", yscale="log", xlabel=f"time per {rows[0].nray}-pixel frame (ms, best of several)",
            ylabel="p99 error against float64 mj_ray", title="raysensor: accuracy vs time")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # decades only: no overlapping labels
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
     out.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
