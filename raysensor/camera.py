@@ -10,7 +10,7 @@ import numpy as np
 
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, world_indices
-from .scene import Scene, _check_bodyexclude
+from .scene import Scene, _check_bodyexclude, object_id
 
 
 class DepthFrame:
@@ -108,22 +108,6 @@ class DepthFrame:
         return self._one(np.stack(world).astype(rng.dtype))
 
 
-def camera_id(model: mujoco.MjModel, camera: str | int) -> int:
-    """The id of ``camera``, given by name or id; ValueError/TypeError naming the bad value."""
-    if isinstance(camera, str):
-        camid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        if camid < 0:
-            names = [model.camera(i).name for i in range(model.ncam)]
-            raise ValueError(f"camera {camera!r} is not in the model; its cameras are {names}")
-        return camid
-    if isinstance(camera, (bool, np.bool_)) or not isinstance(camera, (int, np.integer)):
-        raise TypeError(f"camera must be a camera name or an int id, got {type(camera).__name__}")
-    if not 0 <= camera < model.ncam:
-        raise ValueError(f"camera id must be in [0, {model.ncam - 1}], got {camera}" if model.ncam else
-                         "camera: the model has no cameras")
-    return int(camera)
-
-
 def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tuple[float, float, float, float]:
     """Pixel focal lengths and principal point ``(fx, fy, cx, cy)`` as MuJoCo's renderer draws the camera.
 
@@ -206,7 +190,7 @@ class DepthCamera:
                  precision: str = "float32", device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        self.camid = camera_id(model, camera)
+        self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
         self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         res = model.cam_resolution[self.camid]
         self.width = _check_size("width", width, res[0])

@@ -11,7 +11,7 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, world_indices
 from .patterns import Pattern, as_pattern
-from .scene import Scene
+from .scene import Scene, object_id
 
 
 ALIGNMENTS = ("site", "yaw", "world")
@@ -99,21 +99,6 @@ class Scan:
         return self.pattern.elevation
 
 
-def site_id(model: mujoco.MjModel, site) -> int:
-    """A site's id from its name or id; ValueError naming the site if the model has none such."""
-    if isinstance(site, str):
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-        if sid < 0:
-            names = [model.site(i).name for i in range(model.nsite)]
-            raise ValueError(f"site {site!r} not found in the model (sites: {names})")
-        return sid
-    if isinstance(site, (bool, np.bool_)) or not isinstance(site, (int, np.integer)):
-        raise TypeError(f"site must be a site name or id, got {type(site).__name__}")
-    if not 0 <= site < model.nsite:
-        raise ValueError(f"site id must be in [0, {model.nsite - 1}], got {site}")
-    return int(site)
-
-
 def _range_limit(name: str, value) -> float | None:
     if value is None:
         return None
@@ -156,7 +141,7 @@ class Lidar:
         if alignment not in ALIGNMENTS:
             raise ValueError(f"alignment must be one of {list(ALIGNMENTS)}, got {alignment!r}")
         self.alignment = alignment
-        self.site = site_id(model, site)
+        self.site = object_id(model, mujoco.mjtObj.mjOBJ_SITE, site, "site")
         self.pattern = as_pattern(pattern)
         self.min_range = _range_limit("min_range", min_range)
         self.max_range = _range_limit("max_range", max_range)

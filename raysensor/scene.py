@@ -65,6 +65,23 @@ def _check_bodyexclude(model: mujoco.MjModel, bodyexclude) -> int:
     return int(bodyexclude)
 
 
+def object_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, value, what: str) -> int:
+    """The id of a camera, site, ... given by name or id; ValueError/TypeError naming the bad value."""
+    count = {mujoco.mjtObj.mjOBJ_CAMERA: model.ncam, mujoco.mjtObj.mjOBJ_SITE: model.nsite}[objtype]
+    if isinstance(value, str):
+        found = mujoco.mj_name2id(model, objtype, value)
+        if found < 0:
+            names = [mujoco.mj_id2name(model, objtype, i) for i in range(count)]
+            raise ValueError(f"{what} {value!r} is not in the model; its {what}s are {names}")
+        return found
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{what} must be a {what} name or an int id, got {type(value).__name__}")
+    if not 0 <= value < count:
+        raise ValueError(f"{what} id must be in [0, {count - 1}], got {value}" if count else
+                         f"{what}: the model has no {what}s")
+    return int(value)
+
+
 def check_device(device) -> wp.Device:
     try:
         return wp.get_device(device)

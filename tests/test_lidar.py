@@ -177,7 +177,7 @@ def test_auto_bodyexclude_on_world_site_excludes_nothing(model):
 
 
 @pytest.mark.parametrize("kwargs, err, words", [
-    (dict(site="nope"), ValueError, "site 'nope' not found"),
+    (dict(site="nope"), ValueError, "site 'nope' is not in the model"),
     (dict(site=7), ValueError, "site id"),
     (dict(site=1.5), TypeError, "site"),
     (dict(pattern=np.zeros((3, 2))), ValueError, "shape"),
@@ -270,7 +270,7 @@ def test_cli_check_fails_when_raysensor_is_wrong(model_file, monkeypatch, capsys
 
 @pytest.mark.parametrize("argv, words", [
     (["scan", "/nonexistent/model.xml", "--site", "lidar"], "cannot load model"),
-    (["scan", "MODEL", "--site", "nope"], "site 'nope' not found"),
+    (["scan", "MODEL", "--site", "nope"], "site 'nope' is not in the model"),
     (["check", "/nonexistent/model.xml"], "cannot load model"),
     (["check", "MODEL", "--rays", "0"], "--rays"),
     (["check", "BROKEN"], "cannot load model"),
