@@ -574,14 +574,16 @@ def effect_variants() -> dict[str, list]:
 def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
-    from .effects import BeamDivergence
+    from .effects import BeamDivergence, MotionDistortion
     from .lidar import Lidar
     from .patterns import spinning
 
     repeat = 3 if args.quick else args.repeat
     model = spheres_model(30)
-    data = mujoco.MjData(model)
+    data, end = mujoco.MjData(model), mujoco.MjData(model)
     mujoco.mj_forward(model, data)
+    end.time = data.time + 0.1  # the end of a 10 Hz sweep (the scene stands still: the cost is the path's)
+    mujoco.mj_forward(model, end)
     pattern = spinning(16, (-15, 15), 256) if args.quick else spinning(64, (-22.5, 22.5), 2048)
     width, height = (64, 48) if args.quick else (640, 480)
     lidar, cam = Lidar(model, "lidar", pattern), DepthCamera(model, "cam", width, height)
@@ -591,12 +593,16 @@ def effects(args: argparse.Namespace) -> int:
             lambda: (lidar.scene.update(data),
                      lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)),
             lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data),
-            {"no effects, reading scan.range": lambda: lidar.scan(data).range}),  # range is made on first access
+            {"no effects, reading scan.range": lambda: lidar.scan(data).range,  # range is made on first access
+             "MotionDistortion (10 Hz sweep)": functools.partial(
+                 Lidar(model, "lidar", pattern, effects=[MotionDistortion(rotation_rate=10.0)]).scan, data, end=end)}),
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data),
                      cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
-            {"no effects, reading frame.depth": lambda: cam.render(data).depth}),  # fields are made on access
+            {"no effects, reading frame.depth": lambda: cam.render(data).depth,  # fields are made on access
+             "MotionDistortion (rolling shutter)": functools.partial(DepthCamera(
+                 model, "cam", width, height, effects=[MotionDistortion(readout_time=0.03)]).render, data, end=end)}),
     }
     # beam divergence casts S rays a beam and allocates S times the arrays: timed in rounds of their
     # own, each against the bare cast again, so that they do not slow the other variants down

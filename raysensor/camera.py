@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import cone_rays, prepare, split_motion, sweep_poses, world_indices
+from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .scene import Scene, _check_bodyexclude, object_id
 
 
@@ -246,9 +246,9 @@ class DepthCamera:
                            if self._nsub == 1 else None)
         if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
             self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
-        if self.motion is not None:  # a rolling shutter: each cast ray's row, read top to bottom
-            row = np.arange(len(self._rays)) // self._nsub // self.width
-            self._offsets = row / self.height * self.motion.readout_time
+        if self.motion is not None:  # a rolling shutter: the rows read top to bottom; each cast ray's row
+            self._offsets = np.arange(self.height) / self.height * self.motion.readout_time
+            self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
@@ -269,14 +269,14 @@ class DepthCamera:
         times = world_dirs = None
         if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
             fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.cam_xpos[self.camid],
-                                                    lambda d: d.cam_xmat[self.camid])
+                                                    lambda d: d.cam_xmat[self.camid])  # per row
             self.scene.update(worlds if batched else data, end)
-            world_dirs = np.einsum("bnij,nj->bni", rot, self._rays)
-            pnt = pos + np.einsum("bnij,nj->bni", rot, self._origins)
+            rows = (self.height, -1, 3)  # the cast rays by row: each row a group
+            pnt, world_dirs = (a.reshape(len(worlds), -1, 3) for a in
+                               sweep_rays(pos, rot, self._origins.reshape(rows), self._rays.reshape(rows)))
             one = slice(None) if batched else 0
-            hits = self.scene.cast(pnt[one], world_dirs[one], time=fraction, threads=threads)
-            row = slice(None, None, self.width * self._nsub)  # the first ray of each row
-            pos, rot, times = pos[:, row], rot[:, row], np.repeat(times[:, row], self.width, axis=1)
+            hits = self.scene.cast(pnt[one], world_dirs[one], time=fraction[self._row_of_ray], threads=threads)
+            times = np.repeat(times, self.width, axis=1)
         else:
             self.scene.update(worlds if batched else data)
             pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)

@@ -254,9 +254,10 @@ def split_motion(effects) -> tuple[MotionDistortion | None, list]:
 
 
 def sweep_poses(start: list[mujoco.MjData], end, offsets: np.ndarray, pos_of, xmat_of):
-    """Per-ray sensor poses for a sweep: (fraction (N,) in [0, 1], pos (W, N, 3), xmat (W, N, 3, 3),
-    times (W, N) in seconds). ``offsets``: each ray's time after the sweep starts (seconds);
-    ``pos_of(d)``/``xmat_of(d)`` read the sensor's pose from an MjData."""
+    """The sensor's poses during a sweep, at each of ``offsets`` (seconds after the sweep starts; a
+    sensor passes its distinct ray times): (fraction (K,) in [0, 1] of the way from ``start`` to
+    ``end``, pos (W, K, 3), xmat (W, K, 3, 3), times (W, K) in seconds). ``pos_of(d)``/``xmat_of(d)``
+    read the sensor's pose from an MjData; orientations are slerped, positions interpolated linearly."""
     if end is None:
         raise ValueError("end is required with MotionDistortion: the MjData at the end of the sweep")
     ends = [end] if isinstance(end, mujoco.MjData) else list(end)
@@ -283,10 +284,19 @@ def sweep_poses(start: list[mujoco.MjData], end, offsets: np.ndarray, pos_of, xm
     cross = np.zeros((len(start), 3, 3))  # the cross-product matrix of each axis
     cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
     cross -= np.swapaxes(cross, -1, -2)
-    a = (fraction[None] * angle)[..., None, None]  # (W, N, 1, 1): Rodrigues' formula per ray
+    a = (fraction[None] * angle)[..., None, None]  # (W, K, 1, 1): Rodrigues' formula per time
     step = np.eye(3) + np.sin(a) * cross[:, None] + (1 - np.cos(a)) * (cross @ cross)[:, None]
     xmat = rot0[:, None] @ step
     return fraction, pos, xmat, np.stack([d.time for d in start])[:, None] + offsets
+
+
+def sweep_rays(pos: np.ndarray, xmat: np.ndarray, origins: np.ndarray, directions: np.ndarray):
+    """World-frame rays (pnt, vec), each (W, K, n, 3), of sensor-frame ``origins``/``directions``
+    (K, n, 3) in K groups, group k leaving the pose ``pos[:, k]``, ``xmat[:, k]`` (:func:`sweep_poses`)."""
+    rot_t = np.swapaxes(xmat, -1, -2)[:, :, None]  # (W, K, 1, 3, 3), broadcast over each group's rays
+    vec = np.matmul(directions[..., None, :], rot_t)[..., 0, :]
+    pnt = pos[:, :, None] + (np.matmul(origins[..., None, :], rot_t)[..., 0, :] if np.any(origins) else 0.0)
+    return np.broadcast_to(pnt, vec.shape), vec
 
 
 def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:

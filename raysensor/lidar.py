@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, world_indices
+from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
 from .scene import Scene, object_id
 
@@ -163,7 +163,8 @@ class Lidar:
                 raise ValueError("MotionDistortion works with alignment='site' and without BeamDivergence")
             # seconds after the sweep starts: the azimuth turned from the first ray, counter-clockwise
             turned = np.mod(self.pattern.azimuth - self.pattern.azimuth[0], 360.0)
-            self._offsets = turned / 360.0 / self.motion.rotation_rate
+            self._offsets, self._offset_of_ray = np.unique(turned / 360.0 / self.motion.rotation_rate,
+                                                           return_inverse=True)
         if self.effects is not None and (min_range is not None or max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
         self.frame = 0
@@ -246,12 +247,13 @@ class Lidar:
         geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`)."""
         fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.site_xpos[self.site],
                                                 lambda d: d.site_xmat[self.site])
-        ends = [end] if isinstance(end, mujoco.MjData) else list(end)
-        self.scene.update(worlds if batched else worlds[0], ends if batched else ends[0])
+        ray = self._offset_of_ray
+        fraction, pos, rot, times = fraction[ray], pos[:, ray], rot[:, ray], times[:, ray]  # per ray
+        self.scene.update(worlds if batched else worlds[0], end)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
-        pnt = pos + np.einsum("wnij,nj->wni", rot, self.pattern.origins)
-        vec = np.einsum("wnij,nj->wni", rot, self.pattern.directions)  # (W, N, 3) world frame
+        pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
+                                                       self.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
         dist, geomid, normal = self.scene.cast(pnt[one], vec[one], time=fraction, threads=threads)
         status = intensity = None
