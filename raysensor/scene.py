@@ -149,25 +149,25 @@ class Scene:
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
         self._cull = self.nsphere > CULL_ABOVE
         self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method, cull=self._cull)
-        self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=self.device)
-        self._no_body = wp.zeros(1, dtype=wp.int32, device=self.device)  # ray_body when not excluding per ray
-        # the moving kernel's inputs, unread by the others
-        self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(self._scalar), device=self.device)
-        self._no_time = wp.zeros(1, dtype=self._scalar, device=self.device)
-        self.moving = False
         # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
         self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
-        dev = self.device
-        vec2 = wp.types.vector(2, self._scalar)
-        self._plane_size = wp.array(model.geom_size[self.plane_ids, :2], dtype=vec2, device=dev)
+
+        dev, s = self.device, self._scalar
+        self._plane_size = wp.array(model.geom_size[self.plane_ids, :2], dtype=wp.types.vector(2, s), device=dev)
         self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
+        self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=dev)
+        self._buffers: dict[str, tuple[np.ndarray, wp.array]] = {}  # per-step poses (see _put)
+        # placeholders for inputs a kernel variant does not read: the tree (without culling), the
+        # per-ray bodies (without per-ray exclusion), the second state (still scenes), test counts
+        self._node_pos = wp.zeros((1, 2), dtype=wp.types.vector(3, s), device=dev)
+        self._node_radius = wp.zeros((1, 2), dtype=s, device=dev)
+        self._no_body = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(s), device=dev)
+        self._no_time = wp.zeros(1, dtype=s, device=dev)
+        self._tests = wp.empty(0, dtype=wp.int32, device=dev)
         self.nworld = 0
         self.batched = False
-        self._tests = wp.empty(0, dtype=wp.int32, device=dev)  # per-tile test counts, for the benchmark
-        self._buffers: dict[str, tuple[np.ndarray, wp.array]] = {}
-        # trees are built only where the kernel culls; it reads these placeholders otherwise
-        self._node_pos = wp.zeros((1, 2), dtype=wp.types.vector(3, self._scalar), device=dev)
-        self._node_radius = wp.zeros((1, 2), dtype=self._scalar, device=dev)
+        self.moving = False
 
     def _put(self, name: str, values: np.ndarray, dtype) -> wp.array:
         """Device array ``name`` holding ``values``; on the CPU a persistent buffer is refilled in place."""

@@ -14,7 +14,6 @@ def random_scene(seed: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """Planes (finite, infinite, tilted), spheres on world, static, free, mocap and nested bodies,
     groups -1..7, alpha-0 geoms, materials (one invisible), coincident and overlapping spheres."""
     rng = np.random.default_rng(seed)
-    geoms: list[str] = []
 
     def sphere(pos, extra=""):
         r = rng.choice([rng.uniform(0.05, 0.3), rng.uniform(0.3, 1.5)])
