@@ -157,6 +157,7 @@ class Scene:
         self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
         self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=dev)
         self._buffers: dict[str, tuple[np.ndarray, wp.array]] = {}  # per-step poses (see _put)
+        self._tree_key = self._tree = None  # the culling tree and the sphere poses it was built for
         # placeholders for inputs a kernel variant does not read: the tree (without culling), the
         # per-ray bodies (without per-ray exclusion), the second state (still scenes), test counts
         self._node_pos = wp.zeros((1, 2), dtype=wp.types.vector(3, s), device=dev)
@@ -229,8 +230,11 @@ class Scene:
         radius = self.model.geom_size[sp, 0]
         if self._cull:  # a moving sphere's path stays inside the sphere at its midpoint, grown by half the move
             move = xpos_end[:, sp] - xpos[:, sp] if end is not None else np.zeros((len(worlds), len(sp), 3))
-            order, node_pos, node_radius = sphere_tree(xpos[:, sp] + move / 2,
-                                                       radius + np.linalg.norm(move, axis=-1) / 2)
+            key = np.stack([xpos[:, sp], move])
+            if self._tree_key is None or not np.array_equal(key, self._tree_key):  # else: nothing moved
+                self._tree = sphere_tree(xpos[:, sp] + move / 2, radius + np.linalg.norm(move, axis=-1) / 2)
+                self._tree_key = key
+            order, node_pos, node_radius = self._tree
         else:  # the kernel loops over every sphere and reads no tree
             order, node_pos, node_radius = np.broadcast_to(np.arange(len(sp)), (len(worlds), len(sp))), None, None
         self._sphere_pos = self._put("sphere_pos", np.take_along_axis(xpos[:, sp], order[..., None], 1), vec3)
