@@ -476,16 +476,18 @@ def _multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: 
     return cast, geomid
 
 
-def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray) -> float:
-    """Ray-sphere tests the kernel actually runs per ray (brute force would run one per sphere)."""
+def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray,
+                         image_width: int | None = None) -> float:
+    """Ray-sphere tests the kernel actually runs per ray (brute force would run one per sphere), for
+    rays from one origin, cast as the camera casts them (in blocks of pixels with ``image_width``)."""
     from .cast import ray_kernel, tile_count
 
     scene = Scene(model)
     scene._kernel = ray_kernel("float32", scene.nsphere > 0, scene.nplane > 0, cull=scene._cull, count_tests=True)
     scene._kernel.module.load(scene.device, 1)
-    scene._tests = wp.zeros(tile_count(1, len(vec)), dtype=wp.int32)
+    scene._tests = wp.zeros(tile_count(1, len(vec), image_width or 0), dtype=wp.int32)
     scene.update(data)
-    scene.cast(pnt, vec)
+    scene.cast_frame(pnt, np.eye(3), vec, image_width=image_width)
     return float(scene._tests.numpy().sum()) / len(vec)
 
 
@@ -518,7 +520,7 @@ def speed(args: argparse.Namespace) -> int:
         ratio = times["mj_multiRay"].min() / times["raysensor"].min()
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
-                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec):.2f}", f"{same:.4%}"])
+                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}"])
     print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "sphere tests per ray",
                         "same geom as mj_multiRay"], rows))
 

@@ -287,7 +287,7 @@ class DepthCamera:
                 hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
             else:
                 hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays,
-                                             threads=threads)
+                                             image_width=self.width * self._nsub, threads=threads)
         B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0

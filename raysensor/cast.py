@@ -25,6 +25,9 @@ from .intersect import MJ_MINVAL, intersect_funcs
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
 TILE = 32  # rays per thread (lanes); measured on a 640x480 camera: 32 beat 16 and 64 at 10-1000 spheres
+# An image's tile is a block of TILE pixels: its rays make a narrower cone than a row's, which culls
+# better (measured, 256 worlds of 64x64 pixels on 100 spheres: 23.7 ms in blocks, 37.6 ms in rows).
+TILE_COLS, TILE_ROWS = 8, 4
 LEAF = 4  # spheres per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
 # this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).
@@ -62,6 +65,37 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     # far beyond the rounding of the cone test, so a sphere that can be hit is never culled.
     cos_slack = scalar(1e-4)
     grow = scalar(1.0 + 1e-4)
+
+    @wp.func
+    def tiles_per_world(nray: int, image_width: int) -> int:
+        if image_width > 0:
+            rows = nray // image_width
+            return ((image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)) * (
+                (rows + wp.static(TILE_ROWS - 1)) // wp.static(TILE_ROWS))
+        return (nray + wp.static(TILE - 1)) // wp.static(TILE)
+
+    @wp.func
+    def lane_pixel(tile: int, l: int, image_width: int) -> wp.vec2i:
+        """(row, column) of lane l of an image's tile."""
+        across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
+        ty = tile // across
+        return wp.vec2i(ty * wp.static(TILE_ROWS) + l // wp.static(TILE_COLS),
+                        (tile - ty * across) * wp.static(TILE_COLS) + l % wp.static(TILE_COLS))
+
+    @wp.func
+    def lane_in_range(tile: int, l: int, nray: int, image_width: int) -> bool:
+        if image_width > 0:
+            rc = lane_pixel(tile, l, image_width)
+            return rc[0] < nray // image_width and rc[1] < image_width
+        return tile * wp.static(TILE) + l < nray
+
+    @wp.func
+    def lane_ray(tile: int, l: int, nray: int, image_width: int) -> int:
+        """The ray of lane l; lanes past the last ray (or the image's edge) repeat a ray inside."""
+        if image_width > 0:
+            rc = lane_pixel(tile, l, image_width)
+            return wp.min(rc[0], nray // image_width - 1) * image_width + wp.min(rc[1], image_width - 1)
+        return wp.min(tile * wp.static(TILE) + l, nray - 1)
 
     @wp.func
     def cone_may_hit(axis: vec3, cos_b: scalar, sin_b: scalar, oc: vec3, rho: scalar, far: scalar, c: vec3,
@@ -111,6 +145,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         rot_wstride: int,
         ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
         nray: int,
+        image_width: int,  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
         start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
         stride: int,
         dist: wp.array(dtype=scalar),
@@ -119,10 +154,10 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
         tests: wp.array(dtype=wp.int32),  # with count_tests: ray-sphere tests per tile
     ):
-        ntile = (nray + wp.static(TILE - 1)) // wp.static(TILE)
-        tile = wp.tid() * stride + start
-        w = tile // ntile
-        i0 = (tile - w * ntile) * wp.static(TILE)
+        ntile = tiles_per_world(nray, image_width)
+        tile_id = wp.tid() * stride + start
+        w = tile_id // ntile
+        tile = tile_id - w * ntile  # within the world
         ox = lanes()
         oy = lanes()
         oz = lanes()
@@ -140,7 +175,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         length_min = inf
         frame = rot[w * rot_wstride]
         for l in range(TILE):
-            i = wp.min(i0 + l, nray - 1)  # a short last tile repeats its last ray
+            i = lane_ray(tile, l, nray, image_width)
             o = pnt[w * pnt_wstride + i * pnt_nstride]
             v = frame * vec[w * vec_wstride + i]
             n = wp.length(v)
@@ -265,12 +300,11 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     node = stack[depth]
 
             if wp.static(count_tests):
-                tests[tile] = ntest
+                tests[tile_id] = ntest
 
         for l in range(TILE):
-            i = i0 + l
-            if i < nray:
-                out = w * nray + i
+            if lane_in_range(tile, l, nray, image_width):
+                out = w * nray + lane_ray(tile, l, nray, image_width)
                 s = best_slot[l]
                 o = vec3(ox[l], oy[l], oz[l])
                 u = vec3(ux[l], uy[l], uz[l])
@@ -339,8 +373,11 @@ def _spread_bits(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def tile_count(nworld: int, nray: int) -> int:
-    return nworld * ((nray + TILE - 1) // TILE)
+def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:
+    """Tiles of a launch: runs of ``TILE`` rays, or with ``image_width`` blocks of an image's pixels."""
+    if image_width:
+        return nworld * -(-image_width // TILE_COLS) * -(-(nray // image_width) // TILE_ROWS)
+    return nworld * -(-nray // TILE)
 
 
 @functools.cache

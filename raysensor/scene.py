@@ -295,7 +295,8 @@ class Scene:
                          vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads,
                          self._check_ray_bodies(bodyexclude, N), self._check_time(time, N))
 
-    def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, time=None, threads: int | None = None) -> RayHits:
+    def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, time=None, image_width: int | None = None,
+                   threads: int | None = None) -> RayHits:
         """Cast rays from a frame (a site or camera): origin ``pos``, rotation ``xmat`` (MuJoCo's
         row-major ``site_xmat``/``cam_xmat``: its columns are the frame's axes in the world frame), and
         directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel.
@@ -303,6 +304,9 @@ class Scene:
         One world: ``pos`` (3,), ``xmat`` (9,) or (3, 3) -> (N,).
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
         bodyexclude, time: as in :meth:`cast`.
+        image_width: the rays are an image's pixels, row-major, this many to a row (N a multiple of it):
+        the kernel then takes them in blocks of 8 x 4 pixels instead of runs of 32, whose rays are
+        closer together (faster in scenes large enough to cull, most for small images; same results).
         """
         pos, vec = self._check_rays(pos, vec)
         W = self.nworld
@@ -315,8 +319,12 @@ class Scene:
         if xmat.shape not in ((*lead, 9), (*lead, 3, 3)):
             raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
         N = vec.shape[0]
+        if image_width is not None and (isinstance(image_width, bool) or not isinstance(image_width, (int, np.integer))
+                                        or image_width <= 0 or N % image_width):
+            raise ValueError(f"image_width must be None or a positive int dividing the {N} rays, got {image_width!r}")
+        blocks = int(image_width or 0) if self._cull else 0  # blocks only help culling; runs index cheaper
         return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads,
-                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N))
+                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N), blocks)
 
     def _check_ray_bodies(self, bodyexclude, nray: int) -> np.ndarray | None:
         if bodyexclude is None:
@@ -349,7 +357,7 @@ class Scene:
         return _as_float_array("pnt", pnt), _as_float_array("vec", vec)
 
     def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
-             threads, ray_body=None, ray_time=None) -> RayHits:
+             threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
@@ -357,7 +365,7 @@ class Scene:
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
         if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body,
-                              ray_time, nray, dist, geomid, normal, threads):
+                              ray_time, nray, image_width, dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
             raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
@@ -365,7 +373,7 @@ class Scene:
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
     def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body, ray_time,
-                nray, dist, geomid, normal, threads) -> bool:
+                nray, image_width, dist, geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
@@ -393,8 +401,8 @@ class Scene:
         inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._sphere_body, self._node_pos,
                   self._node_radius, self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
                   self._plane_body, *moving, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3),
-                  vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray]
-        launch_sliced(kernel, tile_count(self.nworld, nray), inputs, outs, dev, threads)
+                  vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]
+        launch_sliced(kernel, tile_count(self.nworld, nray, image_width), inputs, outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()

@@ -400,3 +400,25 @@ def test_time_needs_two_states():
         scene.cast([0, 0, 1], [[0, 0, -1]], time=[0.5, 0.5])
     with pytest.raises(ValueError, match="end must match data"):
         scene.update([data, data], [data])
+
+
+@pytest.mark.parametrize("nsphere, width, height", [(5, 13, 7), (300, 40, 30), (300, 37, 11)])
+def test_image_tiles_change_nothing(nsphere, width, height):
+    """Casting an image's rays in pixel blocks gives exactly what casting them in runs gives."""
+    from raysensor.models import spheres_model
+
+    model = spheres_model(nsphere, seed=1)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = rs.DepthCamera(model, "cam", width, height)
+    rays = cam.directions.reshape(-1, 3)
+    scene = rs.Scene(model)
+    scene.update([data, data])
+    pos, xmat = np.stack([data.cam_xpos[0]] * 2), np.stack([data.cam_xmat[0]] * 2)
+    runs = scene.cast_frame(pos, xmat, rays)
+    blocks = scene.cast_frame(pos, xmat, rays, image_width=width)
+    for a, b in zip(runs, blocks):
+        np.testing.assert_array_equal(a, b)
+    assert (runs.geomid > 0).any()
+    with pytest.raises(ValueError, match="image_width must be"):
+        scene.cast_frame(pos, xmat, rays, image_width=width + 1)
