@@ -600,7 +600,7 @@ def effects(args: argparse.Namespace) -> int:
                  Lidar(model, "lidar", pattern, effects=[MotionDistortion(rotation_rate=10.0)]).scan, data, end=end)}),
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data),
-                     cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays)),
+                     cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays, image_width=width)),
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
             {"no effects, reading frame.depth": lambda: cam.render(data).depth,  # fields are made on access
              "MotionDistortion (rolling shutter)": functools.partial(DepthCamera(

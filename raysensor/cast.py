@@ -25,9 +25,12 @@ from .intersect import MJ_MINVAL, intersect_funcs
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
 TILE = 32  # rays per thread (lanes); measured on a 640x480 camera: 32 beat 16 and 64 at 10-1000 spheres
-# An image's tile is a block of TILE pixels: its rays make a narrower cone than a row's, which culls
-# better (measured, 256 worlds of 64x64 pixels on 100 spheres: 23.7 ms in blocks, 37.6 ms in rows).
+# An image's tile can be a block of TILE pixels: its rays make a narrower cone than a row's, which
+# culls better in narrow images, where a row of 32 pixels spans much of the view (measured on 1000
+# spheres: 64 px wide 0.81 vs 1.49 ms, 160 px 2.55 vs 3.47, 320 px 4.89 vs 5.21; at 640 px blocks were
+# slower, 8.27 vs 7.57 ms on 100 spheres, their four rows of loads costing more than the cone saves).
 TILE_COLS, TILE_ROWS = 8, 4
+BLOCKS_BELOW_WIDTH = 320
 LEAF = 4  # spheres per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
 # this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
+from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
 
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -305,8 +305,8 @@ class Scene:
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
         bodyexclude, time: as in :meth:`cast`.
         image_width: the rays are an image's pixels, row-major, this many to a row (N a multiple of it):
-        the kernel then takes them in blocks of 8 x 4 pixels instead of runs of 32, whose rays are
-        closer together (faster in scenes large enough to cull, most for small images; same results).
+        where that is faster (scenes large enough to cull, images under 320 rays wide) the kernel takes
+        them in blocks of 8 x 4 pixels instead of runs of 32; the results are the same.
         """
         pos, vec = self._check_rays(pos, vec)
         W = self.nworld
@@ -322,7 +322,8 @@ class Scene:
         if image_width is not None and (isinstance(image_width, bool) or not isinstance(image_width, (int, np.integer))
                                         or image_width <= 0 or N % image_width):
             raise ValueError(f"image_width must be None or a positive int dividing the {N} rays, got {image_width!r}")
-        blocks = int(image_width or 0) if self._cull else 0  # blocks only help culling; runs index cheaper
+        # blocks help only where the kernel culls, and only in narrow images (see cast.BLOCKS_BELOW_WIDTH)
+        blocks = int(image_width or 0) if self._cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
         return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads,
                          self._check_ray_bodies(bodyexclude, N), self._check_time(time, N), blocks)
 

@@ -402,7 +402,7 @@ def test_time_needs_two_states():
         scene.update([data, data], [data])
 
 
-@pytest.mark.parametrize("nsphere, width, height", [(5, 13, 7), (300, 40, 30), (300, 37, 11)])
+@pytest.mark.parametrize("nsphere, width, height", [(5, 13, 7), (300, 40, 30), (300, 37, 11), (300, 29, 3)])
 def test_image_tiles_change_nothing(nsphere, width, height):
     """Casting an image's rays in pixel blocks gives exactly what casting them in runs gives."""
     from raysensor.models import spheres_model
