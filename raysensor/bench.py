@@ -491,6 +491,31 @@ def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.nda
     return float(scene._tests.numpy().sum()) / len(vec)
 
 
+def _open3d(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
+    """Open3D's Embree RaycastingScene over tessellated copies of the scene (each sphere a UV sphere of
+    resolution 20; each plane a 2 km square): cast(), or None when Open3D is not installed."""
+    try:
+        import open3d as o3d
+    except ImportError:
+        return None
+    scene = o3d.t.geometry.RaycastingScene()
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            mesh = o3d.geometry.TriangleMesh.create_sphere(float(model.geom_size[g, 0]), resolution=20)
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            mesh = o3d.geometry.TriangleMesh.create_box(2000.0, 2000.0, 1e-3).translate([-1000.0, -1000.0, -1e-3])
+        else:
+            continue
+        mesh.rotate(data.geom_xmat[g].reshape(3, 3), center=(0, 0, 0)).translate(data.geom_xpos[g])
+        scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    rays = o3d.core.Tensor(np.hstack([np.broadcast_to(pnt, vec.shape), vec]).astype(np.float32))
+
+    def cast() -> None:
+        scene.cast_rays(rays)
+
+    return cast
+
+
 def _rates(nray: int, times: np.ndarray) -> str:
     rate = nray / times / 1e6
     return f"{rate.max():.1f} / {np.median(rate):.1f}"
@@ -507,7 +532,7 @@ def speed(args: argparse.Namespace) -> int:
     width, height = (160, 120) if args.quick else (640, 480)
     print(f"raysensor bench speed: float32, {width}x{height} depth camera, a floor plane + N spheres "
           f"(models.spheres_model); Mrays/s best / median of {repeat} alternating rounds")
-    rows = []
+    rows, have_open3d = [], False
     for n in counts:
         model = spheres_model(n)
         data = mujoco.MjData(model)
@@ -516,13 +541,19 @@ def speed(args: argparse.Namespace) -> int:
         pnt, vec = pixel_rays(model, data, "cam", width, height)
         pnt = pnt[0]  # a perspective camera: one origin
         peer, peer_geomid = _multiray(model, data, pnt, vec)
-        times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}, repeat)
+        fns = {"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}
+        open3d = _open3d(model, data, pnt, vec)
+        if open3d is not None:
+            fns["Open3D"], have_open3d = open3d, True
+        times = round_times(fns, repeat)
         ratio = times["mj_multiRay"].min() / times["raysensor"].min()
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
-                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}"])
+                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}",
+                     *([_rates(len(vec), times["Open3D"])] if open3d is not None else [])])
     print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "sphere tests per ray",
-                        "same geom as mj_multiRay"], rows))
+                        "same geom as mj_multiRay", *(["Open3D (tessellated)"] if open3d is not None else [])],
+                       rows))
 
     model = spheres_model(100)
     data = mujoco.MjData(model)
@@ -547,8 +578,9 @@ def speed(args: argparse.Namespace) -> int:
     times = round_times({"batch": lambda: batch_cam.render(worlds).depth}, repeat)
     print(f"Batch of {nworld} worlds, {side}x{side} camera, 100 spheres: "
           f"{_rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
-    print("\nOpen3D, Mitsuba and MuJoCo Warp are not run by this benchmark; see the README for their "
-          "figures from shared/DESIGN.md.")
+    if not have_open3d:
+        print("\nOpen3D is not installed: its column is left out (pip install open3d-cpu to add it).")
+    print("Mitsuba and MuJoCo Warp are not run by this benchmark; the README quotes shared/DESIGN.md's figures.")
     return 0
 
 
