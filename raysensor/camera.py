@@ -135,6 +135,21 @@ def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tu
     return f, f, width / 2, height / 2
 
 
+def pixel_rays(intrinsics: tuple[float, float, float, float], orthographic: bool, cols: np.ndarray,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through the
+    image points (col, row), in pixels from the top-left corner (a pixel's centre is at +0.5), for
+    intrinsics (fx, fy, cx, cy). Perspective: from the origin along ``((col - cx)/fx, -(row - cy)/fy, -1)``;
+    orthographic (fx, fy in pixels per length unit): from ``((col - cx)/fx, -(row - cy)/fy, 0)`` along -z."""
+    fx, fy, cx, cy = intrinsics
+    x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
+    zero, one = np.zeros_like(x), np.ones_like(x)
+    if orthographic:
+        return np.stack([x, y, zero], -1), np.stack([zero, zero, -one], -1)
+    d = np.stack([x, y, -one], -1)
+    return np.stack([zero] * 3, -1), d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
 def _check_size(name: str, value, default: int) -> int:
     if value is None:
         return int(default)
@@ -224,11 +239,11 @@ class DepthCamera:
         self.frame = 0
 
         k = self.supersample
-        self.origins, self.directions = self._pixel_rays(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
+        self.origins, self.directions = pixel_rays(self.intrinsics, self.orthographic, np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         """(H, W, 3) camera-frame origins (zeros for a perspective camera) and unit directions of the
         pixel-centre rays."""
         sub = (np.arange(k) + 0.5) / k
-        rays = self._pixel_rays((np.arange(self.width)[:, None] + sub).ravel(),
+        rays = pixel_rays(self.intrinsics, self.orthographic, (np.arange(self.width)[:, None] + sub).ravel(),
                                 (np.arange(self.height)[:, None] + sub).ravel())
         # (H*k, W*k, 3) -> (H, W, k, k, 3): the cast rays, a pixel's sub-rays contiguous
         self._origins, self._rays = (
@@ -335,14 +350,3 @@ class DepthCamera:
                           None if status is None else status.reshape(shape),
                           None if intensity is None else intensity.reshape(shape),
                           None if times is None else times.reshape(shape))
-
-    def _pixel_rays(self, cols: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through
-        image points (col, row) in pixels."""
-        fx, fy, cx, cy = self.intrinsics
-        x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
-        zero, one = np.zeros_like(x), np.ones_like(x)
-        if self.orthographic:
-            return np.stack([x, y, zero], -1), np.stack([zero, zero, -one], -1)
-        d = np.stack([x, y, -one], -1)
-        return np.stack([zero] * 3, -1), d / np.linalg.norm(d, axis=-1, keepdims=True)

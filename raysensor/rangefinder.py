@@ -34,6 +34,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from .camera import pixel_rays
 from .cast import PRECISIONS
 from .effects import RangeNoise, Status, check_seed, prepare, world_indices
 from .scene import Scene, check_device, check_precision
@@ -51,9 +52,12 @@ def _fields(dataspec: int) -> tuple[str, ...]:
 def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """A camera rangefinder's rays in the camera frame: (origins, unit directions), each (H * W, 3),
-    row-major from the top-left pixel; ``resolution = (W, H)`` defaults to ``cam_resolution``."""
+    row-major from the top-left pixel; ``resolution = (W, H)`` defaults to ``cam_resolution``.
+
+    The rangefinder's intrinsics differ from the renderer's (:func:`raysensor.camera.intrinsics`): the
+    principal point is measured from the top-left corner, computed in float32 as MuJoCo does, and an
+    orthographic view spreads ``fovy`` over the width as well as the height."""
     width, height = (int(x) for x in (model.cam_resolution[cam] if resolution is None else resolution))
-    row, col = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
     if model.cam_projection[cam] == mujoco.mjtProjection.mjPROJ_PERSPECTIVE:
         if model.cam_sensorsize[cam, 0] and model.cam_sensorsize[cam, 1]:
             # MuJoCo computes these in float (its model stores them as float32)
@@ -63,12 +67,13 @@ def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | N
         else:
             fx = fy = 0.5 / np.tan(np.radians(model.cam_fovy[cam]) / 2) * height
             cx, cy = width / 2, height / 2
-        d = np.stack([(col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, -np.ones(row.shape)], -1).reshape(-1, 3)
-        return np.zeros_like(d), d / np.linalg.norm(d, axis=1, keepdims=True)
-    fx, fy = width / 2, height / 2
-    half = model.cam_fovy[cam] / 2
-    o = np.stack([(col + 0.5 - fx) / fx * half, -(row + 0.5 - fy) / fy * half, np.zeros(row.shape)], -1).reshape(-1, 3)
-    return o, np.broadcast_to([0.0, 0.0, -1.0], o.shape).copy()
+        orthographic = False
+    else:
+        fx, fy = width / model.cam_fovy[cam], height / model.cam_fovy[cam]
+        cx, cy = width / 2, height / 2
+        orthographic = True
+    origins, directions = pixel_rays((fx, fy, cx, cy), orthographic, np.arange(width) + 0.5, np.arange(height) + 0.5)
+    return origins.reshape(-1, 3), directions.reshape(-1, 3)
 
 
 class Rangefinders:
