@@ -86,13 +86,6 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                         (tile - ty * across) * wp.static(TILE_COLS) + l % wp.static(TILE_COLS))
 
     @wp.func
-    def lane_in_range(tile: int, l: int, nray: int, image_width: int) -> bool:
-        if image_width > 0:
-            rc = lane_pixel(tile, l, image_width)
-            return rc[0] < nray // image_width and rc[1] < image_width
-        return tile * wp.static(TILE) + l < nray
-
-    @wp.func
     def lane_ray(tile: int, l: int, nray: int, image_width: int) -> int:
         """The ray of lane l; lanes past the last ray (or the image's edge) repeat a ray inside."""
         if image_width > 0:
@@ -170,7 +163,11 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         length = lanes()
         best = lanes()
         best_geom = lanes_int()
-        best_slot = lanes_int()  # sphere index, or nsphere + plane index
+        # the best hit's plane normal, or its sphere's centre (then best_sphere is 1)
+        best_x = lanes()
+        best_y = lanes()
+        best_z = lanes()
+        best_sphere = lanes_int()
         skip_body = lanes_int()
         tau = lanes()
         axis = vec3()
@@ -194,7 +191,6 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             length_min = wp.min(length_min, n)
             best[l] = inf
             best_geom[l] = -1
-            best_slot[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = ray_body[i]
             if wp.static(moving):
@@ -222,7 +218,10 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                     better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                     best[l] = wp.where(better, t, best[l])
                     best_geom[l] = wp.where(better, g, best_geom[l])
-                    best_slot[l] = wp.where(better, nsphere + k, best_slot[l])
+                    best_x[l] = wp.where(better, axes[2, 0], best_x[l])
+                    best_y[l] = wp.where(better, axes[2, 1], best_y[l])
+                    best_z[l] = wp.where(better, axes[2, 2], best_z[l])
+                    best_sphere[l] = wp.where(better, 0, best_sphere[l])
 
         if wp.static(has_spheres):
             if wp.static(cull):
@@ -291,7 +290,10 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                         better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                         best[l] = wp.where(better, t, best[l])
                         best_geom[l] = wp.where(better, g, best_geom[l])
-                        best_slot[l] = wp.where(better, k, best_slot[l])
+                        best_x[l] = wp.where(better, centre[0], best_x[l])
+                        best_y[l] = wp.where(better, centre[1], best_y[l])
+                        best_z[l] = wp.where(better, centre[2], best_z[l])
+                        best_sphere[l] = wp.where(better, 1, best_sphere[l])
                 if wp.static(cull):
                     if last > first:
                         far = best[0]
@@ -305,26 +307,25 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             if wp.static(count_tests):
                 tests[tile_id] = ntest
 
+        for l in range(TILE):  # the outputs, in the lanes: scalar arithmetic only, so it vectorises
+            found = best_geom[l] >= 0
+            sphere = best_sphere[l] == 1  # else best_x/y/z hold a plane's normal
+            tx = (ox[l] - best_x[l]) + best[l] * ux[l]  # from a sphere's centre to the hit
+            ty = (oy[l] - best_y[l]) + best[l] * uy[l]
+            tz = (oz[l] - best_z[l]) + best[l] * uz[l]
+            norm = wp.sqrt(tx * tx + ty * ty + tz * tz)
+            inv = wp.where(sphere and norm > zero, one / norm, one)
+            best_x[l] = wp.where(found, wp.where(sphere, tx * inv, best_x[l]), zero)
+            best_y[l] = wp.where(found, wp.where(sphere, ty * inv, best_y[l]), zero)
+            best_z[l] = wp.where(found, wp.where(sphere, tz * inv, best_z[l]), zero)
+            best[l] = wp.where(found, best[l] / length[l], scalar(-1.0))
+        # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
+        # stores the same values at the same place, from the same thread.
         for l in range(TILE):
-            if lane_in_range(tile, l, nray, image_width):
-                out = w * nray + lane_ray(tile, l, nray, image_width)
-                s = best_slot[l]
-                o = vec3(ox[l], oy[l], oz[l])
-                u = vec3(ux[l], uy[l], uz[l])
-                nrm = vec3()
-                if s >= nsphere:
-                    nrm = plane_axes[w, s - nsphere][2]
-                    if wp.static(moving):
-                        q = wp.quat_slerp(plane_quat[w, s - nsphere], plane_quat_end[w, s - nsphere], tau[l])
-                        nrm = wp.quat_rotate(q, vec3(zero, zero, one))
-                elif s >= 0:
-                    centre = sphere_pos[w, s]
-                    if wp.static(moving):
-                        centre = centre + tau[l] * (sphere_pos_end[w, s] - centre)
-                    nrm = wp.normalize((o - centre) + best[l] * u)
-                dist[out] = wp.where(s >= 0, best[l] / length[l], scalar(-1.0))
-                geomid[out] = best_geom[l]
-                normal[out] = nrm
+            out = w * nray + lane_ray(tile, l, nray, image_width)
+            dist[out] = best[l]
+            geomid[out] = best_geom[l]
+            normal[out] = vec3(best_x[l], best_y[l], best_z[l])
 
     return cast
 
