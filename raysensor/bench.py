@@ -541,11 +541,10 @@ def speed(args: argparse.Namespace) -> int:
         pnt, vec = pixel_rays(model, data, "cam", width, height)
         pnt = pnt[0]  # a perspective camera: one origin
         peer, peer_geomid = _multiray(model, data, pnt, vec)
-        fns = {"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}
+        times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}, repeat)
         open3d = _open3d(model, data, pnt, vec)
-        if open3d is not None:
-            fns["Open3D"], have_open3d = open3d, True
-        times = round_times(fns, repeat)
+        if open3d is not None:  # in rounds of its own: its worker threads keep spinning after a cast
+            times["Open3D"], have_open3d = round_times({"Open3D": open3d}, repeat)["Open3D"], True
         ratio = times["mj_multiRay"].min() / times["raysensor"].min()
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),

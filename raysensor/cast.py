@@ -33,8 +33,9 @@ TILE_COLS, TILE_ROWS = 8, 4
 BLOCKS_BELOW_WIDTH = 320
 LEAF = 4  # spheres per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
-# this small (measured on a 640x480 camera: 4 spheres 4.2 ms brute vs 6.5 ms culled; 32: 13.2 vs 9.7).
-CULL_ABOVE = 16
+# this small (measured on a 640x480 camera, one thread: 4 spheres 4.45 ms brute vs 4.66 culled; 8: 5.42
+# vs 5.23; 16: 7.70 vs 6.56; 64: 21.6 vs 9.5).
+CULL_ABOVE = 6
 # Below this many tiles per thread a launch is too short to be worth splitting (measured: a 160x120
 # camera, 600 tiles, ran slower on two threads than on one; 320x240, 2400 tiles, faster).
 MIN_TILES_PER_THREAD = 1024
