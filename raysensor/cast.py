@@ -36,9 +36,10 @@ LEAF = 4  # spheres per leaf of the culling tree
 # this small (measured on a 640x480 camera, one thread: 4 spheres 4.45 ms brute vs 4.66 culled; 8: 5.42
 # vs 5.23; 16: 7.70 vs 6.56; 64: 21.6 vs 9.5).
 CULL_ABOVE = 6
-# Below this many tiles per thread a launch is too short to be worth splitting (measured: a 160x120
-# camera, 600 tiles, ran slower on two threads than on one; 320x240, 2400 tiles, faster).
-MIN_TILES_PER_THREAD = 1024
+# Below this many tiles per thread a launch is too short to be worth splitting (measured, with the
+# slices' arguments packed up front: a 16 x 1800 lidar, 900 tiles, on 100 spheres 1.13 ms on one
+# thread, 0.96 on two; a 160x120 camera, 600 tiles, on 10 spheres 0.72 ms either way).
+MIN_TILES_PER_THREAD = 256
 
 
 @functools.cache
@@ -407,11 +408,10 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
         wp.launch(kernel, dim=total, inputs=[*inputs, 0, 1], outputs=outputs, device=device)
         return
 
-    def run(k: int) -> None:
-        wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*inputs, k, nslice], outputs=outputs,
-                  device=device)
-
-    pending = [_pool(nthreads).submit(run, k) for k in range(1, nslice)]
-    run(0)  # the calling thread takes a slice too
+    # pack every slice's arguments here, so that the pool's threads only run the native call
+    slices = [wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*inputs, k, nslice],
+                        outputs=outputs, device=device, record_cmd=True) for k in range(nslice)]
+    pending = [_pool(nthreads).submit(cmd.launch) for cmd in slices[1:]]
+    slices[0].launch()  # the calling thread takes a slice too
     for job in pending:
         job.result()
