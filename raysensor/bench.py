@@ -465,7 +465,7 @@ def _accuracy_args(parser: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------- speed: side by side with mj_multiRay
 
 
-def _multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
+def multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
     """mj_multiRay over the same rays (MuJoCo's fast C path, one thread): (cast(), its geomid output)."""
     flat = np.ascontiguousarray(vec, np.float64).ravel()
     geomid, dist = np.empty(len(vec), np.int32), np.empty(len(vec))
@@ -540,7 +540,7 @@ def speed(args: argparse.Namespace) -> int:
         cam = DepthCamera(model, "cam", width, height)
         pnt, vec = pixel_rays(model, data, "cam", width, height)
         pnt = pnt[0]  # a perspective camera: one origin
-        peer, peer_geomid = _multiray(model, data, pnt, vec)
+        peer, peer_geomid = multiray(model, data, pnt, vec)
         times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}, repeat)
         open3d = _open3d(model, data, pnt, vec)
         if open3d is not None:  # in rounds of its own: its worker threads keep spinning after a cast
@@ -561,7 +561,7 @@ def speed(args: argparse.Namespace) -> int:
     lidar = Lidar(model, "lidar", spinning(channels=16, vertical_fov=(-15, 15), horizontal_samples=samples))
     site = model.site("lidar").id
     world = lidar.pattern.directions @ data.site_xmat[site].reshape(3, 3).T
-    peer, _ = _multiray(model, data, data.site_xpos[site].copy(), world)
+    peer, _ = multiray(model, data, data.site_xpos[site].copy(), world)
     times = round_times({"scan": lambda: lidar.scan(data).range, "mj_multiRay": peer}, repeat * 3)
     print(f"\nLidar 16 x {samples} on 100 spheres: {1 / times['scan'].min():.0f} scans/s best, "
           f"{1 / np.median(times['scan']):.0f} median; mj_multiRay {1 / times['mj_multiRay'].min():.0f} scans/s best")

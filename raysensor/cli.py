@@ -1,4 +1,4 @@
-"""Command line: ``raysensor demo | render | scan | check``."""
+"""Command line: ``raysensor demo | render | scan | check | bench``."""
 
 from __future__ import annotations
 
@@ -44,9 +44,7 @@ def demo(args: argparse.Namespace) -> int:
     ref = mj_ray_reference(model, data, pnt, vec)
     result = compare(model, data, pnt, vec, hits, ref)
     ours = _rays_per_second(lambda: scene.cast(pnt, vec), len(vec))
-    geomid, dist = np.zeros(len(vec), np.int32), np.zeros(len(vec))
-    theirs = _rays_per_second(lambda: mujoco.mj_multiRay(model, data, pnt, vec.ravel(), None, 1, -1, geomid, dist,
-                                                         None, len(vec), mujoco.mjMAXVAL), len(vec))
+    theirs = _rays_per_second(bench.multiray(model, data, pnt, vec)[0], len(vec))
     print(f"raysensor demo: {len(vec)} rays in a 32 x 720 fan from the 'lidar' site of the built-in scene")
     print(f"  hit {np.mean(hits.geomid >= 0):.1%} of rays; geoms hit: "
           + ", ".join(f"{model.geom(g).name} {np.sum(hits.geomid == g)}" for g in np.unique(hits.geomid[hits.geomid >= 0])))
