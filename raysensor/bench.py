@@ -485,7 +485,8 @@ def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.nda
     scene = Scene(model)
     scene._kernel = ray_kernel("float32", scene.nsphere > 0, scene.nplane > 0, cull=scene._cull, count_tests=True)
     scene._kernel.module.load(scene.device, 1)
-    scene._tests = wp.zeros(tile_count(1, len(vec), image_width or 0), dtype=wp.int32)
+    # room for either tiling (the scene picks runs or blocks); unused entries stay 0
+    scene._tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0), tile_count(1, len(vec))), dtype=wp.int32)
     scene.update(data)
     scene.cast_frame(pnt, np.eye(3), vec, image_width=image_width)
     return float(scene._tests.numpy().sum()) / len(vec)

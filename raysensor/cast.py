@@ -1,16 +1,20 @@
 """Kernel factory and launching.
 
-One thread handles a tile of ``TILE`` consecutive rays of one world, held in lanes, so that each
-primitive test runs over the whole tile at once (the loop over lanes is what the CPU vectorises).
+One thread handles a tile of ``TILE`` rays of one world — consecutive ones, or a block of an image's
+pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
+lanes is what the CPU vectorises; its arithmetic is kept in scalar components where vec3 code would
+not vectorise).
 Spheres are sorted per world along a Morton curve and grouped into leaves of ``LEAF`` spheres; a
 complete binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and
 2k+1). A tile walks the tree depth first, nearer child first, descending only into nodes whose
 bounding sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it
-tests each member sphere of a reached leaf the same way, and only then runs the lane test. Culling is conservative — it never drops a sphere that a ray of the tile
-can touch — so results are identical with and without it (tested).
+tests each member sphere of a reached leaf the same way, and only then runs the lane test. Culling
+is conservative — it never drops a sphere that a ray of the tile can touch — so results are
+identical with and without it (tested).
 
-Kernels are specialised per (precision, method, which geometry types the scene has, culling):
-code for a geometry type the scene lacks is not compiled in. Warp caches compiled kernels on disk.
+Kernels are specialised per (precision, method, which geometry types the scene has, culling, and the
+opt-in per-ray body exclusion, two-state motion and test counting): code for what a scene or cast
+does not use is not compiled in. Warp caches compiled kernels on disk.
 """
 
 import functools
@@ -70,14 +74,6 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
     # far beyond the rounding of the cone test, so a sphere that can be hit is never culled.
     cos_slack = scalar(1e-4)
     grow = scalar(1.0 + 1e-4)
-
-    @wp.func
-    def tiles_per_world(nray: int, image_width: int) -> int:
-        if image_width > 0:
-            rows = nray // image_width
-            return ((image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)) * (
-                (rows + wp.static(TILE_ROWS - 1)) // wp.static(TILE_ROWS))
-        return (nray + wp.static(TILE - 1)) // wp.static(TILE)
 
     @wp.func
     def lane_pixel(tile: int, l: int, image_width: int) -> wp.vec2i:
@@ -144,6 +140,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
         nray: int,
         image_width: int,  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
+        ntile: int,  # tiles per world: tile_count(1, nray, image_width)
         start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
         stride: int,
         dist: wp.array(dtype=scalar),
@@ -152,7 +149,6 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
         tests: wp.array(dtype=wp.int32),  # with count_tests: ray-sphere tests per tile
     ):
-        ntile = tiles_per_world(nray, image_width)
         tile_id = wp.tid() * stride + start
         w = tile_id // ntile
         tile = tile_id - w * ntile  # within the world

@@ -369,7 +369,7 @@ class Scene:
                               ray_time, nray, image_width, dist, geomid, normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
-            raise ValueError(f"vec or pnt exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
+            raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
@@ -403,7 +403,8 @@ class Scene:
                   self._node_radius, self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
                   self._plane_body, *moving, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3),
                   vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]
-        launch_sliced(kernel, tile_count(self.nworld, nray, image_width), inputs, outs, dev, threads)
+        ntile = tile_count(1, nray, image_width)
+        launch_sliced(kernel, self.nworld * ntile, [*inputs, ntile], outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()
@@ -428,7 +429,8 @@ def _warp_quats(xmat: np.ndarray) -> np.ndarray:
 
 
 def _check_directions(vec: np.ndarray) -> None:
-    """mj_ray aborts the process on |vec| < mjMINVAL; we refuse such rays (and NaN/inf) up front."""
+    """mj_ray aborts the process on |vec| < mjMINVAL: refuse such rays (and NaN/inf) with a
+    ValueError naming the first."""
     norm = np.linalg.norm(vec.reshape(-1, 3), axis=1)
     bad = ~(np.isfinite(norm) & (norm >= mujoco.mjMINVAL))
     if bad.any():
