@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 import raysensor as rs
-from raysensor.check import check
+from raysensor.check import check, spheres_and_planes_only
 from raysensor.models import DEMO_XML
 
 
@@ -25,9 +25,7 @@ def load() -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The model under test, posed with mj_forward; other geom types made invisible to mj_ray."""
     path = os.environ.get("RAYSENSOR_MODEL")
     model = mujoco.MjModel.from_xml_path(path) if path else mujoco.MjModel.from_xml_string(DEMO_XML)
-    other = ~np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE])
-    model.geom_rgba[other, 3] = 0
-    model.geom_matid[other] = -1
+    spheres_and_planes_only(model)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return model, data

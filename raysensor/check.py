@@ -31,6 +31,15 @@ UNIT_ROUNDOFF = {"float32": U32, "float64": U64}
 AGREE, IN_BAND, WRONG_GEOM, WRONG_DIST = 0, 1, 2, 3
 
 
+def spheres_and_planes_only(model: mujoco.MjModel) -> int:
+    """Make every geom type raysensor does not cast against invisible to mj_ray (alpha 0, no
+    material), in place, so that mj_ray answers the same question; returns how many."""
+    other = ~np.isin(model.geom_type, [GEOM_SPHERE, GEOM_PLANE])
+    model.geom_rgba[other, 3] = 0
+    model.geom_matid[other] = -1
+    return int(other.sum())
+
+
 def mj_ray_reference(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
                      bodyexclude: int = -1) -> RayHits:
     """``mj_ray`` once per ray, in float64 (slow; the reference). Zero or non-finite ``vec`` raise

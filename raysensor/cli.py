@@ -13,7 +13,7 @@ import warp as wp
 
 from . import bench, patterns
 from .camera import DepthCamera
-from .check import check, compare, mj_ray_reference
+from .check import check, compare, mj_ray_reference, spheres_and_planes_only
 from .io import save_depth_png, save_depth_preview, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
@@ -147,21 +147,13 @@ def scan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _spheres_and_planes_only(model: mujoco.MjModel) -> int:
-    """Make every other geom type invisible to mj_ray (alpha 0, no material); returns how many."""
-    other = ~np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE])
-    model.geom_rgba[other, 3] = 0
-    model.geom_matid[other] = -1
-    return int(other.sum())
-
-
 def check_model(args: argparse.Namespace) -> int:
     """``raysensor check MODEL``: random rays, every camera's pixel rays and every site rangefinder,
     cast by raysensor and by mj_ray, judged by :func:`raysensor.check.compare`; exit 1 on a failure."""
     if args.rays < 1:
         raise _UserError(f"--rays must be >= 1, got {args.rays}")
     model, data = _load(args.model)
-    hidden = _spheres_and_planes_only(model)
+    hidden = spheres_and_planes_only(model)
     mujoco.mj_forward(model, data)
     rng = np.random.default_rng(args.seed)
     # the bounding region: geom centres (non-planes padded by their bounding radius), sites and cameras

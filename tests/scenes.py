@@ -5,6 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from raysensor.check import spheres_and_planes_only
+
 
 def _vec(a) -> str:
     return " ".join(f"{x:.9g}" for x in a)
@@ -93,9 +95,6 @@ def random_rays(model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Gener
 
 
 def supported_only(model: mujoco.MjModel) -> mujoco.MjModel:
-    """Make other geom types invisible to mj_ray (alpha 0), so its answers cover what raysensor casts."""
-    for g in range(model.ngeom):
-        if int(model.geom_type[g]) not in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE):
-            model.geom_rgba[g, 3] = 0
-            model.geom_matid[g] = -1
+    """Make other geom types invisible to mj_ray, so its answers cover what raysensor casts."""
+    spheres_and_planes_only(model)
     return model
