@@ -19,12 +19,13 @@ does not use is not compiled in. Warp caches compiled kernels on disk.
 
 import functools
 import os
+import typing
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
 
-from .intersect import MJ_MINVAL, intersect_funcs
+from .intersect import GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
@@ -46,32 +47,74 @@ CULL_ABOVE = 6
 MIN_TILES_PER_THREAD = 256
 
 
+def _dispatch(funcs: dict, types: tuple, what: str):
+    """One @wp.func that calls ``funcs[t]`` for geom type t of ``types`` (the types present); code for
+    other types is not compiled in, and a single type needs no test."""
+    head = funcs[types[0]]
+    if len(types) == 1:
+        if what == "ray":
+            @wp.func
+            def only(gt: int, o: typing.Any, u: typing.Any, length: typing.Any, limit: typing.Any, pos: typing.Any,
+                     rot: typing.Any, size: typing.Any, data: int, assets: typing.Any):
+                return wp.static(head)(o, u, length, limit, pos, rot, size, data, assets)
+            return only
+
+        @wp.func
+        def only_normal(gt: int, o: typing.Any, u: typing.Any, t: typing.Any, pos: typing.Any, rot: typing.Any,
+                        size: typing.Any, part: int, data: int, assets: typing.Any):
+            return wp.static(head)(o, u, t, pos, rot, size, part, data, assets)
+        return only_normal
+
+    tail = _dispatch(funcs, types[1:], what)
+    first = types[0]
+    if what == "ray":
+        @wp.func
+        def either(gt: int, o: typing.Any, u: typing.Any, length: typing.Any, limit: typing.Any, pos: typing.Any,
+                   rot: typing.Any, size: typing.Any, data: int, assets: typing.Any):
+            if gt == wp.static(first):
+                return wp.static(head)(o, u, length, limit, pos, rot, size, data, assets)
+            return wp.static(tail)(gt, o, u, length, limit, pos, rot, size, data, assets)
+        return either
+
+    @wp.func
+    def either_normal(gt: int, o: typing.Any, u: typing.Any, t: typing.Any, pos: typing.Any, rot: typing.Any,
+                      size: typing.Any, part: int, data: int, assets: typing.Any):
+        if gt == wp.static(first):
+            return wp.static(head)(o, u, t, pos, rot, size, part, data, assets)
+        return wp.static(tail)(gt, o, u, t, pos, rot, size, part, data, assets)
+    return either_normal
+
+
 @functools.cache
-def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str = "stable",
-               cull: bool = True, count_tests: bool = False, exclude_per_ray: bool = False,
-               moving: bool = False) -> wp.Kernel:
-    """The ray-cast kernel for one scene shape (see module docstring). ``cull=False`` tests every
-    sphere (the reference for the culling); ``count_tests=True`` also writes the number of ray-sphere
+def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
+               exclude_per_ray: bool = False, moving: bool = False) -> wp.Kernel:
+    """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
+    present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
+    every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
     tests each tile ran into ``tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for
     each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
     ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
-    between two states: positions interpolated linearly, plane orientations by slerp."""
+    between two states: positions interpolated linearly, orientations by slerp."""
     scalar = PRECISIONS[precision][0]
-    fn = intersect_funcs(scalar)
-    vec3, mat33 = fn.vec3, fn.mat33
-    vec2 = wp.types.vector(2, scalar)
+    fn = geom_funcs(scalar)
+    vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
+    rays = dict(fn.ray)
+    if method == "textbook":
+        rays[GEOM_SPHERE] = fn.sphere_textbook
+    ray_geom = _dispatch(rays, types, "ray")
+    geom_normal = _dispatch(fn.normal, types, "normal")
+    has_planes = GEOM_PLANE in types
+    has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
     quat = wp.types.quaternion(scalar)
     half = scalar(0.5)
-    ray_sphere = fn.ray_sphere if method == "stable" else fn.ray_sphere_textbook
-    ray_plane = fn.ray_plane
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / TILE)
     minval = scalar(MJ_MINVAL)
     # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
-    # far beyond the rounding of the cone test, so a sphere that can be hit is never culled.
+    # far beyond the rounding of the cone test, so a geom that can be hit is never culled.
     cos_slack = scalar(1e-4)
     grow = scalar(1.0 + 1e-4)
 
@@ -97,12 +140,13 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?
 
         Such a ray, moved to start at oc, touches the sphere (c, r + rho); that sphere must then reach
-        the cone (apex oc, axis, half-angle b): its centre lies within r + rho of the cone's surface."""
+        the cone (apex oc, axis, half-angle b): its centre lies within r + rho of the cone's surface.
+        False for a non-finite sphere (a diverged pose): such a geom is never hit, as in mj_ray."""
         d = c - oc
         p = wp.dot(d, axis)  # along the axis
         q = wp.length(d - p * axis)  # from the axis (from the vector: no cancellation)
         reach = (r + rho) * grow + cos_slack * (wp.abs(p) + q)
-        if wp.max(wp.abs(p), q) - reach > far * grow:  # beyond every lane's nearest hit so far
+        if not (wp.max(wp.abs(p), q) - reach <= far * grow):  # beyond every lane's nearest hit so far
             return False
         if cos_b <= zero:  # a cone wider than a half-space: no culling
             return True
@@ -110,25 +154,31 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             return q * cos_b - p * sin_b <= reach
         return p * p + q * q <= reach * reach  # nearest point is the apex
 
+    @wp.func
+    def pose_at(pos: vec3, pos_end: vec3, q0: quat, q1: quat, tau: scalar):
+        """A geom's pose at time tau between two states: (centre, rows = local axes)."""
+        return pos + tau * (pos_end - pos), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(q0, q1, tau)))
+
     # max_unroll 1: the lane loops stay loops, which the CPU compiler vectorises; fuse_fp off: no FMA
     # contraction on CUDA either, so CPU and GPU round alike
     @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1, "fuse_fp": False})
     def cast(
-        sphere_pos: wp.array2d(dtype=vec3),  # (world, sphere), spheres in tree order
-        sphere_radius: wp.array2d(dtype=scalar),
-        sphere_geomid: wp.array2d(dtype=wp.int32),
-        sphere_body: wp.array2d(dtype=wp.int32),  # with exclude_per_ray: each sphere's body
+        geom_type: wp.array(dtype=wp.int32),  # the geom table: planes first, then the bounded geoms
+        geom_id: wp.array(dtype=wp.int32),  # model geom id
+        geom_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each geom's body
+        geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
+        geom_size: wp.array(dtype=vec3),
+        geom_rbound: wp.array(dtype=scalar),  # bounding-sphere radius (bounded geoms)
+        nplane: int,
+        geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
+        geom_rot: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
+        geom_pos_end: wp.array2d(dtype=vec3),  # with moving: the second state
+        geom_quat: wp.array2d(dtype=quat),  # with moving: orientations at the first state
+        geom_quat_end: wp.array2d(dtype=quat),  # ... and at the second
+        order: wp.array2d(dtype=wp.int32),  # (world, k): the bounded geoms' table indices in tree order
         node_pos: wp.array2d(dtype=vec3),  # (world, node) bounding spheres of the tree, heap order
         node_radius: wp.array2d(dtype=scalar),  # < 0: empty node
-        plane_pos: wp.array2d(dtype=vec3),  # (world, plane)
-        plane_axes: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
-        plane_size: wp.array(dtype=vec2),
-        plane_geomid: wp.array(dtype=wp.int32),
-        plane_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each plane's body
-        sphere_pos_end: wp.array2d(dtype=vec3),  # with moving: the second state, (world, sphere)
-        plane_pos_end: wp.array2d(dtype=vec3),  # with moving: (world, plane)
-        plane_quat: wp.array2d(dtype=quat),  # with moving: plane orientations at the first state
-        plane_quat_end: wp.array2d(dtype=quat),  # ... and at the second
+        assets: Assets,
         ray_time: wp.array(dtype=scalar),  # with moving: each ray's time between the states, in [0, 1]
         pnt: wp.array(dtype=vec3),
         pnt_wstride: int,
@@ -147,7 +197,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         geomid: wp.array(dtype=wp.int32),
         normal: wp.array(dtype=vec3),
         bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
-        tests: wp.array(dtype=wp.int32),  # with count_tests: ray-sphere tests per tile
+        tests: wp.array(dtype=wp.int32),  # with count_tests: ray-geom tests per tile
     ):
         tile_id = wp.tid() * stride + start
         w = tile_id // ntile
@@ -160,12 +210,9 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
         uz = lanes()
         length = lanes()
         best = lanes()
-        best_geom = lanes_int()
-        # the best hit's plane normal, or its sphere's centre (then best_sphere is 1)
-        best_x = lanes()
-        best_y = lanes()
-        best_z = lanes()
-        best_sphere = lanes_int()
+        best_geom = lanes_int()  # model geom id (ties go to the lowest)
+        best_j = lanes_int()  # table index, -1: no hit
+        best_part = lanes_int()
         skip_body = lanes_int()
         tau = lanes()
         axis = vec3()
@@ -189,6 +236,7 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             length_min = wp.min(length_min, n)
             best[l] = inf
             best_geom[l] = -1
+            best_j[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = ray_body[i]
             if wp.static(moving):
@@ -196,58 +244,37 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
             axis += u
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             bad_ray[0] = 1
-        nsphere = sphere_radius.shape[1]
+        nbounded = order.shape[1]
 
-        if wp.static(has_planes):
-            for k in range(plane_size.shape[0]):
-                p = plane_pos[w, k]
-                axes = plane_axes[w, k]
-                size = plane_size[k]
-                g = plane_geomid[k]
-                for l in range(TILE):
-                    u = vec3(ux[l], uy[l], uz[l])
-                    if wp.static(moving):  # this ray's plane pose
-                        p = plane_pos[w, k] + tau[l] * (plane_pos_end[w, k] - plane_pos[w, k])
-                        q = wp.quat_slerp(plane_quat[w, k], plane_quat_end[w, k], tau[l])
-                        axes = wp.transpose(wp.quat_to_matrix(q))
-                    t = ray_plane(vec3(ox[l], oy[l], oz[l]), u, wp.dot(axes[2], u) * length[l], p, axes, size)
-                    if wp.static(exclude_per_ray):
-                        t = wp.where(skip_body[l] == plane_body[k], inf, t)
-                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
-                    best[l] = wp.where(better, t, best[l])
-                    best_geom[l] = wp.where(better, g, best_geom[l])
-                    best_x[l] = wp.where(better, axes[2, 0], best_x[l])
-                    best_y[l] = wp.where(better, axes[2, 1], best_y[l])
-                    best_z[l] = wp.where(better, axes[2, 2], best_z[l])
-                    best_sphere[l] = wp.where(better, 0, best_sphere[l])
-
-        if wp.static(has_spheres):
-            if wp.static(cull):
-                # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
-                oc = vec3()
-                for l in range(TILE):
-                    oc += vec3(ox[l], oy[l], oz[l])
-                oc = oc * inv_tile
-                rho = zero
-                axis_len = wp.length(axis)
-                axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
-                cos_b = wp.where(axis_len > zero, one, -one)
-                for l in range(TILE):
-                    rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
-                    cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
-                sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-                nleaf = node_radius.shape[1] // 2
-                far = best[0]  # the farthest of the tile's nearest hits so far (planes are done)
-                for l in range(TILE):
-                    far = wp.max(far, best[l])
-            ntest = int(0)
-            stack = stack_t()  # nodes still to visit: depth first, nearer child first
-            depth = int(0)
-            node = int(1)
-            while node > 0:
-                first = int(0)  # without culling: one pass over every sphere
-                last = nsphere
-                if wp.static(cull):
+        if wp.static(cull and has_bounded):
+            # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
+            oc = vec3()
+            for l in range(TILE):
+                oc += vec3(ox[l], oy[l], oz[l])
+            oc = oc * inv_tile
+            rho = zero
+            axis_len = wp.length(axis)
+            axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
+            cos_b = wp.where(axis_len > zero, one, -one)
+            for l in range(TILE):
+                rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
+                cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
+            sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
+            nleaf = node_radius.shape[1] // 2
+            far = inf
+        ntest = int(0)
+        stack = stack_t()  # nodes still to visit: depth first, nearer child first
+        depth = int(0)
+        # node -1: the planes (unbounded, tested first so that they prune); then the tree from its root
+        # (node 1), or without culling every bounded geom at once; 0: done
+        node = wp.where(nplane > 0, -1, wp.where(nbounded > 0, 1, 0))
+        while node != 0:
+            first = int(0)
+            last = nplane
+            if node > 0:
+                first = 0
+                last = nbounded
+                if wp.static(cull and has_bounded):
                     visit = node_radius[w, node] >= zero
                     if visit:
                         visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, node_pos[w, node], node_radius[w, node])
@@ -259,81 +286,89 @@ def ray_kernel(precision: str, has_spheres: bool, has_planes: bool, method: str 
                         depth += 1
                         node = near
                         continue
-                    first = wp.where(visit, (node - nleaf) * LEAF, 0)  # a leaf: its spheres
-                    last = wp.where(visit, wp.min(first + LEAF, nsphere), 0)
-                for k in range(first, last):
-                    c = sphere_pos[w, k]
-                    r = sphere_radius[w, k]
-                    move = vec3()
-                    if wp.static(moving):
-                        move = sphere_pos_end[w, k] - c
-                    if wp.static(cull):  # a moving sphere stays inside this one
-                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, c + half * move,
-                                            r + half * wp.length(move)):
-                            continue
-                    g = sphere_geomid[w, k]
-                    if wp.static(count_tests):
-                        ntest += TILE
-                    body = int(-2)
+                    first = wp.where(visit, (node - nleaf) * LEAF, 0)  # a leaf: its geoms
+                    last = wp.where(visit, wp.min(first + LEAF, nbounded), 0)
+            for k in range(first, last):
+                j = k
+                if node > 0:
+                    j = order[w, k]
+                p = geom_pos[w, j]
+                move = vec3()
+                if wp.static(moving):
+                    move = geom_pos_end[w, j] - p
+                if wp.static(cull and has_bounded):  # a moving geom stays inside this sphere
+                    if node > 0 and not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, p + half * move,
+                                                     geom_rbound[j] + half * wp.length(move)):
+                        continue
+                gt = geom_type[j]
+                g = geom_id[j]
+                size = geom_size[j]
+                data = geom_dataid[j]
+                body = int(-2)
+                if wp.static(exclude_per_ray):
+                    body = geom_body[j]
+                if wp.static(count_tests):
+                    ntest += TILE
+                r = geom_rot[w, j]
+                for l in range(TILE):
+                    if wp.static(moving):  # this ray's geom pose
+                        p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
+                                       tau[l])
+                    t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
+                                       p, r, size, data, assets)
                     if wp.static(exclude_per_ray):
-                        body = sphere_body[w, k]
+                        t = wp.where(skip_body[l] == body, inf, t)
+                    # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
+                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
+                    best[l] = wp.where(better, t, best[l])
+                    best_geom[l] = wp.where(better, g, best_geom[l])
+                    best_j[l] = wp.where(better, j, best_j[l])
+                    best_part[l] = wp.where(better, part, best_part[l])
+            if wp.static(cull and has_bounded):
+                if last > first:
+                    far = best[0]
                     for l in range(TILE):
-                        centre = c
-                        if wp.static(moving):
-                            centre = c + tau[l] * move
-                        t = ray_sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), centre, r)
-                        if wp.static(exclude_per_ray):
-                            t = wp.where(skip_body[l] == body, inf, t)
-                        # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
-                        better = wp.where(t == best[l], g < best_geom[l], t < best[l])
-                        best[l] = wp.where(better, t, best[l])
-                        best_geom[l] = wp.where(better, g, best_geom[l])
-                        best_x[l] = wp.where(better, centre[0], best_x[l])
-                        best_y[l] = wp.where(better, centre[1], best_y[l])
-                        best_z[l] = wp.where(better, centre[2], best_z[l])
-                        best_sphere[l] = wp.where(better, 1, best_sphere[l])
-                if wp.static(cull):
-                    if last > first:
-                        far = best[0]
-                        for l in range(TILE):
-                            far = wp.max(far, best[l])
+                        far = wp.max(far, best[l])
+            if node == -1:
+                node = wp.where(nbounded > 0, 1, 0)
+            elif wp.static(cull and has_bounded) and depth > 0:
+                depth -= 1
+                node = stack[depth]
+            else:
                 node = 0
-                if depth > 0:
-                    depth -= 1
-                    node = stack[depth]
 
-            if wp.static(count_tests):
-                tests[tile_id] = ntest
+        if wp.static(count_tests):
+            tests[tile_id] = ntest
 
-        for l in range(TILE):  # the outputs, in the lanes: scalar arithmetic only, so it vectorises
-            found = best_geom[l] >= 0
-            sphere = best_sphere[l] == 1  # else best_x/y/z hold a plane's normal
-            tx = (ox[l] - best_x[l]) + best[l] * ux[l]  # from a sphere's centre to the hit
-            ty = (oy[l] - best_y[l]) + best[l] * uy[l]
-            tz = (oz[l] - best_z[l]) + best[l] * uz[l]
-            norm = wp.sqrt(tx * tx + ty * ty + tz * tz)
-            inv = wp.where(sphere and norm > zero, one / norm, one)
-            best_x[l] = wp.where(found, wp.where(sphere, tx * inv, best_x[l]), zero)
-            best_y[l] = wp.where(found, wp.where(sphere, ty * inv, best_y[l]), zero)
-            best_z[l] = wp.where(found, wp.where(sphere, tz * inv, best_z[l]), zero)
-            best[l] = wp.where(found, best[l] / length[l], scalar(-1.0))
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
             out = w * nray + lane_ray(tile, l, nray, image_width)
-            dist[out] = best[l]
+            j = best_j[l]
+            nrm = vec3()
+            d = scalar(-1.0)
+            if j >= 0:
+                p = geom_pos[w, j]
+                r = geom_rot[w, j]
+                if wp.static(moving):
+                    p, r = pose_at(p, geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j], tau[l])
+                nrm = geom_normal(geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p, r,
+                                geom_size[j], best_part[l], geom_dataid[j], assets)
+                d = best[l] / length[l]
+            dist[out] = d
             geomid[out] = best_geom[l]
-            normal[out] = vec3(best_x[l], best_y[l], best_z[l])
+            normal[out] = nrm
 
     return cast
 
 
-def sphere_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Order each world's spheres along a Morton curve and build the culling tree over them.
+def bounding_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Order each world's bounding spheres along a Morton curve and build the culling tree over them.
 
-    pos: (W, n, 3) centres, radius: (n,) or (W, n). Returns the per-world sphere order (W, n) and the tree's
-    bounding spheres in heap order: centres (W, 2L, 3) and radii (W, 2L) with L leaves (a power of
-    two; leaf j, node L + j, holds sorted spheres [j LEAF, (j+1) LEAF)); empty nodes have radius -1.
+    pos: (W, n, 3) centres, radius: (n,) or (W, n); a radius of -inf leaves that sphere out (an empty
+    slot). Returns the per-world order (W, n) and the tree's bounding spheres in heap order: centres
+    (W, 2L, 3) and radii (W, 2L) with L leaves (a power of two; leaf j, node L + j, holds sorted
+    spheres [j LEAF, (j+1) LEAF)); empty nodes have radius -1.
     """
     nworld, n = pos.shape[:2]
     if n == 0:

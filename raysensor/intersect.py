@@ -1,38 +1,99 @@
-"""Ray/sphere and ray/plane intersection: the numerics, in one place.
+"""Ray/geom intersection for every geom type mj_ray casts against: the numerics, in one place.
 
-Each function is built per scalar type (float32 or float64) by :func:`intersect_funcs`. They take a
-unit direction ``u`` and return the distance along it (unit length), or ``+inf`` on a miss; they are
-branch-free so that the kernel's loop over a tile of rays vectorises. The formulations are the ones
-that stay accurate in float32 (see README, "Numerics").
+:data:`GEOM_TYPES` is the registry the kernel factory reads: per MuJoCo geom type, whether it is
+bounded (culled by a bounding sphere) and its bounding radius. :func:`geom_funcs` builds, per scalar
+type (float32 or float64), one intersection function and one normal function per geom type, all
+with one signature:
+
+    ray(o, u, length, limit, pos, rot, size, data, assets) -> (t, part)
+    normal(o, u, t, pos, rot, size, part, data, assets) -> unit world-frame normal
+
+``o`` is the ray's origin, ``u`` its unit direction and ``length`` = |vec| (mj_ray's thresholds are
+on the unscaled direction), all in the cast's recentred world frame; ``pos`` the geom's centre in that
+frame and ``rot`` its orientation with the local axes as rows (``geom_xmat`` transposed); ``size`` is
+``geom_size``; ``data`` indexes the triangle sets in ``assets`` (meshes and height fields); ``limit``
+is the nearest hit so far (triangle sets search no farther). ``t`` is the distance along ``u`` or
+``+inf`` on a miss; ``part`` says which face, cap or triangle was hit, for the normal. The rules are
+mj_ray's (MuJoCo 4.0.1); the formulations are the ones that stay accurate in float32 (README,
+"Numerics"). Quadric roots use the geometric discriminant and the stable root; faces are tested as
+mj_ray tests them, the strictly nearer one winning, in mj_ray's order.
 """
 
 import functools
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
+import mujoco
+import numpy as np
 import warp as wp
 
-# mj_ray rejects a plane unless the ray points against its normal by more than mjMINVAL.
+# mj_ray rejects a face (plane, box slab, cylinder cap) unless vec's component along its normal
+# exceeds mjMINVAL, and a quadric whose leading coefficient is below it.
 MJ_MINVAL = 1e-15
 
+GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+GEOM_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
+GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+GEOM_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+GEOM_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+GEOM_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+GEOM_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+GEOM_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 
-class IntersectFuncs(NamedTuple):
+
+class GeomType(NamedTuple):
+    name: str
+    bounded: bool  # False: tested by every ray (planes); True: culled by a bounding sphere
+    # host: bounding-sphere radius about geom_xpos from geom_size (n, 3) and each geom's triangle-set
+    # radius (n,) (meshes and height fields; 0 for the others)
+    rbound: Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+GEOM_TYPES: dict[int, GeomType] = {
+    GEOM_PLANE: GeomType("plane", False, lambda s, r: np.full(len(s), np.inf)),
+    GEOM_SPHERE: GeomType("sphere", True, lambda s, r: s[:, 0]),
+    GEOM_CAPSULE: GeomType("capsule", True, lambda s, r: s[:, 0] + s[:, 1]),
+    GEOM_ELLIPSOID: GeomType("ellipsoid", True, lambda s, r: s.max(axis=1)),
+    GEOM_CYLINDER: GeomType("cylinder", True, lambda s, r: np.hypot(s[:, 0], s[:, 1])),
+    GEOM_BOX: GeomType("box", True, lambda s, r: np.linalg.norm(s, axis=1)),
+    GEOM_MESH: GeomType("mesh", True, lambda s, r: r),
+    GEOM_HFIELD: GeomType("hfield", True, lambda s, r: r),
+}
+
+
+def geom_name(geom_type: int) -> str:
+    return mujoco.mjtGeom(geom_type).name.removeprefix("mjGEOM_").lower()
+
+
+class GeomFuncs(NamedTuple):
     vec3: type
     mat33: type
-    ray_sphere: wp.Function
-    ray_sphere_textbook: wp.Function
-    ray_plane: wp.Function
+    assets: type  # the Warp struct of triangle sets
+    ray: dict  # geom type -> intersection function
+    normal: dict  # geom type -> normal function
+    sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
 
 
 @functools.cache
-def intersect_funcs(scalar: type) -> IntersectFuncs:
+def geom_funcs(scalar: type) -> GeomFuncs:
     """Warp functions for one scalar type (``wp.float32`` or ``wp.float64``)."""
     vec3 = wp.types.vector(3, scalar)
-    vec2 = wp.types.vector(2, scalar)
+    vec4 = wp.types.vector(4, scalar)
     mat33 = wp.types.matrix((3, 3), scalar)
-    zero = scalar(0.0)
-    one = scalar(1.0)
-    inf = scalar(wp.inf)
+    zero, one, half, inf = scalar(0.0), scalar(1.0), scalar(0.5), scalar(wp.inf)
     minval = scalar(MJ_MINVAL)
+    f64 = scalar == wp.float64
+
+    @wp.struct
+    class Assets:
+        """Triangle sets (one per mesh asset, one per height field), in their geom's local frame."""
+
+        mesh: wp.array(dtype=wp.uint64)  # per set: the wp.Mesh (float32 BVH) id
+        face_adr: wp.array(dtype=wp.int32)  # per set: its first face in ``face``
+        vert: wp.array(dtype=vec3)  # every set's vertices
+        face: wp.array(dtype=wp.vec3i)  # every set's faces: indices into ``vert``, MuJoCo's winding
+        hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
+        hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
+        hfield_data: wp.array(dtype=scalar)  # elevation samples in [0, 1], row-major
 
     @wp.func
     def nearest_root(hit: bool, t0: scalar, t1: scalar) -> scalar:
@@ -56,25 +117,297 @@ def intersect_funcs(scalar: type) -> IntersectFuncs:
         # no epsilon: a tangent ray (disc == 0) hits, as in mj_ray
         return nearest_root(disc >= zero, q, t1)
 
+
     @wp.func
-    def ray_sphere_textbook(o: vec3, u: vec3, c: vec3, r: scalar) -> scalar:
+    def quadric_roots(f: vec3, d: vec3, r: scalar, length: scalar):
+        """Roots of |f + t d| = r (d need not be unit), stably: (real, smaller, larger). Not real
+        also where mj_ray's leading coefficient |d|^2 |vec|^2 is below mjMINVAL."""
+        a = wp.dot(d, d)
+        b = wp.dot(f, d)
+        perp = f - (b / wp.where(a > zero, a, one)) * d
+        disc = r * r - wp.dot(perp, perp)
+        s = wp.sqrt(wp.max(a * disc, zero))
+        q = wp.where(b > zero, -b - s, s - b)
+        q_zero = q == zero
+        t0 = q / wp.where(a > zero, a, one)
+        t1 = wp.where(q_zero, zero, (wp.dot(f, f) - r * r) / wp.where(q_zero, one, q))
+        real = disc >= zero and a * length * length >= minval
+        return real, wp.min(t0, t1), wp.max(t0, t1)
+
+    @wp.func
+    def to_local(o: vec3, u: vec3, pos: vec3, rot: mat33):
+        return rot * (o - pos), rot * u  # subtract first, then rotate
+
+    @wp.func
+    def to_world(rot: mat33, n: vec3) -> vec3:
+        return wp.transpose(rot) * n
+
+    @wp.func
+    def box_face(lo: vec3, lu: vec3, length: scalar, half: vec3, axis: int, side: scalar) -> scalar:
+        """mj_ray's box face (axis, side): distance to the face's plane if >= 0 and the point lies in
+        the face (edges inclusive), else inf; a face parallel to the ray (|vec_axis| <= mjMINVAL) is
+        never hit."""
+        j = (axis + 1) % 3
+        k = (axis + 2) % 3
+        ua = lu[axis]
+        ok = wp.abs(ua) * length > minval
+        sol = (side * half[axis] - lo[axis]) / wp.where(ok, ua, one)
+        inside = wp.abs(lo[j] + sol * lu[j]) <= half[j] and wp.abs(lo[k] + sol * lu[k]) <= half[k]
+        return wp.where(ok and sol >= zero and inside, sol, inf)
+
+    @wp.func
+    def ray_box_local(lo: vec3, lu: vec3, length: scalar, half: vec3):
+        """(t, face) in the box's frame; face = 2 axis + (side + 1) / 2; the first nearest face in
+        mj_ray's order (x-, x+, y-, y+, z-, z+) wins."""
+        t = inf
+        face = int(-1)
+        for f in range(6):
+            sol = box_face(lo, lu, length, half, f // 2, scalar(2 * (f % 2) - 1))
+            if sol < t:
+                t = sol
+                face = f
+        return t, face
+
+    @wp.func
+    def box_face_normal(face: int) -> vec3:
+        n = vec3()
+        n[face // 2] = scalar(2 * (face % 2) - 1)
+        return n
+
+    @wp.func
+    def triangle(assets: Assets, data: int, face: int):
+        idx = assets.face[assets.face_adr[data] + face]
+        return assets.vert[idx[0]], assets.vert[idx[1]], assets.vert[idx[2]]
+
+    @wp.func
+    def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets):
+        """Nearest triangle of set ``data`` (two-sided, watertight: Warp's BVH and ray/triangle test
+        in float32), nearer than ``limit`` or tied with it: (t, face); in float64 the distance is then
+        recomputed from the face's plane."""
+        reach = wp.where(limit < inf, wp.float32(limit) * wp.float32(1.0 + 1e-6) + wp.float32(1e-30),
+                         wp.float32(wp.inf))
+        t = inf
+        face = int(-1)
+        mesh_id = assets.mesh[data]
+        if mesh_id == wp.uint64(0):  # a set without faces
+            return t, face
+        q = wp.mesh_query_ray(mesh_id, wp.vec3f(lo), wp.vec3f(lu), reach)
+        if q.result:
+            face = q.face
+            t = scalar(q.t)
+            if wp.static(f64):
+                v0, v1, v2 = triangle(assets, data, face)
+                n = wp.cross(v0 - v2, v1 - v2)
+                t = wp.dot(n, v2 - lo) / wp.dot(n, lu)
+                t = wp.where(t >= zero, t, zero)
+        return t, face
+
+    @wp.func
+    def triangle_normal(assets: Assets, data: int, face: int) -> vec3:
+        v0, v1, v2 = triangle(assets, data, face)
+        return wp.normalize(wp.cross(v0 - v2, v1 - v2))  # mj_ray's: by winding, not toward the ray
+
+    # -- one intersection and one normal function per geom type, all with the same signature --
+
+    @wp.func
+    def plane(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+              assets: Assets):
+        """One-sided: only rays against local +z hit; size[0], size[1] > 0 bound it (edges inclusive)."""
+        w = pos - o  # subtract first: the Hesse form n.o - dist loses digits far from the origin
+        nu = wp.dot(rot[2], u)
+        t = wp.dot(rot[2], w) / nu
+        x = wp.abs(t * wp.dot(rot[0], u) - wp.dot(rot[0], w))
+        y = wp.abs(t * wp.dot(rot[1], u) - wp.dot(rot[1], w))
+        inside = (size[0] <= zero or x <= size[0]) and (size[1] <= zero or y <= size[1])
+        return wp.where(nu * length <= -minval and t >= zero and t < inf and inside, t, inf), int(0)
+
+    @wp.func
+    def plane_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                     assets: Assets) -> vec3:
+        return rot[2]
+
+    @wp.func
+    def sphere(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+               assets: Assets):
+        return ray_sphere(o, u, pos, size[0]), int(0)
+
+    @wp.func
+    def sphere_textbook(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3,
+                        data: int, assets: Assets):
         """The textbook quadratic (b^2 - ac): kept only to measure what it costs in accuracy."""
-        f = o - c
+        f = o - pos
         b = wp.dot(f, u)
-        disc = b * b - (wp.dot(f, f) - r * r)
+        disc = b * b - (wp.dot(f, f) - size[0] * size[0])
         s = wp.sqrt(wp.max(disc, zero))
-        return nearest_root(disc >= zero, -b - s, -b + s)
+        return nearest_root(disc >= zero, -b - s, -b + s), int(0)
 
     @wp.func
-    def ray_plane(o: vec3, u: vec3, nv: scalar, p: vec3, axes: mat33, half_size: vec2) -> scalar:
-        """Origin o, unit direction u, nv = normal . vec (the ray's unscaled direction), plane centre p,
-        axes (rows: local x, y, z = normal). One-sided: only rays against the normal hit.
-        half_size <= 0 is infinite on that axis; the edges are inclusive."""
-        w = p - o  # subtract first: the Hesse form n.o - dist loses digits far from the origin
-        t = wp.dot(axes[2], w) / wp.dot(axes[2], u)
-        x = wp.abs(t * wp.dot(axes[0], u) - wp.dot(axes[0], w))
-        y = wp.abs(t * wp.dot(axes[1], u) - wp.dot(axes[1], w))
-        inside = (half_size[0] <= zero or x <= half_size[0]) and (half_size[1] <= zero or y <= half_size[1])
-        return wp.where(nv <= -minval and t >= zero and t < inf and inside, t, inf)
+    def sphere_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                      assets: Assets) -> vec3:
+        return wp.normalize((o - pos) + t * u)
 
-    return IntersectFuncs(vec3, mat33, ray_sphere, ray_sphere_textbook, ray_plane)
+    @wp.func
+    def capsule(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+                assets: Assets):
+        """The side's nearest root within |z| <= half-length, and each cap's roots beyond it."""
+        lo, lu = to_local(o, u, pos, rot)
+        r = size[0]
+        h = size[1]
+        real, s0, s1 = quadric_roots(vec3(lo[0], lo[1], zero), vec3(lu[0], lu[1], zero), r, length)
+        side = nearest_root(real, s0, s1)
+        t = wp.where(wp.abs(lo[2] + side * lu[2]) <= h, side, inf)
+        for cap in range(2):
+            z = scalar(2 * cap - 1) * h  # bottom, then top
+            real, c0, c1 = quadric_roots(lo - vec3(zero, zero, z), lu, r, length)
+            for root in range(2):
+                c = wp.where(root == 0, c0, c1)
+                z_hit = lo[2] + c * lu[2]
+                beyond = wp.where(cap == 1, z_hit >= h, z_hit <= -h)
+                if real and c >= zero and beyond and c < t:
+                    t = c
+        return t, int(0)
+
+    @wp.func
+    def capsule_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                       assets: Assets) -> vec3:
+        lo, lu = to_local(o, u, pos, rot)
+        p = lo + t * lu
+        return to_world(rot, wp.normalize(p - vec3(zero, zero, wp.clamp(p[2], -size[1], size[1]))))
+
+    @wp.func
+    def ellipsoid(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+                  assets: Assets):
+        """Scaled to the unit sphere, per axis (exact in relative terms, however flat)."""
+        lo, lu = to_local(o, u, pos, rot)
+        f = wp.cw_div(lo, size)
+        d = wp.cw_div(lu, size)
+        real, t0, t1 = quadric_roots(f, d, one, length)
+        return nearest_root(real, t0, t1), int(0)
+
+    @wp.func
+    def ellipsoid_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                         assets: Assets) -> vec3:
+        lo, lu = to_local(o, u, pos, rot)
+        p = lo + t * lu
+        return to_world(rot, wp.normalize(wp.cw_div(wp.cw_div(p, size), size)))
+
+    @wp.func
+    def cylinder(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+                 assets: Assets):
+        """The caps (bottom, top; within the radius, inclusive), then the side's nearest root within
+        |z| <= half-length. part: -1 bottom, 1 top, 0 side."""
+        lo, lu = to_local(o, u, pos, rot)
+        r = size[0]
+        t = inf
+        part = int(0)
+        for cap in range(2):
+            side = scalar(2 * cap - 1)
+            sol = box_face(lo, lu, length, vec3(r, r, size[1]), 2, side)  # the cap's plane, then its disc:
+            x = lo[0] + sol * lu[0]
+            y = lo[1] + sol * lu[1]
+            if sol < t and x * x + y * y <= r * r:
+                t = sol
+                part = 2 * cap - 1
+        real, s0, s1 = quadric_roots(vec3(lo[0], lo[1], zero), vec3(lu[0], lu[1], zero), r, length)
+        sol = nearest_root(real, s0, s1)
+        if sol < t and wp.abs(lo[2] + sol * lu[2]) <= size[1]:
+            t = sol
+            part = 0
+        return t, part
+
+    @wp.func
+    def cylinder_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                        assets: Assets) -> vec3:
+        lo, lu = to_local(o, u, pos, rot)
+        p = lo + t * lu
+        n = wp.where(part == 0, wp.normalize(vec3(p[0], p[1], zero)), vec3(zero, zero, scalar(part)))
+        return to_world(rot, n)
+
+    @wp.func
+    def box(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+            assets: Assets):
+        lo, lu = to_local(o, u, pos, rot)
+        return ray_box_local(lo, lu, length, size)
+
+    @wp.func
+    def box_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                   assets: Assets) -> vec3:
+        return to_world(rot, box_face_normal(part))
+
+    @wp.func
+    def mesh(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+             assets: Assets):
+        """The mesh's own triangles, two-sided; part: the face."""
+        lo, lu = to_local(o, u, pos, rot)
+        return ray_triangles(lo, lu, limit, data, assets)
+
+    @wp.func
+    def mesh_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                    assets: Assets) -> vec3:
+        return to_world(rot, triangle_normal(assets, data, part))
+
+    @wp.func
+    def hfield_side_profile(assets: Assets, data: int, face: int, p: vec3) -> scalar:
+        """Elevation (in [0, 1]) of the terrain's edge on box face ``face`` (x-, x+, y-, y+) above the
+        point p, linear between the edge's samples."""
+        hs = assets.hfield_size[data]
+        shape = assets.hfield_shape[data]
+        nrow = shape[0]
+        ncol = shape[1]
+        along_x = face >= 2  # faces y-, y+ run along x
+        n = wp.where(along_x, ncol, nrow)
+        s = wp.where(along_x, (p[0] + hs[0]) / (scalar(2.0) * hs[0] / scalar(ncol - 1)),
+                     (p[1] + hs[1]) / (scalar(2.0) * hs[1] / scalar(nrow - 1)))
+        k = wp.clamp(int(wp.floor(s)), 0, n - 2)
+        edge = wp.where(face == 0, 0, wp.where(face == 1, ncol - 1, wp.where(face == 2, 0, (nrow - 1) * ncol)))
+        step = wp.where(along_x, 1, ncol)
+        z0 = assets.hfield_data[shape[2] + edge + k * step]
+        z1 = assets.hfield_data[shape[2] + edge + (k + 1) * step]
+        return z0 * (scalar(k + 1) - s) + z1 * (s - scalar(k))
+
+    @wp.func
+    def hfield(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+               assets: Assets):
+        """mj_ray's height field: the base box (z in [-base, 0]), then, if the ray meets the top box
+        (z in [0, top]), its triangles and the top box's sides where the point lies below the edge's
+        profile. part: a triangle (>= 0), or -1 - box face (base box, or a side of the top box)."""
+        lo, lu = to_local(o, u, pos, rot)
+        hs = assets.hfield_size[data]
+        base = half * hs[3]
+        t, bface = ray_box_local(lo + vec3(zero, zero, base), lu, length, vec3(hs[0], hs[1], base))
+        part = -1 - bface
+        top = half * hs[2]
+        top_half = vec3(hs[0], hs[1], top)
+        top_o = lo - vec3(zero, zero, top)
+        t_top, top_face = ray_box_local(top_o, lu, length, top_half)
+        if t_top < inf:
+            tt, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets)
+            if tt < t:
+                t = tt
+                part = face
+            for f in range(4):
+                sol = box_face(top_o, lu, length, top_half, f // 2, scalar(2 * (f % 2) - 1))
+                if sol < t:
+                    p = lo + sol * lu
+                    if p[2] / hs[2] < hfield_side_profile(assets, data, f, p):
+                        t = sol
+                        part = -1 - f
+        return t, part
+
+    @wp.func
+    def hfield_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
+                      assets: Assets) -> vec3:
+        n = vec3()
+        if part >= 0:
+            n = triangle_normal(assets, data, part)
+        else:
+            n = box_face_normal(-1 - part)
+        return to_world(rot, n)
+
+    rays = {GEOM_PLANE: plane, GEOM_SPHERE: sphere, GEOM_CAPSULE: capsule, GEOM_ELLIPSOID: ellipsoid,
+            GEOM_CYLINDER: cylinder, GEOM_BOX: box, GEOM_MESH: mesh, GEOM_HFIELD: hfield}
+    normals = {GEOM_PLANE: plane_normal, GEOM_SPHERE: sphere_normal, GEOM_CAPSULE: capsule_normal,
+               GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
+               GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
+    assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook)

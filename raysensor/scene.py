@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
+from .assets import TriangleSets
+from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
+from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 
-GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
-GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 NGROUP = mujoco.mjNGROUP  # 6
 
 
@@ -22,8 +22,8 @@ class RayHits(NamedTuple):
 
     dist: distance in units of |vec| (as mj_ray), -1 on a miss.
     geomid: int32 geom id, -1 on a miss.
-    normal: unit world-frame normal at the hit (sphere: centre to hit point; plane: local +z),
-      zeros on a miss.
+    normal: unit world-frame surface normal at the hit, as mj_ray reports it (a mesh or height-field
+      triangle's by its winding, whichever side was hit), zeros on a miss.
     """
 
     dist: np.ndarray
@@ -106,15 +106,72 @@ def _as_float_array(name: str, value) -> np.ndarray:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from err
 
 
+class Poses(NamedTuple):
+    """The geoms' state for casting, made by :meth:`Scene.posed` (or :meth:`Scene.update`) from one
+    MjData or a batch; immutable, so that several threads can cast with their own."""
+
+    table: "_Table"
+    nworld: int
+    batched: bool
+    xpos: np.ndarray  # (W, n, 3) float64 world-frame centres, table order
+    rot: wp.array  # (W, n) rows = local axes
+    size: wp.array  # (n,) geom_size as the model has it now
+    rbound: wp.array  # (n,) bounding-sphere radii
+    order: wp.array  # (W, nbounded) table indices of the bounded geoms in tree order
+    node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
+    node_radius: wp.array  # (W, 2L)
+    xpos_end: np.ndarray | None  # with two states: (W, n, 3)
+    quat: wp.array | None  # with two states: (W, n) orientations at each state
+    quat_end: wp.array | None
+    assets: object  # the kernel's triangle sets
+
+
+class _Table:
+    """The geoms a Scene casts against for one visibility mask: planes first, then the bounded geoms
+    (ids ascending in each part), and the kernel specialised on the types present."""
+
+    def __init__(self, scene: "Scene", mask: np.ndarray) -> None:
+        model, types = scene.model, scene.model.geom_type
+        supported = np.isin(types, list(GEOM_TYPES))
+        unbounded = [t for t, g in GEOM_TYPES.items() if not g.bounded]
+        first = mask & supported & np.isin(types, unbounded)
+        rest = mask & supported & ~np.isin(types, unbounded)
+        self.ids = np.concatenate([np.flatnonzero(first), np.flatnonzero(rest)]).astype(np.int32)
+        self.nplane = int(first.sum())
+        self.nbounded = int(rest.sum())
+        self.types = tuple(sorted({int(t) for t in types[self.ids]}))
+        self.skipped = {geom_name(t): int(n) for t, n in zip(*np.unique(types[mask & ~supported], return_counts=True))}
+        tri = np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD])
+        self.dataid = np.full(len(self.ids), -1, np.int32)
+        self.dataid[tri] = [scene._sets.slot(g) for g in self.ids[tri]]
+        self.set_radius = np.array([scene._sets.radius(d) if d >= 0 else 0.0 for d in self.dataid])
+        self.cull = self.nbounded > CULL_ABOVE
+        dev = scene.device
+        self.geom_type = wp.array(types[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
+        self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
+        self.geom_body = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
+        self.geom_dataid = wp.array(self.dataid, dtype=wp.int32, device=dev)
+
+    def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False) -> wp.Kernel:
+        kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
+                            count_tests=scene._tests is not None, exclude_per_ray=exclude_per_ray, moving=moving)
+        # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
+        kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
+        return kernel
+
+
 class Scene:
-    """The sphere and plane geoms of a model that rays can hit, with poses for one or many worlds.
+    """The geoms of a model that rays can hit, with poses for one or many worlds.
 
-    Build once per model and filter set; call :meth:`update` each step, then :meth:`cast` as often
-    as needed. The filters (``geomgroup``, ``flg_static``, ``bodyexclude``) and the geoms' visibility
-    (rgba / material alpha) are read from the model here, once, with mj_ray's rules.
+    Build once per model and filter set; call :meth:`update` each step (or :meth:`posed`, for a state
+    of your own), then :meth:`cast` as often as needed. Every geom type mj_ray casts against is cast
+    against: plane, sphere, capsule, ellipsoid, cylinder, box, mesh and height field. As mj_ray does,
+    each update reads the model as it is then: geom sizes, visibility (rgba / material alpha) and
+    groups; a change in which geom types are present selects another kernel (compiled once).
 
-    Geoms of other types are not cast against: a warning names how many of each type are skipped,
-    and ``strict=True`` raises ``ValueError`` instead.
+    Geoms mj_ray hits that raysensor does not (SDF geoms) are skipped: a warning names how many, and
+    ``strict=True`` raises ``ValueError`` instead. A geom whose pose is not finite (a diverged body) is
+    never hit, as in mj_ray; a warning names it once.
     """
 
     def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
@@ -131,65 +188,54 @@ class Scene:
         self.geomgroup = _check_geomgroup(geomgroup)
         self.flg_static = bool(flg_static)
         self.bodyexclude = _check_bodyexclude(model, bodyexclude)
-
-        mask = geom_mask(model, self.geomgroup, self.flg_static, self.bodyexclude)
-        types = model.geom_type
-        self.sphere_ids = np.flatnonzero(mask & (types == GEOM_SPHERE)).astype(np.int32)
-        self.plane_ids = np.flatnonzero(mask & (types == GEOM_PLANE)).astype(np.int32)
-        skipped = mask & (types != GEOM_SPHERE) & (types != GEOM_PLANE)
-        self.skipped = {mujoco.mjtGeom(t).name.removeprefix("mjGEOM_").lower(): int(n)
-                        for t, n in zip(*np.unique(types[skipped], return_counts=True))}
-        if self.skipped:
-            what = ", ".join(f"{n} {t}" for t, n in self.skipped.items())
-            msg = f"raysensor casts against spheres and planes only; skipping {what} geom(s) that mj_ray would hit"
+        self._scalar, self._np_dtype = PRECISIONS[self.precision]
+        self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._np_dtype, self.device)
+        self._tables: dict[bytes, _Table] = {}
+        self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
+        self._tree_cache = None  # (key, tree): the culling tree and the poses it was built for
+        self._nonfinite_warned: set[int] = set()
+        table = self._table()
+        if table.skipped:
+            what = ", ".join(f"{n} {t}" for t, n in table.skipped.items())
+            msg = f"raysensor does not cast against {what} geom(s) that mj_ray would hit; skipping them"
             if strict:
                 raise ValueError(msg)
             warnings.warn(msg, stacklevel=2)
-
-        self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._cull = self.nsphere > CULL_ABOVE
-        self._kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, method, cull=self._cull)
-        # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
-        self._kernel.module.load(self.device, 1 if self.device.is_cpu else None)
+        table.kernel(self)
 
         dev, s = self.device, self._scalar
-        self._plane_size = wp.array(model.geom_size[self.plane_ids, :2], dtype=wp.types.vector(2, s), device=dev)
-        self._plane_geomid = wp.array(self.plane_ids, dtype=wp.int32, device=dev)
-        self._plane_body = wp.array(model.geom_bodyid[self.plane_ids], dtype=wp.int32, device=dev)
-        self._buffers: dict[str, tuple[np.ndarray, wp.array]] = {}  # per-step poses (see _put)
-        self._tree_key = self._tree = None  # the culling tree and the sphere poses it was built for
-        # placeholders for inputs a kernel variant does not read: the tree (without culling), the
-        # per-ray bodies (without per-ray exclusion), the second state (still scenes), test counts
-        self._node_pos = wp.zeros((1, 2), dtype=wp.types.vector(3, s), device=dev)
-        self._node_radius = wp.zeros((1, 2), dtype=s, device=dev)
+        # placeholders for inputs a kernel variant does not read
         self._no_body = wp.zeros(1, dtype=wp.int32, device=dev)
         self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(s), device=dev)
         self._no_time = wp.zeros(1, dtype=s, device=dev)
-        self._tests = wp.empty(0, dtype=wp.int32, device=dev)
-        self.nworld = 0
-        self.batched = False
-        self.moving = False
+        self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
+        self._poses: Poses | None = None
 
-    def _put(self, name: str, values: np.ndarray, dtype) -> wp.array:
-        """Device array ``name`` holding ``values``; on the CPU a persistent buffer is refilled in place."""
-        if not self.device.is_cpu:
-            return wp.array(values, dtype=dtype, device=self.device)
-        host, arr = self._buffers.get(name, (None, None))
-        if host is None or host.shape != values.shape:
-            inner = len(getattr(dtype, "_shape_", ()))  # 1 for vectors, 2 for matrices
-            arr = wp.empty(values.shape[: values.ndim - inner], dtype=dtype, device=self.device)
-            host = arr.numpy()  # a view on the CPU
-            self._buffers[name] = host, arr
-        host[...] = values
-        return arr
+    def _table(self) -> _Table:
+        """The table for the model's visibility and groups as they are now."""
+        mask = geom_mask(self.model, self.geomgroup, self.flg_static, self.bodyexclude)
+        key = mask.tobytes()
+        table = self._tables.get(key)
+        if table is None:
+            table = self._tables[key] = _Table(self, mask)
+        return table
 
     @property
-    def nsphere(self) -> int:
-        return len(self.sphere_ids)
+    def geom_ids(self) -> np.ndarray:
+        """Model ids of the geoms cast against (for the model as it is now), planes first."""
+        return self._table().ids
 
     @property
-    def nplane(self) -> int:
-        return len(self.plane_ids)
+    def nworld(self) -> int:
+        return 0 if self._poses is None else self._poses.nworld
+
+    @property
+    def batched(self) -> bool:
+        return self._poses is not None and self._poses.batched
+
+    @property
+    def moving(self) -> bool:
+        return self._poses is not None and self._poses.quat is not None
 
     def _worlds(self, data, name: str) -> tuple[list[mujoco.MjData], bool]:
         batched = not isinstance(data, mujoco.MjData)
@@ -210,55 +256,92 @@ class Scene:
 
     def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
                end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
-        """Read geom poses (``geom_xpos``, ``geom_xmat``) from one MjData or a sequence (a batch of worlds).
+        """Read geom poses (``geom_xpos``, ``geom_xmat``) from one MjData or a sequence (a batch of worlds),
+        for the following casts; see :meth:`posed`."""
+        self._poses = self.posed(data, end)
+
+    def posed(self, data: mujoco.MjData | Sequence[mujoco.MjData],
+              end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> Poses:
+        """The geoms' state from one MjData or a sequence (a batch of worlds), to pass as ``poses=`` to
+        :meth:`cast` / :meth:`cast_frame` (what :meth:`update` stores for them).
 
         The caller has run ``mj_forward`` or ``mj_kinematics`` on each. With ``end`` (the same worlds at
         a later time), casts take each ray's ``time`` in [0, 1] between the two states: geoms move
-        linearly from ``data``'s pose to ``end``'s, planes turn by slerp (motion distortion).
+        linearly from ``data``'s pose to ``end``'s and turn by slerp (motion distortion).
         """
         worlds, batched = self._worlds(data, "data")
-        xpos, xmat = _poses(worlds)
+        table = self._table()
+        self._sets.refresh()
+        ids = table.ids
+        xpos, xmat = _poses(worlds, ids)
+        xpos_end = xmat_end = None
         if end is not None:
             ends, end_batched = self._worlds(end, "end")
             if end_batched != batched or len(ends) != len(worlds):
                 raise ValueError(f"end must match data: {'a sequence of ' + str(len(worlds)) if batched else 'one'} "
                                  f"MjData, got {'a sequence of ' + str(len(ends)) if end_batched else 'one'}")
-            xpos_end, xmat_end = _poses(ends)
+            xpos_end, xmat_end = _poses(ends, ids)
+        finite = np.isfinite(xpos).all(axis=2) & np.isfinite(xmat).all(axis=(2, 3))
+        if end is not None:
+            finite &= np.isfinite(xpos_end).all(axis=2) & np.isfinite(xmat_end).all(axis=(2, 3))
+        if not finite.all():
+            self._warn_nonfinite(ids[~finite.all(axis=0)])
+        size = self.model.geom_size[ids]
+        rbound = np.zeros(len(ids))
+        for t in table.types:
+            of = np.flatnonzero(self.model.geom_type[ids] == t)
+            rbound[of] = GEOM_TYPES[t].rbound(size[of], table.set_radius[of])
+        order, node_pos, node_radius = self._tree(table, xpos, xpos_end, rbound, finite)
         s = self._scalar
-        vec3, mat33 = wp.types.vector(3, s), wp.types.matrix((3, 3), s)
-        sp, pl = self.sphere_ids, self.plane_ids
-        radius = self.model.geom_size[sp, 0]
-        if self._cull:  # a moving sphere's path stays inside the sphere at its midpoint, grown by half the move
-            move = xpos_end[:, sp] - xpos[:, sp] if end is not None else np.zeros((len(worlds), len(sp), 3))
-            key = np.stack([xpos[:, sp], move])
-            if self._tree_key is None or not np.array_equal(key, self._tree_key):  # else: nothing moved
-                self._tree = sphere_tree(xpos[:, sp] + move / 2, radius + np.linalg.norm(move, axis=-1) / 2)
-                self._tree_key = key
-            order, node_pos, node_radius = self._tree
-        else:  # the kernel loops over every sphere and reads no tree
-            order, node_pos, node_radius = np.broadcast_to(np.arange(len(sp)), (len(worlds), len(sp))), None, None
-        self._sphere_pos = self._put("sphere_pos", np.take_along_axis(xpos[:, sp], order[..., None], 1), vec3)
-        self._sphere_radius = self._put("sphere_radius", radius[order], s)
-        self._sphere_geomid = self._put("sphere_geomid", sp[order], wp.int32)
-        self._sphere_body = self._put("sphere_body", self.model.geom_bodyid[sp][order], wp.int32)
-        if self._cull:
-            self._node_pos = self._put("node_pos", node_pos, vec3)
-            self._node_radius = self._put("node_radius", node_radius, s)
-        self._plane_pos = self._put("plane_pos", xpos[:, pl], vec3)
-        # geom_xmat's columns are the local axes; store them as rows
-        self._plane_axes = self._put("plane_axes", np.swapaxes(xmat[:, pl], -1, -2), mat33)
-        self.moving = end is not None
-        if self.moving:
-            quat = wp.types.quaternion(s)
-            self._sphere_pos_end = self._put("sphere_pos_end", np.take_along_axis(xpos_end[:, sp], order[..., None], 1),
-                                             vec3)
-            self._plane_pos_end = self._put("plane_pos_end", xpos_end[:, pl], vec3)
-            self._plane_quat = self._put("plane_quat", _warp_quats(xmat[:, pl]), quat)
-            self._plane_quat_end = self._put("plane_quat_end", _warp_quats(xmat_end[:, pl]), quat)
-        self.nworld = len(worlds)
-        self.batched = batched
+        dev = self.device
+        quat = quat_end = None
+        if end is not None:
+            qtype = wp.types.quaternion(s)
+            quat = wp.array(_warp_quats(xmat).astype(self._np_dtype), dtype=qtype, device=dev)
+            quat_end = wp.array(_warp_quats(xmat_end).astype(self._np_dtype), dtype=qtype, device=dev)
+        dt = self._np_dtype
+        return Poses(
+            table, len(worlds), batched, xpos,
+            wp.array(np.swapaxes(xmat, -1, -2).astype(dt), dtype=wp.types.matrix((3, 3), s), device=dev),
+            wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
+            wp.array(rbound.astype(dt), dtype=s, device=dev),
+            wp.array(order, dtype=wp.int32, device=dev), node_pos,
+            wp.array(node_radius.astype(dt), dtype=s, device=dev), xpos_end, quat, quat_end, self._sets.assets())
 
-    def cast(self, pnt, vec, *, bodyexclude=None, time=None, threads: int | None = None) -> RayHits:
+    def _warn_nonfinite(self, geoms: np.ndarray) -> None:
+        new = [int(g) for g in geoms if int(g) not in self._nonfinite_warned]
+        if new:
+            self._nonfinite_warned.update(new)
+            names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}" for g in new]
+            warnings.warn(f"geom(s) {', '.join(names)} have a non-finite pose (geom_xpos / geom_xmat); rays pass "
+                          "through them, as in mj_ray", stacklevel=4)
+
+    def _tree(self, table: _Table, xpos, xpos_end, rbound, finite):
+        """The bounded geoms' culling tree (cached while they stand still): (order (W, nb) of table
+        indices, node centres (W, 2L, 3), node radii (W, 2L)); a trivial one without culling."""
+        nw, nb, k0 = len(xpos), table.nbounded, table.nplane
+        if not table.cull:
+            return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nw, nb))),
+                    np.zeros((nw, 2, 3)), np.full((nw, 2), -1.0))
+        pos = xpos[:, k0:]
+        move = np.zeros_like(pos) if xpos_end is None else xpos_end[:, k0:] - pos
+        key = (table, np.stack([pos, move]), rbound[k0:], finite)
+        cached = self._tree_cache
+        if cached is not None and cached[0][0] is key[0] and all(np.array_equal(a, b) for a, b in
+                                                                   zip(cached[0][1:], key[1:])):
+            return cached[1]
+        # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
+        # a geom with a non-finite pose is left out of the tree (radius -inf: an empty slot)
+        ok = finite[:, k0:]
+        radius = np.where(ok, rbound[k0:] + np.linalg.norm(move, axis=-1) / 2, -np.inf)
+        centre = np.where(ok[..., None], pos + move / 2, 0.0)
+        order, node_pos, node_radius = bounding_tree(centre, radius)
+        tree = ((order + k0).astype(np.int32), node_pos, node_radius)
+        self._tree_cache = (key, tree)
+        return tree
+
+    def cast(self, pnt, vec, *, bodyexclude=None, time=None, threads: int | None = None,
+             poses: Poses | None = None) -> RayHits:
         """Cast rays ``pnt + x * vec`` (x >= 0) in the world frame; see :class:`RayHits`.
 
         One world: ``pnt`` (3,) or (N, 3), ``vec`` (N, 3) or (3,) -> (N,) or ().
@@ -268,11 +351,14 @@ class Scene:
         ray skips that body's geoms, as mj_ray's ``bodyexclude`` (on top of the Scene's own filter).
         time: after ``update(data, end)``, each ray's time between the two states, (N,) in [0, 1],
         shared by every world; required then, and refused otherwise.
-        float32 and float64 inputs are read without a copy where the precision matches.
+        poses: a state from :meth:`posed` instead of the last :meth:`update`'s.
+        Coordinates are recentred on each world's first ray origin before casting (in float64), so
+        float32 error grows with the distance from the rays, not from the world's origin.
         """
-        pnt, vec = self._check_rays(pnt, vec)
-        W = self.nworld
-        if self.batched:
+        state = self._state(poses)
+        pnt, vec = _as_float_array("pnt", pnt), _as_float_array("vec", vec)
+        W = state.nworld
+        if state.batched:
             if vec.ndim not in (2, 3) or vec.shape[-1] != 3 or (vec.ndim == 3 and vec.shape[0] != W):
                 raise ValueError(f"vec must have shape (N, 3) or ({W}, N, 3) for {W} worlds, got {vec.shape}")
             out_shape = (W, vec.shape[-2])
@@ -282,7 +368,7 @@ class Scene:
             out_shape = vec.shape[:-1]
         N = vec.shape[-2] if vec.ndim >= 2 else 1
         try:
-            pnt_b = np.broadcast_to(pnt, (W, N, 3) if self.batched else (N, 3) if vec.ndim == 2 else (3,))
+            pnt_b = np.broadcast_to(pnt, (W, N, 3) if state.batched else (N, 3) if vec.ndim == 2 else (3,))
         except ValueError:
             raise ValueError(f"pnt of shape {pnt.shape} does not broadcast against vec of shape {vec.shape}") from None
         pnt_b = pnt_b.reshape(W, N, 3)
@@ -290,29 +376,31 @@ class Scene:
         per_ray = pnt_b.strides[1] != 0 and N > 1
         per_world = pnt_b.strides[0] != 0 and W > 1
         origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
-        vec_wstride = N if (self.batched and vec.ndim == 3) else 0
-        return self._run(origins.reshape(-1, 3), origins.shape[1] if per_world else 0, 1 if per_ray else 0,
-                         vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N, out_shape, threads,
-                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N))
+        vec_wstride = N if (state.batched and vec.ndim == 3) else 0
+        return self._run(state, origins, per_world, per_ray, vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N,
+                         out_shape, threads, self._check_ray_bodies(bodyexclude, N),
+                         self._check_time(state, time, N))
 
     def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, time=None, image_width: int | None = None,
-                   threads: int | None = None) -> RayHits:
+                   threads: int | None = None, poses: Poses | None = None) -> RayHits:
         """Cast rays from a frame (a site or camera): origin ``pos``, rotation ``xmat`` (MuJoCo's
         row-major ``site_xmat``/``cam_xmat``: its columns are the frame's axes in the world frame), and
-        directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel.
+        directions ``vec`` (N, 3) in that frame. The rotation is applied in the kernel; coordinates are
+        recentred on ``pos``.
 
         One world: ``pos`` (3,), ``xmat`` (9,) or (3, 3) -> (N,).
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
-        bodyexclude, time: as in :meth:`cast`.
+        bodyexclude, time, poses: as in :meth:`cast`.
         image_width: the rays are an image's pixels, row-major, this many to a row (N a multiple of it):
         where that is faster (scenes large enough to cull, images under 320 rays wide) the kernel takes
         them in blocks of 8 x 4 pixels instead of runs of 32; the results are the same.
         """
-        pos, vec = self._check_rays(pos, vec)
-        W = self.nworld
+        state = self._state(poses)
+        pos, vec = _as_float_array("pos", pos), _as_float_array("vec", vec)
+        W = state.nworld
         if vec.ndim != 2 or vec.shape[1] != 3:
             raise ValueError(f"vec must have shape (N, 3), got {vec.shape}")
-        lead = (W,) if self.batched else ()
+        lead = (W,) if state.batched else ()
         if pos.shape != (*lead, 3):
             raise ValueError(f"pos must have shape {(*lead, 3)}, got {pos.shape}")
         xmat = _as_float_array("xmat", xmat)
@@ -323,9 +411,17 @@ class Scene:
                                         or image_width <= 0 or N % image_width):
             raise ValueError(f"image_width must be None or a positive int dividing the {N} rays, got {image_width!r}")
         # blocks help only where the kernel culls, and only in narrow images (see cast.BLOCKS_BELOW_WIDTH)
-        blocks = int(image_width or 0) if self._cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
-        return self._run(pos.reshape(-1, 3), 1, 0, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N), threads,
-                         self._check_ray_bodies(bodyexclude, N), self._check_time(time, N), blocks)
+        blocks = int(image_width or 0) if state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
+        return self._run(state, pos.reshape(-1, 1, 3), True, False, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N),
+                         threads, self._check_ray_bodies(bodyexclude, N), self._check_time(state, time, N), blocks)
+
+    def _state(self, poses: Poses | None) -> Poses:
+        state = self._poses if poses is None else poses
+        if state is None:
+            raise RuntimeError("call Scene.update(data) before casting")
+        if not isinstance(state, Poses) or state.table not in self._tables.values():
+            raise TypeError("poses must come from this Scene's posed()")
+        return state
 
     def _check_ray_bodies(self, bodyexclude, nray: int) -> np.ndarray | None:
         if bodyexclude is None:
@@ -338,12 +434,14 @@ class Scene:
             raise ValueError(f"bodyexclude must hold -1 or body ids in [0, {self.model.nbody - 1}]")
         return body.astype(np.int32)
 
-    def _check_time(self, time, nray: int) -> np.ndarray | None:
+    @staticmethod
+    def _check_time(state: Poses, time, nray: int) -> np.ndarray | None:
+        moving = state.quat is not None
         if time is None:
-            if self.moving:
+            if moving:
                 raise ValueError("time is required after update(data, end): one value in [0, 1] per ray")
             return None
-        if not self.moving:
+        if not moving:
             raise ValueError("time needs two states: call update(data, end) first")
         tau = np.asarray(time, dtype=np.float64)
         if tau.shape != (nray,):
@@ -352,29 +450,29 @@ class Scene:
             raise ValueError("time must lie in [0, 1] (0: data's state, 1: end's)")
         return tau
 
-    def _check_rays(self, pnt, vec) -> tuple[np.ndarray, np.ndarray]:
-        if self.nworld == 0:
-            raise RuntimeError("call Scene.update(data) before casting")
-        return _as_float_array("pnt", pnt), _as_float_array("vec", vec)
-
-    def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
-             threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
-        """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
+    def _run(self, state: Poses, origins, per_world: bool, per_ray: bool, dirs, vec_wstride, rot, rot_wstride, nray,
+             out_shape, threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
+        """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``. ``origins`` (Wo, No, 3):
+        one per world (``per_world``) or one in all, one per ray (``per_ray``) or one per world."""
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
-        R = self.nworld * nray
+        W = state.nworld
+        ref = np.broadcast_to(origins[:, 0], (W, 3)) if per_world else np.broadcast_to(origins[0, 0], (W, 3))
+        rel = (origins - origins[:, :1]).reshape(-1, 3)  # each world's origins about its first
+        R = W * nray
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
-        if R and self._launch(origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body,
-                              ray_time, nray, image_width, dist, geomid, normal, threads):
+        if R and self._launch(state, ref, rel, origins.shape[1] if per_world else 0, 1 if per_ray else 0, dirs,
+                              vec_wstride, rot, rot_wstride, ray_body, ray_time, nray, image_width, dist, geomid,
+                              normal, threads):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
             raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _launch(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, ray_body, ray_time,
-                nray, image_width, dist, geomid, normal, threads) -> bool:
+    def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
+                ray_body, ray_time, nray, image_width, dist, geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s, dt = self.device, self._scalar, self._np_dtype
         vec3 = wp.types.vector(3, s)
@@ -386,25 +484,27 @@ class Scene:
         def arg(a, dtype):
             return wp.array(np.ascontiguousarray(a, dt), dtype=dtype, device=dev, copy=not on_cpu)
 
+        def recentred(xpos):  # world-frame centres about each world's reference point, then rounded
+            return arg(xpos - ref[:, None], vec3)
+
+        table = state.table
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
-        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad, self._tests]
-        kernel = self._kernel
-        if ray_body is not None or ray_time is not None:  # a variant, built once on first use
-            kernel = ray_kernel(self.precision, self.nsphere > 0, self.nplane > 0, self.method, cull=self._cull,
-                                exclude_per_ray=ray_body is not None, moving=ray_time is not None)
-            kernel.module.load(dev, 1 if on_cpu else None)
+        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad,
+                self._no_tests if self._tests is None else self._tests]
+        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None)
         bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
+        geom_pos = recentred(state.xpos)
         if ray_time is None:
-            moving = [self._sphere_pos, self._plane_pos, self._no_quat, self._no_quat, self._no_time]
+            moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
-            moving = [self._sphere_pos_end, self._plane_pos_end, self._plane_quat, self._plane_quat_end,
-                      arg(ray_time, s)]
-        inputs = [self._sphere_pos, self._sphere_radius, self._sphere_geomid, self._sphere_body, self._node_pos,
-                  self._node_radius, self._plane_pos, self._plane_axes, self._plane_size, self._plane_geomid,
-                  self._plane_body, *moving, arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3),
-                  vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]
+            moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
+        inputs = [table.geom_type, table.geom_id, table.geom_body, table.geom_dataid, state.size, state.rbound,
+                  table.nplane, geom_pos, state.rot, *moving[:3], state.order, recentred(state.node_pos),
+                  state.node_radius, state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride,
+                  arg(dirs, vec3), vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray,
+                  image_width]
         ntile = tile_count(1, nray, image_width)
-        launch_sliced(kernel, self.nworld * ntile, [*inputs, ntile], outs, dev, threads)
+        launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal), outs):
                 host[...] = arr.numpy()
@@ -414,9 +514,10 @@ class Scene:
 _IDENTITY = np.eye(3)[None]
 
 
-def _poses(worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
-    """(geom_xpos (W, ngeom, 3), geom_xmat (W, ngeom, 3, 3)) of each world."""
-    return np.stack([d.geom_xpos for d in worlds]), np.stack([d.geom_xmat for d in worlds]).reshape(len(worlds), -1, 3, 3)
+def _poses(worlds: list[mujoco.MjData], ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(geom_xpos (W, n, 3), geom_xmat (W, n, 3, 3)) of the geoms ``ids`` in each world."""
+    return (np.stack([d.geom_xpos[ids] for d in worlds]),
+            np.stack([d.geom_xmat[ids] for d in worlds]).reshape(len(worlds), -1, 3, 3))
 
 
 def _warp_quats(xmat: np.ndarray) -> np.ndarray:
@@ -441,7 +542,7 @@ def _check_directions(vec: np.ndarray) -> None:
 
 def ray(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
         bodyexclude: int = -1, *, precision: str = "float32", device: str = "cpu") -> RayHits:
-    """Vectorised ``mj_ray``: cast rays ``pnt + x * vec`` against the model's spheres and planes.
+    """Vectorised ``mj_ray``: cast rays ``pnt + x * vec`` against the model's geoms.
 
     ``pnt``: (3,) shared origin or (N, 3); ``vec``: (N, 3), any non-zero length. Distances are in
     units of |vec|. Filters follow mj_ray. For repeated casts, build a :class:`Scene` once instead.

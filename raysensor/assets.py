@@ -1,0 +1,137 @@
+"""Mesh and height-field assets -> triangle sets: Warp meshes (a BVH each) in their geom's frame.
+
+One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
+use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
+are moved into that frame and the set is never refitted as the geom moves. A height field's set is
+its top surface, two triangles per cell as mj_ray splits them; its base box and sides are analytic
+(:func:`raysensor.intersect.geom_funcs`). A height field whose samples or size the user changes at
+run time is rebuilt on the next update.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import warp as wp
+
+from .intersect import GEOM_HFIELD, GEOM_MESH
+
+
+def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3) float32, faces (F, 3) int32) of a mesh asset, in its geom's frame."""
+    v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+    f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+    return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
+
+
+def hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of a height field's top surface: sample (row r, column c) at
+    (c dx - x, r dy - y, data z), two triangles per cell split along its (c, r)-(c+1, r+1) diagonal,
+    wound so that (v0 - v2) x (v1 - v2) points up (mj_ray's normal)."""
+    nrow, ncol = int(model.hfield_nrow[hfield]), int(model.hfield_ncol[hfield])
+    sx, sy, sz, _ = model.hfield_size[hfield]
+    adr = model.hfield_adr[hfield]
+    z = model.hfield_data[adr:adr + nrow * ncol].astype(np.float64) * sz
+    cols, rows = np.meshgrid(np.arange(ncol), np.arange(nrow))
+    vert = np.column_stack([cols.ravel() * (2 * sx / (ncol - 1)) - sx, rows.ravel() * (2 * sy / (nrow - 1)) - sy, z])
+    c, r = np.meshgrid(np.arange(ncol - 1), np.arange(nrow - 1))
+    a = (r * ncol + c).ravel()  # (c, r)
+    b, d, e = a + 1, a + ncol + 1, a + ncol  # (c+1, r), (c+1, r+1), (c, r+1)
+    faces = np.stack([np.column_stack([a, b, d]), np.column_stack([a, d, e])], axis=1).reshape(-1, 3)
+    return vert, faces.astype(np.int32)
+
+
+class TriangleSets:
+    """The triangle sets of one Scene's meshes and height fields, and the ``Assets`` struct the kernel
+    reads. ``slot(geom)`` gives a mesh or height-field geom's set index, building it on first use."""
+
+    def __init__(self, model: mujoco.MjModel, assets_type: type, np_dtype, device: wp.Device) -> None:
+        self.model = model
+        self._assets_type = assets_type
+        self._dtype = np_dtype
+        self._device = device
+        self._keys: list[tuple[int, int]] = []  # (geom type, asset id) of each set
+        self._sets: list[dict] = []
+        self._struct = None
+        self.version = 0  # bumped whenever a set is added or rebuilt
+
+    def slot(self, geom: int) -> int:
+        key = (int(self.model.geom_type[geom]), int(self.model.geom_dataid[geom]))
+        if key not in self._keys:
+            self._keys.append(key)
+            self._sets.append(self._build(key))
+            self._struct = None
+            self.version += 1
+        return self._keys.index(key)
+
+    def radius(self, slot: int) -> float:
+        """Bounding-sphere radius of a set about its geom's origin."""
+        return self._sets[slot]["radius"]
+
+    def refresh(self) -> None:
+        """Rebuild every height field whose samples or size changed since it was built."""
+        for k, (geom_type, asset) in enumerate(self._keys):
+            if geom_type == GEOM_HFIELD and not np.array_equal(self._sets[k]["source"], self._hfield_source(asset)):
+                self._sets[k] = self._build((geom_type, asset))
+                self._struct = None
+                self.version += 1
+
+    def _hfield_source(self, hfield: int) -> np.ndarray:
+        m = self.model
+        adr, n = m.hfield_adr[hfield], m.hfield_nrow[hfield] * m.hfield_ncol[hfield]
+        return np.concatenate([m.hfield_size[hfield], m.hfield_data[adr:adr + n]])
+
+    def _build(self, key: tuple[int, int]) -> dict:
+        geom_type, asset = key
+        m = self.model
+        if geom_type == GEOM_MESH:
+            vert, face = mesh_triangles(m, asset)
+            entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
+                     "shape": (0, 0), "samples": np.zeros(0), "source": None}
+        else:
+            nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
+            if nrow < 2 or ncol < 2:
+                raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor needs at least 2 x 2")
+            vert, face = hfield_triangles(m, asset)
+            size = m.hfield_size[asset].astype(np.float64)
+            adr = m.hfield_adr[asset]
+            entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
+                     "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64),
+                     "source": self._hfield_source(asset)}
+        entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
+        points = wp.array(np.asarray(vert, np.float32), dtype=wp.vec3f, device=self._device)
+        indices = wp.array(face.reshape(-1), dtype=wp.int32, device=self._device)
+        entry["mesh"] = wp.Mesh(points, indices, bvh_constructor="sah") if len(face) else None
+        return entry
+
+    def assets(self):
+        """The kernel's ``Assets`` struct for the sets built so far (a new one after any change)."""
+        if self._struct is None:
+            self._struct = self._pack()
+        return self._struct
+
+    def _pack(self):
+        scalar_vec3 = wp.types.vector(3, wp.float32 if self._dtype == np.float32 else wp.float64)
+        scalar_vec4 = wp.types.vector(4, scalar_vec3._wp_scalar_type_)
+        dev, dt = self._device, self._dtype
+        vert_adr = np.cumsum([0] + [len(s["vert"]) for s in self._sets])
+        face_adr = np.cumsum([0] + [len(s["face"]) for s in self._sets])
+        sample_adr = np.cumsum([0] + [len(s["samples"]) for s in self._sets])
+        verts = [s["vert"] for s in self._sets] or [np.zeros((0, 3))]
+        faces = [s["face"] + vert_adr[k] for k, s in enumerate(self._sets)] or [np.zeros((0, 3), np.int32)]
+        samples = [s["samples"] for s in self._sets] or [np.zeros(0)]
+        a = self._assets_type()
+        # a set without faces (an empty mesh) gets id 0 and is never queried: its geom has no triangles
+        a.mesh = wp.array(np.array([s["mesh"].id if s["mesh"] else 0 for s in self._sets] or [0], np.uint64),
+                          dtype=wp.uint64, device=dev)
+        a.face_adr = wp.array(face_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
+                              dtype=wp.int32, device=dev)
+        a.vert = wp.array(np.concatenate(verts).astype(dt), dtype=scalar_vec3, device=dev)
+        a.face = wp.array(np.concatenate(faces).astype(np.int32), dtype=wp.vec3i, device=dev)
+        a.hfield_size = wp.array(np.array([s["size"] for s in self._sets] or [np.zeros(4)], dt), dtype=scalar_vec4,
+                                 device=dev)
+        a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
+                                           or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
+        a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=scalar_vec3._wp_scalar_type_, device=dev)
+        self._keep = [s["mesh"] for s in self._sets]  # the wp.Mesh objects must outlive their ids
+        return a
