@@ -17,15 +17,14 @@ import mujoco
 import numpy as np
 
 import raysensor as rs
-from raysensor.check import check, spheres_and_planes_only
+from raysensor.check import check
 from raysensor.models import DEMO_XML
 
 
 def load() -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """The model under test, posed with mj_forward; other geom types made invisible to mj_ray."""
+    """The model under test, posed with mj_forward."""
     path = os.environ.get("RAYSENSOR_MODEL")
     model = mujoco.MjModel.from_xml_path(path) if path else mujoco.MjModel.from_xml_string(DEMO_XML)
-    spheres_and_planes_only(model)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return model, data

@@ -476,15 +476,13 @@ def multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: n
     return cast, geomid
 
 
-def sphere_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray,
-                         image_width: int | None = None) -> float:
-    """Ray-sphere tests the kernel actually runs per ray (brute force would run one per sphere), for
-    rays from one origin, cast as the camera casts them (in blocks of pixels with ``image_width``)."""
-    from .cast import ray_kernel, tile_count
+def geom_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray,
+                       image_width: int | None = None) -> float:
+    """Ray-geom tests the kernel actually runs per ray (brute force would run one per geom), for rays
+    from one origin, cast as the camera casts them (in blocks of pixels with ``image_width``)."""
+    from .cast import tile_count
 
     scene = Scene(model)
-    scene._kernel = ray_kernel("float32", scene.nsphere > 0, scene.nplane > 0, cull=scene._cull, count_tests=True)
-    scene._kernel.module.load(scene.device, 1)
     # room for either tiling (the scene picks runs or blocks); unused entries stay 0
     scene._tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0), tile_count(1, len(vec))), dtype=wp.int32)
     scene.update(data)
@@ -549,9 +547,9 @@ def speed(args: argparse.Namespace) -> int:
         ratio = times["mj_multiRay"].min() / times["raysensor"].min()
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
-                     f"{ratio:.1f}x", f"{sphere_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}",
+                     f"{ratio:.1f}x", f"{geom_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}",
                      *([_rates(len(vec), times["Open3D"])] if open3d is not None else [])])
-    print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "sphere tests per ray",
+    print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "geom tests per ray",
                         "same geom as mj_multiRay", *(["Open3D (tessellated)"] if open3d is not None else [])],
                        rows))
 

@@ -102,6 +102,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
     ray_geom = _dispatch(rays, types, "ray")
+    sphere = fn.ray_sphere
     geom_normal = _dispatch(fn.normal, types, "normal")
     has_planes = GEOM_PLANE in types
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
@@ -169,6 +170,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
         geom_size: wp.array(dtype=vec3),
         geom_rbound: wp.array(dtype=scalar),  # bounding-sphere radius (bounded geoms)
+        geom_cut: wp.array(dtype=scalar),  # >= 0: mj_ray's geom_rbound test applies (the geom outgrew it)
         nplane: int,
         geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
         geom_rot: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
@@ -310,12 +312,15 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 if wp.static(count_tests):
                     ntest += TILE
                 r = geom_rot[w, j]
+                cut = geom_cut[j]
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
                         p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
                                        tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
+                    if cut >= zero:
+                        t = wp.where(sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut) < inf, t, inf)
                     if wp.static(exclude_per_ray):
                         t = wp.where(skip_body[l] == body, inf, t)
                     # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)

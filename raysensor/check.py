@@ -1,15 +1,23 @@
 """Cross-check against MuJoCo's ``mj_ray``, with the tolerance model that says what rounding allows.
 
-The model (unit-length distances; u = unit roundoff of the kernel's precision, S = size of the
-coordinates involved):
+The model (unit-length distances; u = unit roundoff of the kernel's precision; S = size of the
+coordinates involved, measured from the cast's reference point, the first ray's origin, about which
+raysensor recentres; n = mj_ray's normal at the hit, cos = |n . d|):
 
 * sphere:  |dt| <= 4 u S (1 + 1 / max(cos, sqrt(2 u S / r))), cos = sqrt(r^2 - h^2) / r,
   h = distance from the centre to the ray line;
 * plane:   |dt| <= 4 u ((S + t) / |n . d| + t);
+* the other types, by the shape of the surface hit (:data:`CURVATURE`): flat faces (box faces,
+  cylinder caps, mesh and height-field triangles, a height field's sides and base) as the plane;
+  curved ones (capsule, cylinder side, ellipsoid) as a sphere of the surface's smallest radius of
+  curvature rho: |dt| <= 8 u (S + t) / max(cos, sqrt(2 u S / rho));
 * hit/miss may differ only inside the bands |h - r| <= 4 u S (sphere silhouette),
   ||o - c| - r| <= 4 u S (origin on a sphere: then either root may be returned),
   |n . (o - p)| <= 4 u S (origin on a plane),
   |n . d| <= 8 u (ray parallel to a plane) and within the distance bound of a finite plane's edge;
+  for the other types, where mj_ray's own answer for that geom changes when the ray is moved by
+  the band's width (4 u S plus the distance bound) across or along itself: edges, corners, rims,
+  silhouettes and origins on the surface, found by probing mj_ray rather than by formula;
 * two different geoms may be reported where their distances agree within the bound (near ties).
 
 mj_ray's own float64 rounding is added to each bound (its textbook quadratic loses ~|f|^2 / r).
@@ -22,7 +30,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .scene import GEOM_PLANE, GEOM_SPHERE, RayHits, _check_bodyexclude, _check_directions, _check_geomgroup
+from .intersect import (GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE,
+                        GEOM_SPHERE, GEOM_TYPES)
+from .scene import RayHits, _check_bodyexclude, _check_directions, _check_geomgroup
 
 U32 = 2.0**-24
 U64 = 2.0**-53
@@ -30,14 +40,34 @@ UNIT_ROUNDOFF = {"float32": U32, "float64": U64}
 
 AGREE, IN_BAND, WRONG_GEOM, WRONG_DIST = 0, 1, 2, 3
 
+# Per geom type, the smallest radius of curvature of its surface from geom_size (n, 3) (inf: flat
+# faces only), for the distance bound of the types without a formula of their own. The sphere and
+# the plane have theirs (module docstring).
+CURVATURE = {
+    GEOM_CAPSULE: lambda s: s[:, 0],
+    GEOM_CYLINDER: lambda s: s[:, 0],
+    GEOM_ELLIPSOID: lambda s: s.min(axis=1) ** 2 / s.max(axis=1),
+    GEOM_BOX: lambda s: np.full(len(s), np.inf),
+    GEOM_MESH: lambda s: np.full(len(s), np.inf),
+    GEOM_HFIELD: lambda s: np.full(len(s), np.inf),
+}
+assert set(CURVATURE) | {GEOM_SPHERE, GEOM_PLANE} == set(GEOM_TYPES)
 
-def spheres_and_planes_only(model: mujoco.MjModel) -> int:
-    """Make every geom type raysensor does not cast against invisible to mj_ray (alpha 0, no
-    material), in place, so that mj_ray answers the same question; returns how many."""
-    other = ~np.isin(model.geom_type, [GEOM_SPHERE, GEOM_PLANE])
-    model.geom_rgba[other, 3] = 0
-    model.geom_matid[other] = -1
-    return int(other.sum())
+
+def mj_ray_geom(model: mujoco.MjModel, data: mujoco.MjData, geom: int, pnt, vec) -> float:
+    """mj_ray's answer for one geom alone (no filters, but its geom_rbound test), in units of |vec|;
+    -1 on a miss."""
+    pnt, vec = np.asarray(pnt, np.float64), np.asarray(vec, np.float64)
+    rbound = model.geom_rbound[geom]
+    if rbound > 0 and mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom], [rbound, 0, 0], pnt, vec,
+                                         GEOM_SPHERE, None) < 0:
+        return -1.0
+    t = int(model.geom_type[geom])
+    if t == GEOM_MESH:
+        return mujoco.mj_rayMesh(model, data, geom, pnt, vec, None)
+    if t == GEOM_HFIELD:
+        return mujoco.mj_rayHfield(model, data, geom, pnt, vec, None)
+    return mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom], model.geom_size[geom], pnt, vec, t, None)
 
 
 def mj_ray_reference(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
@@ -79,63 +109,132 @@ def _rays(pnt, vec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class _Geometry:
-    """Per-ray float64 geometry of one geom per ray, for the bounds."""
+    """Per-ray float64 geometry of one geom per ray (with its normal there, zeros on a miss), for the
+    bounds."""
 
-    def __init__(self, model, data, o, u, gid):
+    def __init__(self, model, data, o, u, gid, normal, length=None):
         g = np.maximum(gid, 0)
+        self.length = np.ones(len(u)) if length is None else length
+        self.model, self.data, self.gid = model, data, gid
         self.valid = gid >= 0
-        self.sphere = self.valid & (model.geom_type[g] == GEOM_SPHERE)
-        self.plane = self.valid & (model.geom_type[g] == GEOM_PLANE)
+        gtype = model.geom_type[g]
+        self.sphere = self.valid & (gtype == GEOM_SPHERE)
+        self.plane = self.valid & (gtype == GEOM_PLANE)
+        self.other = self.valid & ~self.sphere & ~self.plane
         self.c = data.geom_xpos[g]
         self.axes = np.swapaxes(data.geom_xmat[g].reshape(-1, 3, 3), -1, -2)  # rows: local x, y, z
-        self.r = model.geom_size[g, 0]
-        self.half = model.geom_size[g, :2]
+        size = model.geom_size[g]
+        self.r = size[:, 0]
+        self.half = size[:, :2]
         self.o, self.u = o, u
         f = o - self.c
         self.f = _norm(f)
         self.h = _norm(f - _dot(f, u)[:, None] * u)
-        self.S = np.maximum.reduce([_norm(o), _norm(self.c), self.r, self.f])
+        ref = o[:1] if len(o) else np.zeros((1, 3))  # raysensor recentres on the first ray's origin
+        self.S = np.maximum.reduce([_norm(o - ref), _norm(self.c - ref), model.geom_rbound[g], self.f])
+        self.S_world = np.maximum.reduce([_norm(o), _norm(self.c), model.geom_rbound[g], self.f])
         self.nu = _dot(self.axes[:, 2], u)
         self.nw = _dot(self.axes[:, 2], o - self.c)
+        # the other types: the surface's curvature where it was hit (inf on flat faces: a cylinder's caps)
+        self.cos = np.abs(_dot(np.asarray(normal, np.float64).reshape(-1, 3), u))
+        rho = np.full(len(g), np.inf)
+        for t, curvature in CURVATURE.items():
+            of = self.other & (gtype == t)
+            rho[of] = curvature(size[of])
+        axial = (gtype == GEOM_CYLINDER) & (np.abs(_dot(normal.reshape(-1, 3), self.axes[:, 2])) > 0.5)
+        self.rho = np.where(axial, np.inf, rho)
 
     def bound(self, t: np.ndarray, eps: float, reference: bool = True) -> np.ndarray:
         """Allowed |dt| (unit length) at distance t, for the kernel's eps plus (``reference``) mj_ray's
         own rounding."""
-        S = np.maximum(self.S, t)
         r = np.where(self.r > 0, self.r, 1.0)
         cos = np.sqrt(np.maximum(r * r - self.h * self.h, 0.0)) / r
         out = np.zeros_like(t)
-        for e in (eps, U64) if reference else (eps,):
+        for e, S0 in ((eps, self.S), (U64, self.S_world)) if reference else ((eps, self.S),):
+            S = np.maximum(S0, t)
             sph = 4 * e * S * (1 + 1 / np.maximum(cos, np.sqrt(2 * e * S / r)))
             pla = 4 * e * ((S + t) / np.maximum(np.abs(self.nu), 1e-300) + t)
-            out += np.where(self.sphere, sph, pla)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                floor = np.where(np.isfinite(self.rho), np.sqrt(2 * e * S / self.rho), 0.0)
+            oth = 8 * e * ((S + t) / np.maximum(np.maximum(self.cos, floor), 1e-300) + t)
+            out += np.where(self.sphere, sph, np.where(self.plane, pla, oth))
         if not reference:
             return out
-        # mj_ray's b^2 - ac loses about |f|^2 / (r cos) in float64
+        # mj_ray's b^2 - ac loses about |f|^2 / (r cos) in float64 (also in its other quadrics)
         ref = 4 * U64 * self.f**2 / np.maximum(r * cos, 2 * np.sqrt(U64) * self.f)
-        return out + np.where(self.sphere, ref, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ref_other = np.where(np.isfinite(self.rho), 4 * U64 * self.f**2 / np.maximum(self.rho * self.cos, 1e-300),
+                                 0.0)
+        return out + np.where(self.sphere, ref, np.where(self.other, np.minimum(ref_other, 1e300), 0.0))
 
     def on_surface(self, eps: float) -> np.ndarray:
-        """Rays whose origin is within rounding of this geom's surface: either root may be returned."""
+        """Rays whose origin is within rounding of this sphere's or plane's surface: either root may be
+        returned (the other types: see :meth:`probe`)."""
         tol = 4 * (eps + U64) * self.S
-        return self.valid & np.where(self.sphere, np.abs(self.f - self.r) <= tol, np.abs(self.nw) <= tol)
+        return (self.sphere & (np.abs(self.f - self.r) <= tol)) | (self.plane & (np.abs(self.nw) <= tol))
 
-    def in_band(self, eps: float) -> np.ndarray:
-        """Rays for which hit/miss of this geom is within rounding (see module docstring)."""
+    def probe(self, rays: np.ndarray, eps: float, t: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
+        """For the other types, at the given ray indices: does mj_ray's answer for this geom change
+        when the ray is moved by the band's width, across itself (4 directions) or along itself? With
+        ``target`` (distances), the question is whether a moved ray lands nearer to it than the
+        unmoved one: a jump in the surface (a non-convex mesh's silhouette, an origin on a surface)."""
+        out = np.zeros(len(rays), bool)
+        for k, i in enumerate(rays):
+            g = int(self.gid[i])
+            o, u = self.o[i], self.u[i]
+            # the band's width, times sqrt(2): one of the four sideways moves then crosses any edge
+            # within the band
+            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + self._bound_at(i, t[i], eps))
+            e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(u, e1)
+            vec = u * self.length[i]  # mj_ray's answer at an edge depends on vec's own rounding
+            base = mj_ray_geom(self.model, self.data, g, o, vec) * self.length[i]
+            moved = [mj_ray_geom(self.model, self.data, g, o + width * sgn * e, vec) * self.length[i]
+                     for e in (e1, e2, u) for sgn in (-1.0, 1.0)]
+            if 0 <= base <= width:  # the origin lies on the surface: either root, or none, may be found
+                out[k] = True
+            elif target is None:
+                out[k] = any((m >= 0) != (base >= 0) for m in moved)
+            else:
+                gap = abs(base - target[i]) if base >= 0 else np.inf
+                out[k] = any(m >= 0 and abs(m - target[i]) < gap / 2 for m in moved) or \
+                    any((m >= 0) != (base >= 0) for m in moved)
+        return out
+
+    def _bound_at(self, i: int, t: float, eps: float) -> float:
+        sub = _Subset(self, i)
+        return float(_Geometry.bound(sub, np.array([t]), eps)[0])
+
+    def in_band(self, eps: float, rays: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
+        """Rays for which hit/miss of this geom is within rounding (see module docstring); the other
+        types are probed at ``rays`` (indices; distance ``t`` there, 0 on a miss) only."""
         tol = 4 * (eps + U64) * self.S
         r = np.where(self.r > 0, self.r, 1.0)
         sph = np.abs(self.h - self.r) <= tol + 2 * U64 * self.f**2 / r
         pla = np.abs(self.nu) <= 8 * (eps + U64)
         # near a finite plane's edge: where the ray meets the plane, within the distance bound
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(self.nu < 0, -self.nw / self.nu, 0.0)
-        t = np.where(np.isfinite(t) & (t >= 0), t, 0.0)
-        hit = self.o + t[:, None] * self.u - self.c
-        slack = self.bound(t, eps) + tol
+            tp = np.where(self.nu < 0, -self.nw / self.nu, 0.0)
+        tp = np.where(np.isfinite(tp) & (tp >= 0), tp, 0.0)
+        hit = self.o + tp[:, None] * self.u - self.c
+        slack = self.bound(tp, eps) + tol
         for k in range(2):
             local = np.abs(_dot(self.axes[:, k], hit))
             pla |= (self.half[:, k] > 0) & (np.abs(local - self.half[:, k]) <= slack)
-        return self.on_surface(eps) | (self.valid & np.where(self.sphere, sph, pla))
+        band = self.on_surface(eps) | (self.sphere & sph) | (self.plane & pla)
+        if rays is not None:
+            rays = rays[self.other[rays]]
+            band[rays] = self.probe(rays, eps, t)
+        return band
+
+
+class _Subset:
+    """One ray of a _Geometry, for a scalar bound."""
+
+    def __init__(self, geo: _Geometry, i: int) -> None:
+        for name in ("r", "h", "S", "S_world", "nu", "cos", "rho", "f", "sphere", "plane", "other"):
+            setattr(self, name, getattr(geo, name)[i:i + 1])
 
 
 @dataclass
@@ -179,8 +278,8 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     g_ref = np.asarray(reference.geomid).reshape(-1)
     t_ours = np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length
     t_ref = np.asarray(reference.dist, dtype=np.float64).reshape(-1) * length
-    geo_ours = _Geometry(model, data, o, u, g_ours)
-    geo_ref = _Geometry(model, data, o, u, g_ref)
+    geo_ours = _Geometry(model, data, o, u, g_ours, np.asarray(hits.normal).reshape(-1, 3), length)
+    geo_ref = _Geometry(model, data, o, u, g_ref, np.asarray(reference.normal).reshape(-1, 3), length)
 
     both = (g_ours >= 0) & (g_ref >= 0)
     dt = np.where(both, np.abs(t_ours - t_ref), 0.0)
@@ -189,15 +288,21 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     tie_bound = np.maximum(geo_ref.bound(np.maximum(t_ref, 0), eps), geo_ours.bound(np.maximum(t_ours, 0), eps))
     near_tie = both & ~same & (dt <= tie_bound)
     # a nearer answer than the reference is allowed only if our geom is within its band, and a
-    # farther one (or a miss) only if the reference's geom is
+    # farther one (or a miss) only if the reference's geom is; the other types are probed only where
+    # the answers differ
     ours_nearer = (g_ours >= 0) & ((g_ref < 0) | (t_ours < t_ref))
-    flip_ok = np.where(ours_nearer, geo_ours.in_band(eps), geo_ref.in_band(eps))
+    differ = ~same & ~near_tie
+    flip_ok = np.where(ours_nearer,
+                       geo_ours.in_band(eps, np.flatnonzero(differ & ours_nearer), np.maximum(t_ours, 0)),
+                       geo_ref.in_band(eps, np.flatnonzero(differ & ~ours_nearer), np.maximum(t_ref, 0)))
 
     status = np.full(len(u), AGREE, np.int8)
-    status[same & (dt > bound)] = WRONG_DIST
-    status[same & (dt > bound) & geo_ref.on_surface(eps)] = IN_BAND
-    differ = ~same
-    status[differ] = np.where(near_tie[differ] | flip_ok[differ], IN_BAND, WRONG_GEOM)
+    far_off = same & (dt > bound)
+    status[far_off] = WRONG_DIST
+    status[far_off & geo_ref.on_surface(eps)] = IN_BAND
+    jump = np.flatnonzero(far_off & geo_ref.other)
+    status[jump[geo_ref.probe(jump, eps, np.maximum(t_ref, 0), target=t_ours)]] = IN_BAND
+    status[~same] = np.where(near_tie[~same] | flip_ok[~same], IN_BAND, WRONG_GEOM)
     shape = np.shape(hits.geomid)
     scale = np.where(geo_ref.valid, np.maximum(geo_ref.S, t_ref), 0.0)
     return Comparison(status.reshape(shape), np.where(same, dt, 0.0).reshape(shape), bound.reshape(shape),
@@ -211,7 +316,7 @@ def distance_bound(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: R
     o, u, length = _rays(pnt, vec)
     gid = np.asarray(hits.geomid).reshape(-1)
     t = np.maximum(np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length, 0.0)
-    bound = _Geometry(model, data, o, u, gid).bound(t, UNIT_ROUNDOFF[precision], reference=False)
+    bound = _Geometry(model, data, o, u, gid, np.asarray(hits.normal)).bound(t, UNIT_ROUNDOFF[precision], reference=False)
     return np.where(gid >= 0, bound / length, 0.0).reshape(np.shape(hits.geomid))
 
 
@@ -220,10 +325,11 @@ def surface_residual(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits:
     """(residual, allowed), in length units: how far each hit point ``pnt + dist * vec`` lies from its
     geom's surface (float64), and the most the tolerance model allows. A point moved by dt along the
     ray from the surface lies within ``2 |dt cos| + dt^2 / r`` of a sphere (cos: the ray's angle to
-    the normal) and ``|dt (n . u)|`` of a plane, with |dt| <= :func:`distance_bound`. 0 on a miss."""
+    the normal) and ``|dt (n . u)|`` of a plane, with |dt| <= :func:`distance_bound`. 0 on a miss;
+    defined for spheres and planes (the other types report 0, 0)."""
     o, u, length = _rays(pnt, vec)
     gid = np.asarray(hits.geomid).reshape(-1)
-    geo = _Geometry(model, data, o, u, gid)
+    geo = _Geometry(model, data, o, u, gid, np.asarray(hits.normal))
     t = np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length
     dt = distance_bound(model, data, pnt, vec, hits, precision).reshape(-1) * length
     rel = o + t[:, None] * u - geo.c
@@ -233,7 +339,8 @@ def surface_residual(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits:
     residual = np.where(geo.sphere, np.abs(dist_c - geo.r), np.abs(_dot(geo.axes[:, 2], rel)))
     allowed = np.where(geo.sphere, 2 * dt * cos + dt**2 / r, dt * np.abs(geo.nu))
     shape = np.shape(hits.geomid)
-    return np.where(geo.valid, residual, 0.0).reshape(shape), np.where(geo.valid, allowed, 0.0).reshape(shape)
+    known = geo.sphere | geo.plane
+    return np.where(known, residual, 0.0).reshape(shape), np.where(known, allowed, 0.0).reshape(shape)
 
 
 def check(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,

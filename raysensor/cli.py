@@ -13,7 +13,7 @@ import warp as wp
 
 from . import bench, patterns
 from .camera import DepthCamera
-from .check import check, compare, mj_ray_reference, spheres_and_planes_only
+from .check import check, compare, mj_ray_reference
 from .io import save_depth_png, save_depth_preview, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
@@ -153,7 +153,6 @@ def check_model(args: argparse.Namespace) -> int:
     if args.rays < 1:
         raise _UserError(f"--rays must be >= 1, got {args.rays}")
     model, data = _load(args.model)
-    hidden = spheres_and_planes_only(model)
     mujoco.mj_forward(model, data)
     rng = np.random.default_rng(args.seed)
     # the bounding region: geom centres (non-planes padded by their bounding radius), sites and cameras
@@ -176,9 +175,6 @@ def check_model(args: argparse.Namespace) -> int:
         groups.append((f"site rangefinder on {model.site(site).name or site!r}", data.site_xpos[site][None],
                        data.site_xmat[site].reshape(3, 3)[:, 2][None], int(model.site_bodyid[site])))
     print(f"raysensor check: {args.model}")
-    if hidden:
-        print(f"  raysensor casts against spheres and planes only: {hidden} other geom(s) made invisible "
-              "in a copy of the model, so mj_ray answers the same question")
     ok = True
     for name, pnt, vec, body in groups:
         result = check(model, data, pnt, vec, bodyexclude=body)

@@ -71,6 +71,7 @@ class GeomFuncs(NamedTuple):
     ray: dict  # geom type -> intersection function
     normal: dict  # geom type -> normal function
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
+    ray_sphere: wp.Function  # (o, u, centre, radius) -> t: a sphere by itself (mj_ray's rbound test)
 
 
 @functools.cache
@@ -82,6 +83,10 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     zero, one, half, inf = scalar(0.0), scalar(1.0), scalar(0.5), scalar(wp.inf)
     minval = scalar(MJ_MINVAL)
     f64 = scalar == wp.float64
+    # a few units of rounding: two surface parts (faces, caps, a height field's sides and triangles)
+    # overlap by this times the coordinates at their seam, so that no ray slips between them; the
+    # tolerance model's band (check.py) is wider
+    roundoff = scalar(4.0 * (2.0**-53 if f64 else 2.0**-24))
 
     @wp.struct
     class Assets:
@@ -152,7 +157,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         ua = lu[axis]
         ok = wp.abs(ua) * length > minval
         sol = (side * half[axis] - lo[axis]) / wp.where(ok, ua, one)
-        inside = wp.abs(lo[j] + sol * lu[j]) <= half[j] and wp.abs(lo[k] + sol * lu[k]) <= half[k]
+        # the face's edges widened by the rounding of the point (see roundoff)
+        seam = roundoff * wp.max(wp.max(wp.length(lo), wp.abs(sol)), wp.max(half[j], half[k]))
+        inside = wp.abs(lo[j] + sol * lu[j]) <= half[j] + seam and wp.abs(lo[k] + sol * lu[k]) <= half[k] + seam
         return wp.where(ok and sol >= zero and inside, sol, inf)
 
     @wp.func
@@ -255,14 +262,15 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         h = size[1]
         real, s0, s1 = quadric_roots(vec3(lo[0], lo[1], zero), vec3(lu[0], lu[1], zero), r, length)
         side = nearest_root(real, s0, s1)
-        t = wp.where(wp.abs(lo[2] + side * lu[2]) <= h, side, inf)
+        seam = roundoff * wp.max(wp.length(lo), wp.max(r, h))  # the parts overlap by the rounding
+        t = wp.where(wp.abs(lo[2] + side * lu[2]) <= h + seam, side, inf)
         for cap in range(2):
             z = scalar(2 * cap - 1) * h  # bottom, then top
             real, c0, c1 = quadric_roots(lo - vec3(zero, zero, z), lu, r, length)
             for root in range(2):
                 c = wp.where(root == 0, c0, c1)
                 z_hit = lo[2] + c * lu[2]
-                beyond = wp.where(cap == 1, z_hit >= h, z_hit <= -h)
+                beyond = wp.where(cap == 1, z_hit >= h - seam, z_hit <= -h + seam)
                 if real and c >= zero and beyond and c < t:
                     t = c
         return t, int(0)
@@ -300,17 +308,18 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         r = size[0]
         t = inf
         part = int(0)
+        seam = roundoff * wp.max(wp.length(lo), wp.max(r, size[1]))  # the parts overlap by the rounding
         for cap in range(2):
             side = scalar(2 * cap - 1)
             sol = box_face(lo, lu, length, vec3(r, r, size[1]), 2, side)  # the cap's plane, then its disc:
             x = lo[0] + sol * lu[0]
             y = lo[1] + sol * lu[1]
-            if sol < t and x * x + y * y <= r * r:
+            if sol < t and wp.sqrt(x * x + y * y) <= r + seam:
                 t = sol
                 part = 2 * cap - 1
         real, s0, s1 = quadric_roots(vec3(lo[0], lo[1], zero), vec3(lu[0], lu[1], zero), r, length)
         sol = nearest_root(real, s0, s1)
-        if sol < t and wp.abs(lo[2] + sol * lu[2]) <= size[1]:
+        if sol < t and wp.abs(lo[2] + sol * lu[2]) <= size[1] + seam:
             t = sol
             part = 0
         return t, part
@@ -389,7 +398,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                 sol = box_face(top_o, lu, length, top_half, f // 2, scalar(2 * (f % 2) - 1))
                 if sol < t:
                     p = lo + sol * lu
-                    if p[2] / hs[2] < hfield_side_profile(assets, data, f, p):
+                    # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
+                    seam = roundoff * wp.max(wp.max(wp.length(lo), sol), hs[2])
+                    if p[2] < hs[2] * hfield_side_profile(assets, data, f, p) + seam:
                         t = sol
                         part = -1 - f
         return t, part
@@ -410,4 +421,4 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, ray_sphere)

@@ -116,7 +116,8 @@ class Poses(NamedTuple):
     xpos: np.ndarray  # (W, n, 3) float64 world-frame centres, table order
     rot: wp.array  # (W, n) rows = local axes
     size: wp.array  # (n,) geom_size as the model has it now
-    rbound: wp.array  # (n,) bounding-sphere radii
+    rbound: wp.array  # (n,) bounding-sphere radii (for culling)
+    cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
     order: wp.array  # (W, nbounded) table indices of the bounded geoms in tree order
     node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
     node_radius: wp.array  # (W, 2L)
@@ -287,10 +288,15 @@ class Scene:
         if not finite.all():
             self._warn_nonfinite(ids[~finite.all(axis=0)])
         size = self.model.geom_size[ids]
-        rbound = np.zeros(len(ids))
+        own = np.zeros(len(ids))  # the bounding radius of each geom's shape as it is now
         for t in table.types:
             of = np.flatnonzero(self.model.geom_type[ids] == t)
-            rbound[of] = GEOM_TYPES[t].rbound(size[of], table.set_radius[of])
+            own[of] = GEOM_TYPES[t].rbound(size[of], table.set_radius[of])
+        # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray misses: a geom
+        # grown at run time without its rbound is clipped to that sphere; it needs the test (cut)
+        rb = self.model.geom_rbound[ids]
+        cut = np.where((rb > 0) & (rb < own), rb, -1.0)
+        rbound = np.where(rb > 0, np.minimum(rb, own), own)
         order, node_pos, node_radius = self._tree(table, xpos, xpos_end, rbound, finite)
         s = self._scalar
         dev = self.device
@@ -304,7 +310,7 @@ class Scene:
             table, len(worlds), batched, xpos,
             wp.array(np.swapaxes(xmat, -1, -2).astype(dt), dtype=wp.types.matrix((3, 3), s), device=dev),
             wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
-            wp.array(rbound.astype(dt), dtype=s, device=dev),
+            wp.array(rbound.astype(dt), dtype=s, device=dev), wp.array(cut.astype(dt), dtype=s, device=dev),
             wp.array(order, dtype=wp.int32, device=dev), node_pos,
             wp.array(node_radius.astype(dt), dtype=s, device=dev), xpos_end, quat, quat_end, self._sets.assets())
 
@@ -498,7 +504,7 @@ class Scene:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
             moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
-        inputs = [table.geom_type, table.geom_id, table.geom_body, table.geom_dataid, state.size, state.rbound,
+        inputs = [table.geom_type, table.geom_id, table.geom_body, table.geom_dataid, state.size, state.rbound, state.cut,
                   table.nplane, geom_pos, state.rot, *moving[:3], state.order, recentred(state.node_pos),
                   state.node_radius, state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride,
                   arg(dirs, vec3), vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from raysensor.check import spheres_and_planes_only
 
 
 def _vec(a) -> str:
@@ -33,7 +32,7 @@ def random_scene(seed: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
                      f'euler="{_vec(euler)}" group="{rng.integers(0, 7)}"/>')
     for _ in range(rng.integers(2, 6)):
         world.append(sphere(rng.uniform(-3, 3, 3)))
-    if rng.random() < 0.5:  # a box mj_ray would hit: raysensor skips it (and the test excludes it)
+    if rng.random() < 0.5:  # a box
         world.append(f'<geom type="box" size=".2 .2 .2" pos="{_vec(rng.uniform(-3, 3, 3))}" group="6"/>')
 
     bodies = []
@@ -92,9 +91,3 @@ def random_rays(model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Gener
     vec[aim] = to_c + perp * offset[:, None]
     vec *= 10.0 ** rng.uniform(-2, 2, (n, 1))
     return pnt, vec, kinds
-
-
-def supported_only(model: mujoco.MjModel) -> mujoco.MjModel:
-    """Make other geom types invisible to mj_ray, so its answers cover what raysensor casts."""
-    spheres_and_planes_only(model)
-    return model

@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
-from scenes import random_rays, random_scene, supported_only
+from scenes import random_rays, random_scene
 
 import raysensor as rs
 from raysensor.check import AGREE, WRONG_DIST, WRONG_GEOM, check, compare, mj_ray_reference
@@ -12,7 +12,6 @@ from raysensor.check import AGREE, WRONG_DIST, WRONG_GEOM, check, compare, mj_ra
 @pytest.fixture(scope="module")
 def case():
     model, data = random_scene(5)
-    supported_only(model)
     pnt, vec, kind = random_rays(model, data, np.random.default_rng(5), 3000)
     return model, data, pnt, vec, kind, mj_ray_reference(model, data, pnt, vec)
 

@@ -228,15 +228,14 @@ def model_file(tmp_path_factory):
 
 def test_cli_scan_writes_the_scan(model_file, tmp_path, capsys):
     out = tmp_path / "scan.ply"
-    with pytest.warns(UserWarning, match="1 box"):  # the box is not scanned, and the user is told
-        assert cli.main(["scan", model_file, "--site", "lidar", "--pattern", "vlp16", "-o", str(out)]) == 0
+    assert cli.main(["scan", model_file, "--site", "lidar", "--pattern", "vlp16", "-o", str(out)]) == 0
     assert "returns" in capsys.readouterr().out
     cloud = read_ply(out)
     assert cloud.dtype.names == ("x", "y", "z", "range", "intensity", "ring", "geomid")
     model = mujoco.MjModel.from_xml_path(model_file)
     data = posed(model, np.zeros(model.nq))
-    with pytest.warns(UserWarning, match="1 box"):
-        scan = rs.Lidar(model, "lidar", patterns.vlp16()).scan(data)
+    scan = rs.Lidar(model, "lidar", patterns.vlp16()).scan(data)
+    assert (scan.geomid == model.geom("box").id).any()  # the box is scanned
     hit = scan.hit
     assert len(cloud) == hit.sum() > 1000
     np.testing.assert_array_equal(np.stack([cloud["x"], cloud["y"], cloud["z"]], -1), scan.points[hit])

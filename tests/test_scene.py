@@ -5,7 +5,7 @@ import warnings
 import mujoco
 import numpy as np
 import pytest
-from scenes import random_rays, random_scene, supported_only
+from scenes import random_rays, random_scene
 
 import raysensor as rs
 from raysensor.check import compare, mj_ray_reference
@@ -23,7 +23,6 @@ def filters(model, rng):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_matches_mj_ray_float32(seed):
     model, data = random_scene(seed)
-    supported_only(model)
     rng = np.random.default_rng(1000 + seed)
     for f in filters(model, rng):
         pnt, vec, kind = random_rays(model, data, rng, RAYS_PER_FILTER)
@@ -44,7 +43,6 @@ def test_matches_mj_ray_float32(seed):
 @pytest.mark.parametrize("seed", SEEDS[:8])
 def test_matches_mj_ray_float64(seed):
     model, data = random_scene(seed)
-    supported_only(model)
     rng = np.random.default_rng(2000 + seed)
     for f in filters(model, rng):
         pnt, vec, kind = random_rays(model, data, rng, RAYS_PER_FILTER)
@@ -112,7 +110,6 @@ def test_matches_mj_ray_exact_rules(one):
 
 def test_batch_equals_one_world_at_a_time():
     model, data = random_scene(7)
-    supported_only(model)
     worlds = []
     for k in range(4):
         d = mujoco.MjData(model)
@@ -141,7 +138,6 @@ def test_batch_equals_one_world_at_a_time():
 
 def test_threads_do_not_change_results():
     model, data = random_scene(3)
-    supported_only(model)
     pnt, vec, _ = random_rays(model, data, np.random.default_rng(1), 50000)
     scene = rs.Scene(model)
     scene.update(data)
@@ -168,14 +164,22 @@ def test_empty_and_no_geoms(one):
     model, data = one
     hits = rs.ray(model, data, [0, 0, 0], np.zeros((0, 3)))
     assert hits.dist.shape == (0,) and hits.normal.shape == (0, 3)
-    box = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom type="box" size="1 1 1"/></worldbody></mujoco>')
-    bd = mujoco.MjData(box)
-    mujoco.mj_forward(box, bd)
-    with pytest.warns(UserWarning, match="skipping 1 box"):
-        hits = rs.ray(box, bd, [0, 0, 5], [[0, 0, -1]])
+    empty = mujoco.MjModel.from_xml_string('<mujoco><worldbody><site name="s"/></worldbody></mujoco>')
+    ed = mujoco.MjData(empty)
+    mujoco.mj_forward(empty, ed)
+    hits = rs.ray(empty, ed, [0, 0, 5], [[0, 0, -1]])
     assert hits.geomid[0] == -1 and hits.dist[0] == -1
-    with pytest.raises(ValueError, match="skipping 1 box"):
-        rs.Scene(box, strict=True)
+
+
+def test_sdf_geoms_warn_or_raise():
+    """mj_ray hits SDF geoms (ray marching); raysensor does not, and says so."""
+    xml = """<mujoco><asset><mesh name="m" vertex="-1 -1 -1 1 -1 -1 -1 1 -1 1 1 -1 -1 -1 1 1 -1 1 -1 1 1 1 1 1"/></asset>
+      <worldbody><geom type="sdf" mesh="m"/><geom size=".1" pos="3 0 0"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    with pytest.warns(UserWarning, match="1 sdf"):
+        rs.Scene(model)
+    with pytest.raises(ValueError, match="1 sdf"):
+        rs.Scene(model, strict=True)
 
 
 def test_invisible_geoms_do_not_warn():
@@ -238,7 +242,6 @@ def test_bad_data(one):
 @pytest.mark.parametrize("nsphere", [3, 40, 700])
 def test_culling_changes_nothing(nsphere):
     """The culling tree only skips work: results equal the kernel that tests every sphere."""
-    from raysensor.cast import ray_kernel
     from raysensor.models import spheres_model
 
     model = spheres_model(nsphere, seed=nsphere)
@@ -253,9 +256,7 @@ def test_culling_changes_nothing(nsphere):
     scene = rs.Scene(model)
 
     def use(cull):
-        scene._cull = cull
-        scene._kernel = ray_kernel("float32", True, True, "stable", cull=cull)
-        scene._kernel.module.load(scene.device, 1)
+        scene._table().cull = cull
         scene.update(data)
 
     use(True)
@@ -277,7 +278,6 @@ def test_culling_changes_nothing(nsphere):
 
 def test_cast_frame_matches_mj_ray():
     model, data = random_scene(11)
-    supported_only(model)
     rng = np.random.default_rng(11)
     local = rng.normal(size=(4000, 3))
     xmats = [np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(3)]
@@ -308,7 +308,6 @@ def test_cast_frame_matches_mj_ray():
 
 def test_per_ray_bodyexclude_matches_mj_ray():
     model, data = random_scene(13)
-    supported_only(model)
     rng = np.random.default_rng(13)
     pnt, vec, _ = random_rays(model, data, rng, 3000)
     body = rng.integers(-1, model.nbody, 3000)
