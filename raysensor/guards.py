@@ -1,0 +1,66 @@
+"""Guards for sensors in a simulation loop: fork safety, pickling, argument and pose checks, and
+warnings that point at the user's line."""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import cast
+
+# A fork()ed child inherits the cached thread pool without its worker threads: a split cast would wait
+# for ever. Forget the pool in the child; the first split cast there builds a new one.
+os.register_at_fork(after_in_child=cast._pool.cache_clear)
+
+_PACKAGE_DIR = str(Path(__file__).resolve().parent) + os.sep
+
+
+def warn(message: str, category: type[Warning] = UserWarning) -> None:
+    """``warnings.warn`` attributed to the first caller outside raysensor (the user's line)."""
+    frame, level = sys._getframe(1), 2
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE_DIR):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)
+
+
+def check_threads(threads) -> int | None:
+    """``threads``: None (one per CPU core) or an int >= 1."""
+    if threads is None:
+        return None
+    if isinstance(threads, (bool, np.bool_)) or not isinstance(threads, (int, np.integer)):
+        raise TypeError(f"threads must be None or an int >= 1, got {type(threads).__name__} {threads!r}")
+    if threads < 1:
+        raise ValueError(f"threads must be None or an int >= 1, got {threads}")
+    return int(threads)
+
+
+def check_pose(what: str, name: str, xpos: np.ndarray, xmat: np.ndarray) -> None:
+    """Refuse a frame pose that ``mj_forward`` never filled or that diverged: ``xpos`` (W, 3) must be
+    finite and ``xmat`` (W, 9) finite and non-zero. ``what`` is e.g. "camera", ``name`` its name."""
+    xpos, xmat = np.asarray(xpos).reshape(-1, 3), np.asarray(xmat).reshape(-1, 9)
+    bad = ~(np.isfinite(xpos).all(axis=1) & np.isfinite(xmat).all(axis=1) & np.any(xmat != 0, axis=1))
+    if bad.any():
+        w = int(np.flatnonzero(bad)[0])
+        where = f" in world {w}" if len(bad) > 1 else ""
+        prefix = "cam" if what == "camera" else what
+        raise ValueError(f"{what} {name!r} has no valid pose{where} ({prefix}_xpos = {xpos[w].tolist()}, "
+                         f"{prefix}_xmat = {xmat[w].tolist()}): call mujoco.mj_forward(model, data) or "
+                         "mujoco.mj_kinematics(model, data) after setting the state, and check that it is finite")
+
+
+class RebuildOnLoad:
+    """Pickles as its constructor's keyword arguments (the MjModel among them) and the attributes named
+    in ``_pickled_state``: loading builds the object anew from them (Warp arrays and kernels are
+    not pickled)."""
+
+    _init_kwargs: dict
+    _pickled_state: tuple[str, ...] = ()
+
+    def __reduce__(self):
+        state = {name: getattr(self, name) for name in self._pickled_state}
+        return functools.partial(type(self), **self._init_kwargs), (), state or None

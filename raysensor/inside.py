@@ -1,0 +1,82 @@
+"""Which geoms contain a point (float64, on the host): what ``bodyexclude="auto"`` skips.
+
+A sensor inside a geom sees out of it in MuJoCo's renderer (back faces are culled), while ``mj_ray``
+returns the exit point; a sensor outside every geom of its body must still see that body.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+_T = mujoco.mjtGeom
+_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH, _HFIELD, _SDF = (
+    int(t) for t in (_T.mjGEOM_SPHERE, _T.mjGEOM_CAPSULE, _T.mjGEOM_ELLIPSOID, _T.mjGEOM_CYLINDER, _T.mjGEOM_BOX,
+                     _T.mjGEOM_MESH, _T.mjGEOM_HFIELD, _T.mjGEOM_SDF))
+
+
+def geoms_containing(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: np.ndarray | None = None) -> np.ndarray:
+    """Ids (ascending) of the geoms among ``geoms`` (default: all) whose solid contains the world-frame
+    ``point`` (3,), surface included, posed by ``data.geom_xpos`` / ``geom_xmat``.
+
+    Sphere, capsule, ellipsoid, cylinder and box: exact. Plane: never. Mesh: its convex hull (its
+    bounding box where the model has no hull). Height field: below the surface (bilinear between the
+    grid's samples) within its footprint and above its base. SDF: its bounding box.
+    """
+    ids = np.arange(model.ngeom) if geoms is None else np.asarray(geoms, dtype=np.int64)
+    p = np.asarray(point, dtype=np.float64)
+    # the point in each geom's frame: geom_xmat's columns are the geom's axes
+    local = np.einsum("gji,gj->gi", data.geom_xmat[ids].reshape(-1, 3, 3), p - data.geom_xpos[ids])
+    size, kind = model.geom_size[ids], model.geom_type[ids]
+    x, y, z = local.T
+    r2 = x * x + y * y
+    inside = np.zeros(len(ids), bool)
+    inside |= (kind == _SPHERE) & (np.einsum("gi,gi->g", local, local) <= size[:, 0] ** 2)
+    zc = np.clip(z, -size[:, 1], size[:, 1])  # nearest point of a capsule's axis segment
+    inside |= (kind == _CAPSULE) & (r2 + (z - zc) ** 2 <= size[:, 0] ** 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inside |= (kind == _ELLIPSOID) & (np.sum((local / size) ** 2, axis=1) <= 1)
+    inside |= (kind == _CYLINDER) & (r2 <= size[:, 0] ** 2) & (np.abs(z) <= size[:, 1])
+    inside |= (kind == _BOX) & np.all(np.abs(local) <= size, axis=1)
+    box = np.all(np.abs(local - model.geom_aabb[ids, :3]) <= model.geom_aabb[ids, 3:], axis=1)
+    inside |= (kind == _SDF) & box
+    for k in np.flatnonzero(box & ((kind == _MESH) | (kind == _HFIELD))):
+        g = ids[k]
+        inside[k] = _in_hull(model, g, local[k]) if kind[k] == _MESH else _below_hfield(model, g, local[k])
+    return ids[inside]
+
+
+def _in_hull(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
+    """Inside the convex hull of the geom's mesh (its vertices are in the geom's frame); the bounding
+    box test has already passed, which is all there is where the mesh has no hull."""
+    mesh = int(model.geom_dataid[geom])
+    adr = int(model.mesh_graphadr[mesh])
+    if adr < 0:
+        return True
+    nvert, nface = int(model.mesh_graph[adr]), int(model.mesh_graph[adr + 1])
+    # graph: numvert, numface, vert_edgeadr, vert_globalid, edge_localid (numvert + 3 numface), face_globalid
+    start = adr + 2 + 3 * nvert + 3 * nface
+    faces = model.mesh_graph[start:start + 3 * nface].reshape(nface, 3)
+    vert = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+    a, b, c = (vert[faces[:, i]].astype(np.float64) for i in range(3))
+    normal = np.cross(b - a, c - a)
+    centre = vert[np.unique(faces)].astype(np.float64).mean(axis=0)  # inside the hull
+    normal *= np.where(np.einsum("fi,fi->f", normal, a - centre) < 0, -1.0, 1.0)[:, None]  # outward
+    return bool(np.all(np.einsum("fi,fi->f", normal, local - a) <= 0))
+
+
+def _below_hfield(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
+    """Within the footprint (checked by the bounding box), above the base and below the surface."""
+    h = int(model.geom_dataid[geom])
+    sx, sy, top, base = model.hfield_size[h]
+    nrow, ncol = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
+    elevation = model.hfield_data[model.hfield_adr[h]:model.hfield_adr[h] + nrow * ncol].reshape(nrow, ncol)
+    # rows run along y from -sy, columns along x from -sx
+    col = (local[0] + sx) / (2 * sx) * (ncol - 1)
+    row = (local[1] + sy) / (2 * sy) * (nrow - 1)
+    c0, r0 = min(int(col), ncol - 2) if ncol > 1 else 0, min(int(row), nrow - 2) if nrow > 1 else 0
+    fc, fr = col - c0, row - r0
+    patch = elevation[r0:r0 + 2, c0:c0 + 2]
+    patch = np.pad(patch, ((0, 2 - patch.shape[0]), (0, 2 - patch.shape[1])), mode="edge")
+    height = ((1 - fr) * ((1 - fc) * patch[0, 0] + fc * patch[0, 1]) + fr * ((1 - fc) * patch[1, 0] + fc * patch[1, 1]))
+    return bool(-base <= local[2] <= height * top)
