@@ -10,7 +10,11 @@ import numpy as np
 
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
-from .scene import Scene, _check_bodyexclude, object_id
+from .guards import RebuildOnLoad, check_pose
+from .inside import auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
+from .scene import Scene, object_id
+
+DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
 
 
 class DepthFrame:
@@ -150,14 +154,31 @@ def pixel_rays(intrinsics: tuple[float, float, float, float], orthographic: bool
     return np.stack([zero] * 3, -1), d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
-def _check_size(name: str, value, default: int) -> int:
+def _check_size(name: str, value) -> int | None:
     if value is None:
-        return int(default)
+        return None
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be a positive int or None, got {type(value).__name__}")
     if value < 1:
         raise ValueError(f"{name} must be >= 1, got {value}")
     return int(value)
+
+
+def image_size(model: mujoco.MjModel, camid: int, width: int | None = None, height: int | None = None
+               ) -> tuple[int, int]:
+    """The image (width, height) in pixels, as :class:`DepthCamera` picks it: the camera's
+    ``resolution``, or mujoco.Renderer's default 320 x 240 where the camera declares none (MuJoCo stores
+    1 x 1 then); given one side only, the other keeps that aspect ratio (rounded, at least 1)."""
+    width, height = _check_size("width", width), _check_size("height", height)
+    res = tuple(int(x) for x in model.cam_resolution[camid])
+    base_w, base_h = DEFAULT_SIZE if res == (1, 1) else res
+    if width is None and height is None:
+        return base_w, base_h
+    if height is None:
+        return width, max(1, round(width * base_h / base_w))
+    if width is None:
+        return max(1, round(height * base_w / base_h)), height
+    return width, height
 
 
 def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = False) -> float | None:
@@ -170,7 +191,7 @@ def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = 
     return float(value)
 
 
-class DepthCamera:
+class DepthCamera(RebuildOnLoad):
     """A depth camera that casts one ray per pixel (or ``supersample**2``) from a MuJoCo camera.
 
     Pixel rays follow MuJoCo: rows from the top, pixel centres at +0.5, the camera looks along -z of
@@ -179,11 +200,18 @@ class DepthCamera:
     ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, -1)``, normalised; an orthographic pixel's ray
     starts at ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, 0)`` with direction ``(0, 0, -1)``.
 
-    camera: a name or id. width, height: pixels, default the camera's ``resolution`` in the model.
-    bodyexclude: ``"auto"`` skips the camera's own body (``cam_bodyid``) unless that is the world body,
-      then nothing is skipped (-1); an int is passed to the :class:`Scene` as is (mj_ray's rule).
-      MuJoCo's camera rangefinder always skips ``cam_bodyid``, so for a camera on the world body it
-      sees no world geom; pass ``bodyexclude=0`` to reproduce that.
+    camera: a name or id. width, height: pixels (see :func:`image_size`): default the camera's
+      ``resolution``, or 320 x 240 (mujoco.Renderer's default) where the camera declares none; given
+      one side, the other keeps that aspect ratio.
+    geomgroup, flg_static: the :class:`Scene`'s filters (mj_ray's rules; default: every group, static
+      geoms included). ``geomgroup=(1, 1, 1, 0, 0, 0)`` sees what mujoco.Renderer draws by default.
+    bodyexclude: ``"auto"`` skips, on each render, the body of the geoms the camera sits inside (found
+      with :func:`raysensor.inside.geoms_containing` at ``cam_xpos``), as the renderer's back-face
+      culling lets a camera see out of a geom; a camera outside every geom skips nothing, so a tracking
+      camera sees the body it follows. All of that body's geoms are skipped, not only the one the camera
+      is in (a ray skips whole bodies, as mj_ray's ``bodyexclude``). An int is passed to the
+      :class:`Scene` as is (mj_ray's rule). MuJoCo's camera rangefinder always skips ``cam_bodyid``;
+      pass ``bodyexclude=int(model.cam_bodyid[cam])`` to reproduce that.
     max_range: hits farther than this along the ray (model length units) read as no hit; None: no limit.
     no_hit: the depth and range value where nothing is hit (default +inf).
     supersample: k >= 1 casts k x k sub-pixel rays on a regular grid inside each pixel; a pixel is hit
@@ -197,25 +225,32 @@ class DepthCamera:
       the bare cast. :attr:`frame` counts renders (one per :meth:`render` call; set it to replay one).
       With :class:`~raysensor.effects.BeamDivergence` (``supersample`` must be 1) each pixel casts the
       sub-rays of its cone and keeps the return the mode picks: range, depth and point of that sub-ray.
+
+    A camera pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load; it renders
+    only MjData made from its own model (``data.model is camera.model``).
     """
 
+    _pickled_state = ("frame",)
+
     def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
-                 height: int | None = None, *, bodyexclude: int | str = "auto", max_range: float | None = None,
+                 height: int | None = None, *, geomgroup=None, flg_static: bool = True,
+                 bodyexclude: int | str = "auto", max_range: float | None = None,
                  no_hit: float = np.inf, supersample: int = 1, effects: Sequence = (), seed: int = 0,
                  precision: str = "float32", device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
+                                 flg_static=flg_static, bodyexclude=bodyexclude, max_range=max_range, no_hit=no_hit,
+                                 supersample=supersample, effects=effects, seed=seed, precision=precision,
+                                 device=device)
         self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
+        self.name = model.camera(self.camid).name or str(self.camid)
         self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
-        res = model.cam_resolution[self.camid]
-        self.width = _check_size("width", width, res[0])
-        self.height = _check_size("height", height, res[1])
-        if isinstance(bodyexclude, str):
-            if bodyexclude != "auto":
-                raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
-            body = int(model.cam_bodyid[self.camid])
-            bodyexclude = body if body != 0 else -1
-        self.bodyexclude = _check_bodyexclude(model, bodyexclude)
+        self.width, self.height = image_size(model, self.camid, width, height)
+        self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
+        self.scene = Scene(model, geomgroup, flg_static, -1 if bodyexclude == "auto" else bodyexclude,
+                           precision=precision, device=device)
+        self._auto_geoms = auto_candidates(self.scene) if bodyexclude == "auto" else None
         self.max_range = _check_real("max_range", max_range, allow_none=True, positive=True)
         self.no_hit = _check_real("no_hit", no_hit)
         if isinstance(supersample, (bool, np.bool_)) or not isinstance(supersample, (int, np.integer)):
@@ -225,7 +260,6 @@ class DepthCamera:
         self.supersample = int(supersample)
         self.model = model
         self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
-        self.scene = Scene(model, bodyexclude=self.bodyexclude, precision=precision, device=device)
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
         if self.motion is not None:
@@ -265,6 +299,23 @@ class DepthCamera:
             self._offsets = np.arange(self.height) / self.height * self.motion.readout_time
             self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
 
+    def excluded_body(self, data: mujoco.MjData) -> int:
+        """The body whose geoms this camera's rays skip when rendering ``data`` (-1: none): with
+        ``bodyexclude="auto"`` the body of the geoms containing ``data.cam_xpos`` (see the class doc)."""
+        if self._auto_geoms is None:
+            return self.bodyexclude
+        self._check_worlds([data])
+        return auto_body(self.model, data, data.cam_xpos[self.camid], self._auto_geoms)
+
+    def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
+        """MjData of this camera's model, with a camera pose that mj_forward filled."""
+        if not worlds:
+            raise ValueError("data must hold at least one MjData")
+        for d in worlds:
+            self.scene._check_data(d)
+        check_pose("camera", self.name, np.stack([d.cam_xpos[self.camid] for d in worlds]),
+                   np.stack([d.cam_xmat[self.camid] for d in worlds]))
+
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
         """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
@@ -280,29 +331,36 @@ class DepthCamera:
         if self.motion is None and end is not None:
             raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
         keys = world_indices(world, len(worlds), batched)
+        self._check_worlds(worlds)
+        bodies = None if self._auto_geoms is None else \
+            np.array([auto_body(self.model, d, d.cam_xpos[self.camid], self._auto_geoms) for d in worlds])
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
+        nray = len(self._rays)
         if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
             fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.cam_xpos[self.camid],
                                                     lambda d: d.cam_xmat[self.camid])  # per row
-            self.scene.update(worlds if batched else data, end)
+            ends = [end] if isinstance(end, mujoco.MjData) else list(end)
+            self._check_worlds(ends)
             rows = (self.height, -1, 3)  # the cast rays by row: each row a group
             pnt, world_dirs = (a.reshape(len(worlds), -1, 3) for a in
                                sweep_rays(pos, rot, self._origins.reshape(rows), self._rays.reshape(rows)))
-            one = slice(None) if batched else 0
-            hits = self.scene.cast(pnt[one], world_dirs[one], time=fraction[self._row_of_ray], threads=threads)
+            hits = cast_excluding(self.scene, worlds, ends, batched, bodies, nray, lambda i, body: self.scene.cast(
+                pnt[i], world_dirs[i], bodyexclude=body, time=fraction[self._row_of_ray], threads=threads))
             times = np.repeat(times, self.width, axis=1)
         else:
-            self.scene.update(worlds if batched else data)
             pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
             rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
             if self.orthographic:  # parallel rays from the image plane: one origin per ray
                 pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
                 vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
-                hits = self.scene.cast(*((pnt, vec) if batched else (pnt[0], vec[0])), threads=threads)
+                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body: self.scene.cast(
+                    pnt[i], vec[i], bodyexclude=body, threads=threads))
             else:
-                hits = self.scene.cast_frame(*((pos, rot) if batched else (pos[0], rot[0])), self._rays,
-                                             image_width=self.width * self._nsub, threads=threads)
+                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray,
+                                      lambda i, body: self.scene.cast_frame(pos[i], rot[i], self._rays, bodyexclude=body,
+                                                                            image_width=self.width * self._nsub,
+                                                                            threads=threads))
         B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0

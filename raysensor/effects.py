@@ -39,6 +39,7 @@ import numpy as np
 import warp as wp
 
 from .cast import PRECISIONS, launch_sliced
+from .guards import check_threads
 
 
 class Status(IntEnum):
@@ -620,7 +621,7 @@ class Effects:
         p.frame, p.ray_offset = int(frame) % 2**31, int(ray_offset)
         inputs = [p, arr(dist, s, -1), arr(vec, vec3, (-1, 3)), arr(rot, wp.types.matrix((3, 3), s), (-1, 3, 3)),
                   wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=dev), self._refl]
-        launch_sliced(self.kernel, -(-R // TILE), inputs, outs, dev, threads)
+        launch_sliced(self.kernel, -(-R // TILE), inputs, outs, dev, check_threads(threads))
         if not on_cpu:
             for host, out in zip((geomid.reshape(-1), normal.reshape(-1, 3), rng, status, inten), outs):
                 host[...] = out.numpy()

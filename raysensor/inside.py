@@ -6,8 +6,13 @@ returns the exit point; a sensor outside every geom of its body must still see t
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
+
+from .guards import warn
+from .scene import GEOM_PLANE, RayHits, Scene, _check_bodyexclude, geom_mask
 
 _T = mujoco.mjtGeom
 _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH, _HFIELD, _SDF = (
@@ -80,3 +85,61 @@ def _below_hfield(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
     patch = np.pad(patch, ((0, 2 - patch.shape[0]), (0, 2 - patch.shape[1])), mode="edge")
     height = ((1 - fr) * ((1 - fc) * patch[0, 0] + fc * patch[0, 1]) + fr * ((1 - fc) * patch[1, 0] + fc * patch[1, 1]))
     return bool(-base <= local[2] <= height * top)
+
+
+def check_auto_bodyexclude(model: mujoco.MjModel, bodyexclude) -> int | str:
+    """A sensor's ``bodyexclude``: ``"auto"``, -1 or a body id."""
+    if isinstance(bodyexclude, str):
+        if bodyexclude != "auto":
+            raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
+        return bodyexclude
+    return _check_bodyexclude(model, bodyexclude)
+
+
+def auto_candidates(scene: Scene) -> np.ndarray:
+    """The geoms that ``bodyexclude="auto"`` looks for the sensor inside: those the scene's filters
+    let rays test (planes contain nothing)."""
+    model = scene.model
+    mask = geom_mask(model, scene.geomgroup, scene.flg_static) & (model.geom_type != GEOM_PLANE)
+    return np.flatnonzero(mask)
+
+
+def auto_body(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: np.ndarray) -> int:
+    """The body that ``bodyexclude="auto"`` skips for a sensor at the world-frame ``point``: the body of
+    the lowest-id geom among ``geoms`` that contains it, or -1 (none). A ray can skip one body only:
+    where geoms of several bodies contain the point, a warning names them and the others still block."""
+    ids = geoms_containing(model, data, point, geoms)
+    if not len(ids):
+        return -1
+    bodies = model.geom_bodyid[ids]
+    if np.any(bodies != bodies[0]):
+        names = sorted({model.body(b).name or str(b) for b in bodies})
+        warn(f"the sensor at {np.asarray(point).tolist()} is inside geoms of bodies {names}; bodyexclude='auto' "
+             f"skips only {model.body(bodies[0]).name or bodies[0]!r}, the others block its rays")
+    return int(bodies[0])
+
+
+def cast_excluding(scene: Scene, worlds: list[mujoco.MjData], ends: list[mujoco.MjData] | None, batched: bool,
+                   bodies: np.ndarray | None, nray: int, cast: Callable) -> RayHits:
+    """``scene.update`` the worlds (and their ``ends``) and cast them with ``cast(index, bodyexclude)``,
+    where ``index`` picks the worlds' rows of per-world inputs (0 for one MjData) and ``bodyexclude``
+    is the per-ray body array for :meth:`Scene.cast` (None: none). ``bodies`` (W,) is each world's
+    body to skip (-1: none) or None; worlds that skip different bodies are cast in separate calls
+    (a Scene's per-ray exclusion is shared by its worlds)."""
+    def per_ray(body):
+        return None if body is None or body < 0 else np.full(nray, body, np.int32)
+
+    groups = [None] if bodies is None else np.unique(bodies)
+    if len(groups) == 1:
+        scene.update(worlds if batched else worlds[0], None if ends is None else ends if batched else ends[0])
+        return cast(slice(None) if batched else 0, per_ray(groups[0]))
+    out = None
+    for body in groups:
+        idx = np.flatnonzero(bodies == body)
+        scene.update([worlds[i] for i in idx], None if ends is None else [ends[i] for i in idx])
+        hits = cast(idx, per_ray(body))
+        if out is None:
+            out = RayHits(*(np.empty((len(worlds), *a.shape[1:]), a.dtype) for a in hits))
+        for whole, part in zip(out, hits):
+            whole[idx] = part
+    return out

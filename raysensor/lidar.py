@@ -11,6 +11,8 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
+from .guards import RebuildOnLoad, check_pose
+from .inside import auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
 from .scene import Scene, object_id
 
 
@@ -109,13 +111,17 @@ def _range_limit(name: str, value) -> float | None:
     return float(value)
 
 
-class Lidar:
+class Lidar(RebuildOnLoad):
     """A scan pattern on a site: rays leave the site (or the pattern's per-ray origins, in the site
     frame) along the pattern's site-frame directions, rotated by ``site_xmat`` each scan.
 
-    ``bodyexclude="auto"`` skips the geoms of the site's body (none for a site on the world body);
+    ``geomgroup``, ``flg_static``: the :class:`Scene`'s filters (mj_ray's rules; default: every group,
+    static geoms included). ``bodyexclude="auto"`` skips, on each scan, the body of the geoms that
+    contain the site (found with :func:`raysensor.inside.geoms_containing` at ``site_xpos``; none when
+    the site is outside every geom, so a lidar mounted on top of its chassis sees the chassis);
     an int is passed to :class:`Scene` as is (-1: exclude nothing). Readings outside
     ``[min_range, max_range]`` (metres) read as no return. The :class:`Scene` is built once, here.
+    A Lidar pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load.
 
     ``alignment`` (as Isaac Lab's ray alignment) is the frame the pattern turns with: ``"site"``
     (the site's full orientation), ``"yaw"`` (only its heading: the rotation about world z that
@@ -133,11 +139,19 @@ class Lidar:
     lidar reports range and beam angles.
     """
 
-    def __init__(self, model: mujoco.MjModel, site, pattern, *, bodyexclude="auto", min_range: float | None = None,
-                 max_range: float | None = None, alignment: str = "site", effects: Sequence = (), seed: int = 0,
-                 precision: str = "float32", device: str = "cpu") -> None:
+    _pickled_state = ("frame",)
+
+    def __init__(self, model: mujoco.MjModel, site, pattern, *, geomgroup=None, flg_static: bool = True,
+                 bodyexclude="auto", min_range: float | None = None, max_range: float | None = None,
+                 alignment: str = "site", effects: Sequence = (), seed: int = 0, precision: str = "float32",
+                 device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        self._init_kwargs = dict(model=model, site=site, pattern=pattern, geomgroup=geomgroup, flg_static=flg_static,
+                                 bodyexclude=bodyexclude, min_range=min_range, max_range=max_range,
+                                 alignment=alignment, effects=effects, seed=seed, precision=precision,
+                                 device=device)
+        self.model = model
         if alignment not in ALIGNMENTS:
             raise ValueError(f"alignment must be one of {list(ALIGNMENTS)}, got {alignment!r}")
         self.alignment = alignment
@@ -147,13 +161,11 @@ class Lidar:
         self.max_range = _range_limit("max_range", max_range)
         if self.min_range is not None and self.max_range is not None and self.min_range > self.max_range:
             raise ValueError(f"min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
-        if isinstance(bodyexclude, str):
-            if bodyexclude != "auto":
-                raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
-            body = int(model.site_bodyid[self.site])
-            bodyexclude = body if body != 0 else -1
-        self.bodyexclude = bodyexclude
-        self.scene = Scene(model, bodyexclude=bodyexclude, precision=precision, device=device)
+        self.name = model.site(self.site).name or str(self.site)
+        self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
+        self.scene = Scene(model, geomgroup, flg_static, -1 if bodyexclude == "auto" else bodyexclude,
+                           precision=precision, device=device)
+        self._auto_geoms = auto_candidates(self.scene) if bodyexclude == "auto" else None
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
         if self.motion is not None:
@@ -180,6 +192,29 @@ class Lidar:
     def nray(self) -> int:
         return len(self.pattern)
 
+    def excluded_body(self, data: mujoco.MjData) -> int:
+        """The body whose geoms this lidar's rays skip when scanning ``data`` (-1: none): with
+        ``bodyexclude="auto"`` the body of the geoms containing ``data.site_xpos`` (see the class doc)."""
+        if self._auto_geoms is None:
+            return self.bodyexclude
+        self._check_worlds([data])
+        return auto_body(self.model, data, data.site_xpos[self.site], self._auto_geoms)
+
+    def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
+        """MjData of this lidar's model, with a site pose that mj_forward filled."""
+        if not worlds:
+            raise ValueError("data must hold at least one MjData")
+        for d in worlds:
+            self.scene._check_data(d)
+        check_pose("site", self.name, np.stack([d.site_xpos[self.site] for d in worlds]),
+                   np.stack([d.site_xmat[self.site] for d in worlds]))
+
+    def _bodies(self, worlds: list[mujoco.MjData]) -> np.ndarray | None:
+        """Each world's body that "auto" skips, or None without "auto"."""
+        if self._auto_geoms is None:
+            return None
+        return np.array([auto_body(self.model, d, d.site_xpos[self.site], self._auto_geoms) for d in worlds])
+
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
              threads: int | None = None) -> Scan:
         """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
@@ -195,9 +230,9 @@ class Lidar:
         if self.motion is None and end is not None:
             raise ValueError("end is for a Lidar with MotionDistortion among its effects")
         worlds = list(data) if batched else [data]
+        self._check_worlds(worlds)
         if self.motion is not None:
             return self._scan_moving(worlds, batched, end, world, threads)
-        self.scene.update(data)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
         pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
@@ -208,14 +243,18 @@ class Lidar:
             rot = np.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(-1, 3, 3)
         elif self.alignment == "world":
             rot = np.broadcast_to(np.eye(3), rot.shape)
-        if not batched:
-            pos, rot = pos[0], rot[0]
+        bodies, nray = self._bodies(worlds), len(self._rays)
         if self._shared_origin:  # rotated in the kernel
-            dist, geomid, normal = self.scene.cast_frame(pos, rot, self._rays, threads=threads)
+            dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body:
+                                                  self.scene.cast_frame(pos[i], rot[i], self._rays, bodyexclude=body,
+                                                                        threads=threads))
         else:
             rot_t = np.swapaxes(rot, -1, -2)
-            pnt = pos[..., None, :] + self._origins @ rot_t
-            dist, geomid, normal = self.scene.cast(pnt, self._rays @ rot_t, threads=threads)
+            pnt, vec = pos[..., None, :] + self._origins @ rot_t, self._rays @ rot_t
+            dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body:
+                                                  self.scene.cast(pnt[i], vec[i], bodyexclude=body, threads=threads))
+        if not batched:
+            pos, rot = pos[0], rot[0]
         if self.effects is not None:
             vec, vec_wstride = self._directions, 0
             div = self.effects.divergence
@@ -249,13 +288,16 @@ class Lidar:
                                                 lambda d: d.site_xmat[self.site])
         ray = self._offset_of_ray
         fraction, pos, rot, times = fraction[ray], pos[:, ray], rot[:, ray], times[:, ray]  # per ray
-        self.scene.update(worlds if batched else worlds[0], end)
+        ends = [end] if isinstance(end, mujoco.MjData) else list(end)
+        self._check_worlds(ends)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
         pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
                                                        self.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
-        dist, geomid, normal = self.scene.cast(pnt[one], vec[one], time=fraction, threads=threads)
+        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, self._bodies(worlds), self.nray,
+                                              lambda i, body: self.scene.cast(pnt[i], vec[i], bodyexclude=body,
+                                                                              time=fraction, threads=threads))
         status = intensity = None
         if self.effects is not None:  # world-frame directions per ray, so no rotation
             dirs = vec.reshape(-1, 3).astype(self._directions.dtype)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -10,6 +9,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from .guards import RebuildOnLoad, check_threads, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, sphere_tree, ray_kernel, tile_count
 
 GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
@@ -106,7 +106,7 @@ def _as_float_array(name: str, value) -> np.ndarray:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from err
 
 
-class Scene:
+class Scene(RebuildOnLoad):
     """The sphere and plane geoms of a model that rays can hit, with poses for one or many worlds.
 
     Build once per model and filter set; call :meth:`update` each step, then :meth:`cast` as often
@@ -115,6 +115,9 @@ class Scene:
 
     Geoms of other types are not cast against: a warning names how many of each type are skipped,
     and ``strict=True`` raises ``ValueError`` instead.
+
+    A Scene pickles as its model and arguments and is rebuilt on load (it then needs an ``update``);
+    it accepts only MjData made from its own model (``data.model is scene.model``).
     """
 
     def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
@@ -127,6 +130,8 @@ class Scene:
         self.model = model
         self.precision = check_precision(precision)
         self.device = check_device(device)
+        self._init_kwargs = dict(model=model, geomgroup=geomgroup, flg_static=flg_static, bodyexclude=bodyexclude,
+                                 precision=precision, device=self.device.alias, method=method, strict=strict)
         self.method = method
         self.geomgroup = _check_geomgroup(geomgroup)
         self.flg_static = bool(flg_static)
@@ -144,7 +149,7 @@ class Scene:
             msg = f"raysensor casts against spheres and planes only; skipping {what} geom(s) that mj_ray would hit"
             if strict:
                 raise ValueError(msg)
-            warnings.warn(msg, stacklevel=2)
+            warn(msg)
 
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
         self._cull = self.nsphere > CULL_ABOVE
@@ -203,10 +208,10 @@ class Scene:
     def _check_data(self, data) -> None:
         if not isinstance(data, mujoco.MjData):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        if data.model is not self.model and (data.model.ngeom != self.model.ngeom
-                                              or data.model.nbody != self.model.nbody
-                                              or not np.array_equal(data.model.geom_type, self.model.geom_type)):
-            raise ValueError("data belongs to another model (geoms differ from the Scene's model)")
+        if data.model is not self.model:
+            raise ValueError("data belongs to another model (data.model is not the MjModel this Scene or sensor "
+                             "was built with): make it with mujoco.MjData(model) from that model (after unpickling "
+                             "a Scene or sensor, from its .model)")
 
     def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
                end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
@@ -360,6 +365,7 @@ class Scene:
     def _run(self, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride, nray, out_shape,
              threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``."""
+        check_threads(threads)
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
         R = self.nworld * nray

@@ -37,10 +37,14 @@ def scene_xml(camera: str, width: int, height: int, sensor: bool = True) -> str:
 
 def posed(xml: str, qpos=(0.3, 0.2)) -> tuple[mujoco.MjModel, mujoco.MjData]:
     model = mujoco.MjModel.from_xml_string(xml)
+    return model, pose(model, qpos)
+
+
+def pose(model: mujoco.MjModel, qpos=(0.3, 0.2)) -> mujoco.MjData:
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_forward(model, data)
-    return model, data
+    return data
 
 
 def world_rays(cam: rs.DepthCamera, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
@@ -71,9 +75,9 @@ def test_matches_camera_rangefinder(attrs, width, height, principal):
     model, data = posed(scene_xml(rf_attrs, width, height))
     sensor = data.sensordata.reshape(height, width, 11)  # per pixel, row-major from the top-left
     cam_model = mujoco.MjModel.from_xml_string(scene_xml(cam_attrs, width, height))
-    cam = rs.DepthCamera(cam_model, "cam")  # "auto" skips the camera's body, as the rangefinder does
-    assert cam.bodyexclude == model.body("rig").id
-    frame = cam.render(data)
+    rig = model.body("rig").id
+    cam = rs.DepthCamera(cam_model, "cam", bodyexclude=rig)  # the rangefinder skips the camera's body
+    frame = cam.render(pose(cam_model))  # the same pose, in the camera's own model
     assert frame.depth.shape == (height, width) and frame.depth.dtype == np.float32
 
     mj_dist, mj_dir, mj_origin = sensor[..., 0], sensor[..., 1:4], sensor[..., 4:7]
@@ -108,7 +112,7 @@ def test_world_body_camera():
       <camera name="cam" pos="-1 0 1" xyaxes="0 -1 0 1 0 1" fovy="60" resolution="16 12"/></worldbody>
       <sensor><rangefinder camera="cam" data="dist"/></sensor></mujoco>""", qpos=[1, 0, 0.3, 1, 0, 0, 0])
     auto = rs.DepthCamera(model, "cam")
-    assert auto.bodyexclude == -1
+    assert auto.bodyexclude == "auto" and auto.excluded_body(data) == -1
     frame = auto.render(data)
     assert np.all(frame.geomid >= 0)  # the floor fills what the sphere does not
     rf = rs.DepthCamera(model, 0, bodyexclude=0).render(data)
@@ -176,7 +180,7 @@ def test_intrinsics_defaults_and_overrides(many_spheres):
 def test_batch_equals_single(attrs, k):
     model, _ = posed(scene_xml(attrs, 20, 15, sensor=False))
     cam = rs.DepthCamera(model, "cam", supersample=k)
-    worlds = [posed(scene_xml(attrs, 20, 15, sensor=False), q)[1] for q in [(0, 0), (0.4, 0.3), (-0.5, -0.4)]]
+    worlds = [pose(model, q) for q in [(0, 0), (0.4, 0.3), (-0.5, -0.4)]]
     batch = cam.render(worlds)
     assert batch.depth.shape == (3, 15, 20) and batch.normal.shape == (3, 15, 20, 3)
     for w, data in enumerate(worlds):
@@ -208,6 +212,8 @@ def test_supersample_nearest_subray(many_spheres, orthographic):
     if orthographic:
         model = copy.copy(model)
         model.cam_projection[0], model.cam_fovy[0] = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC, 4.0
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
     cam = rs.DepthCamera(model, "cam", W, H, supersample=k)
     frame = cam.render(data)
     f = H / 4.0 if orthographic else H / (2 * np.tan(np.radians(60) / 2))
@@ -240,7 +246,7 @@ def test_float64_matches_rangefinder():
     """precision="float64" agrees with the camera rangefinder to float64 rounding."""
     model, data = posed(scene_xml(FOVY, 24, 18))
     sensor = data.sensordata.reshape(18, 24, 11)
-    frame = rs.DepthCamera(model, "cam", precision="float64").render(data)
+    frame = rs.DepthCamera(model, "cam", bodyexclude=model.body("rig").id, precision="float64").render(data)
     assert frame.depth.dtype == frame.range.dtype == frame.normal.dtype == frame.points.dtype == np.float64
     assert frame.geomid.dtype == np.int32
     hit = sensor[..., 0] >= 0

@@ -59,11 +59,11 @@ def as_hits(scan):
 def test_spinning_scan_matches_mj_ray(model, qpos):
     data = posed(model, qpos)
     pattern = patterns.spinning(8, (-85, 20), 90)
-    lidar = rs.Lidar(model, "lidar", pattern)
+    lidar = rs.Lidar(model, "lidar", pattern, bodyexclude=lidar_body(model))
     scan = lidar.scan(data)
     assert scan.range.shape == (720,) and scan.range.dtype == np.float32 and scan.points.shape == (720, 3)
     site, body = model.site("lidar").id, model.body("base").id
-    assert lidar.bodyexclude == body  # "auto": the site's body
+    assert lidar.bodyexclude == body
     pnt, vec = world_rays(data, site, pattern)
     ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=body)
     assert (ref.geomid >= 0).mean() > 0.5 and len(np.unique(ref.geomid)) >= 4
@@ -119,7 +119,7 @@ def test_batch_equals_one_at_a_time(model):
 
 def test_points_world_is_site_pose_applied_to_points(model):
     data = posed(model, [0.2, -0.8, 0.15])
-    scan = rs.Lidar(model, "lidar", patterns.spinning(6, (-40, 10), 50)).scan(data)
+    scan = rs.Lidar(model, "lidar", patterns.spinning(6, (-40, 10), 50), bodyexclude=lidar_body(model)).scan(data)
     site = model.site("lidar").id
     hit = scan.hit
     assert hit.mean() > 0.5
@@ -153,7 +153,7 @@ def test_alignment(model, alignment):
     data = posed(model, [0.5, 0.8, 0.4])  # the base is yawed and tilted
     site = model.site("lidar").id
     pattern = patterns.grid(resolution=0.3, size=(1.2, 0.9))
-    scan = rs.Lidar(model, "lidar", pattern, alignment=alignment).scan(data)
+    scan = rs.Lidar(model, "lidar", pattern, alignment=alignment, bodyexclude=lidar_body(model)).scan(data)
     R = data.site_xmat[site].reshape(3, 3)
     yaw = np.arctan2(R[1, 0], R[0, 0]) if alignment == "yaw" else 0.0
     frame = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
@@ -170,7 +170,7 @@ def test_alignment(model, alignment):
 def test_auto_bodyexclude_on_world_site_excludes_nothing(model):
     data = posed(model, [0, 0, 0])
     lidar = rs.Lidar(model, "world_site", [[0, 0, -1], [1, 0, -1]])
-    assert lidar.bodyexclude == -1
+    assert lidar.excluded_body(data) == -1
     scan = lidar.scan(data)
     assert np.all(scan.geomid >= 0)  # world geoms (the floor) are hit
     assert rs.Lidar(model, model.site("lidar").id, [[1, 0, 0]]).site == model.site("lidar").id
