@@ -375,8 +375,8 @@ def accuracy(args: argparse.Namespace) -> int:
     error against float64 mj_ray, wrong hits, speed; optionally a plot (error vs time)."""
     try:
         model, data, cam = _typical(args.model)
-    except ValueError as err:  # also what mujoco raises for a file that does not load
-        print(f"raysensor bench accuracy: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:  # ValueError: also what mujoco raises for a file that does not load
+        print(f"raysensor bench accuracy: error: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
         return 2
     quick = args.quick
     width, height = (64, 48) if quick else (640, 480)

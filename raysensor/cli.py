@@ -5,20 +5,25 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
+import warnings
 
 import mujoco
 import numpy as np
 import warp as wp
 
 from . import bench, patterns
-from .camera import DepthCamera
+from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference, spheres_and_planes_only
-from .io import save_depth_png, save_depth_preview, save_ply, save_scan_topview
+from .effects import Intensity
+from .io import save_depth_npy, save_depth_png, save_depth_preview, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
-from .scene import RayHits, Scene
+from .scene import RayHits, Scene, _check_geomgroup
+
+MAX_PIXELS = 1 << 26  # render's image size limit (8192 x 8192): its arrays take ~100 bytes per pixel
 
 
 def _rays_per_second(fn, nray: int, repeat: int = 5) -> float:
@@ -31,6 +36,10 @@ def _rays_per_second(fn, nray: int, repeat: int = 5) -> float:
 
 
 def demo(args: argparse.Namespace) -> int:
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as err:
+        raise _UserError(f"cannot create {args.out!r}: {err.strerror or err}") from None
     model = demo_model()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -56,13 +65,13 @@ def demo(args: argparse.Namespace) -> int:
 def _demo_files(model: mujoco.MjModel, data: mujoco.MjData, out: str) -> bool:
     """The demo's pictures: the 'depth' camera at 640 x 480 (its pixel rays cross-checked against
     mj_ray on a 1-in-8 grid) and a VLP-16 scan from the 'lidar' site. True if the check passes."""
-    os.makedirs(out, exist_ok=True)
     cam = DepthCamera(model, "depth", 640, 480)
     frame = cam.render(data)
     seconds = 1 / _rays_per_second(lambda: cam.render(data).depth, 1)  # the frame's fields are made on access
-    depth_png, preview_png = os.path.join(out, "depth.png"), os.path.join(out, "depth_preview.png")
-    save_depth_png(depth_png, frame.depth)
-    save_depth_preview(preview_png, frame.depth)
+    depth_npy, preview_png = os.path.join(out, "depth.npy"), os.path.join(out, "depth_preview.png")
+    with _writing(out):
+        save_depth_npy(depth_npy, frame.depth)
+        save_depth_preview(preview_png, frame.depth)
     pnt = data.cam_xpos[cam.camid]
     vec = cam.directions[::8, ::8].reshape(-1, 3) @ data.cam_xmat[cam.camid].reshape(3, 3).T
     sub = frame.geomid[::8, ::8].ravel(), frame.range[::8, ::8].ravel(), frame.normal[::8, ::8].reshape(-1, 3)
@@ -70,42 +79,87 @@ def _demo_files(model: mujoco.MjModel, data: mujoco.MjData, out: str) -> bool:
     result = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec, bodyexclude=cam.excluded_body(data)))
     hit = np.isfinite(frame.depth)
     print(f"  depth camera 'depth' 640 x 480: {seconds * 1e3:.1f} ms per image (best of 5), {hit.mean():.1%} of pixels "
-          f"hit, depth {frame.depth[hit].min():.2f} to {frame.depth[hit].max():.2f}; wrote {depth_png} (16-bit mm) "
-          f"and {preview_png}")
+          f"hit, depth {frame.depth[hit].min():.2f} to {frame.depth[hit].max():.2f}; wrote {depth_npy} (float32, "
+          f"lossless) and {preview_png}")
     print(f"  depth pixels on a 1-in-8 grid against mj_ray: {result.summary()}")
     lidar = Lidar(model, "lidar", patterns.vlp16())
     scan = lidar.scan(data)
     ok = scan.hit
     scan_ply, topview_png = os.path.join(out, "scan.ply"), os.path.join(out, "scan_topview.png")
-    save_ply(scan_ply, scan.points[ok], range=scan.range[ok].astype(np.float32), ring=scan.ring[ok].astype(np.uint16),
-             geomid=scan.geomid[ok].astype(np.int32))
-    save_scan_topview(topview_png, scan.points_world[ok], origin=data.site_xpos[model.site("lidar").id][:2], extent=6.0)
+    with _writing(out):
+        save_ply(scan_ply, scan.points[ok], range=scan.range[ok].astype(np.float32),
+                 ring=scan.ring[ok].astype(np.uint16), geomid=scan.geomid[ok].astype(np.int32))
+        save_scan_topview(topview_png, scan.points_world[ok], origin=data.site_xpos[model.site("lidar").id][:2],
+                          extent=6.0)
     print(f"  lidar VLP-16 on 'lidar': {lidar.nray} rays, {int(ok.sum())} returns; wrote {scan_ply} (site frame) "
           f"and {topview_png}")
     return result.ok
 
 
 def render(args: argparse.Namespace) -> int:
-    """``raysensor render MODEL --camera NAME [-W W -H H] [-o depth.png]``: one depth image after
-    mj_forward, as a 16-bit millimetre PNG and a colour preview ``*_preview.png`` beside it."""
+    """``raysensor render MODEL --camera NAME [-W W -H H] [-o depth.png | depth.npy]``: one depth image
+    after mj_forward: a 16-bit PNG (counts of ``--unit``, 0: no data) or a lossless float32 ``.npy``,
+    and a colour preview ``*_preview.png`` beside it. Without ``-W``/``-H`` the camera's resolution, or
+    320 x 240 (mujoco.Renderer's default) where it declares none; one side given keeps the aspect ratio."""
     model, data = _load(args.model)
     try:
         camera = int(args.camera) if args.camera.isdigit() else args.camera
-        cam = DepthCamera(model, camera, args.width, args.height)
+        cam_id = DepthCamera(model, camera, 1, 1).camid
+        width, height = image_size(model, cam_id, args.width, args.height)
+        if width * height > MAX_PIXELS:
+            raise ValueError(f"{width} x {height} is {width * height} pixels; render takes at most {MAX_PIXELS}")
+        cam = DepthCamera(model, camera, width, height, **_filters(args))
+        if not (np.isfinite(args.unit) and args.unit > 0):
+            raise ValueError(f"--unit must be a positive number of length units, got {args.unit}")
     except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
     frame = cam.render(data)
     preview = os.path.splitext(args.output)[0] + "_preview.png"
-    try:
-        save_depth_png(args.output, frame.depth)
+    lossless = args.output.endswith(".npy")
+    with _writing(args.output):
+        if lossless:
+            save_depth_npy(args.output, frame.depth)
+        else:
+            save_depth_png(args.output, frame.depth, unit=args.unit)
         save_depth_preview(preview, frame.depth)
-    except OSError as err:
-        raise _UserError(f"cannot write {args.output!r}: {err.strerror or err}") from None
     hit = np.isfinite(frame.depth)
     span = f"depth {frame.depth[hit].min():.3f} to {frame.depth[hit].max():.3f}" if hit.any() else "nothing hit"
-    print(f"raysensor render: camera {args.camera!r} {cam.width} x {cam.height}, {hit.mean():.1%} of pixels hit, "
-          f"{span}; wrote {args.output} (16-bit, millimetres) and {preview}")
+    declared = tuple(model.cam_resolution[cam.camid]) != (1, 1)
+    size = "" if args.width or args.height else \
+        " (the camera's resolution)" if declared else " (mujoco.Renderer's default: the camera declares no resolution)"
+    kind = "float32, lossless" if lossless else f"16-bit, 1 count = {args.unit:g} length units, 0 = no data"
+    print(f"raysensor render: camera {args.camera!r} {cam.width} x {cam.height}{size}, {hit.mean():.1%} of pixels "
+          f"hit, {span}; wrote {args.output} ({kind}) and {preview}")
     return 0
+
+
+def _filters(args: argparse.Namespace) -> dict:
+    """The sensors' geomgroup and flg_static from ``--geomgroup`` and ``--no-static``."""
+    geomgroup = None
+    if args.geomgroup is not None:
+        try:
+            groups = [int(g) for g in args.geomgroup.split(",") if g.strip()]
+        except ValueError:
+            raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}") from None
+        if any(not 0 <= g <= 5 for g in groups):
+            raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}")
+        geomgroup = _check_geomgroup([int(g in groups) for g in range(6)])
+    return dict(geomgroup=geomgroup, flg_static=not args.no_static)
+
+
+class _writing:
+    """Turns an OSError while writing files at ``path`` into a one-line user error."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, err, tb) -> bool:
+        if isinstance(err, OSError):
+            raise _UserError(f"cannot write {err.filename or self.path!r}: {err.strerror or err}") from None
+        return False
 
 
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1-64": lambda: patterns.os1(64),
@@ -128,22 +182,24 @@ def _load(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
 
 def scan(args: argparse.Namespace) -> int:
     """``raysensor scan MODEL --site NAME --pattern P -o scan.ply``: one scan after mj_forward, as a PLY
-    of the returns in the site frame (x y z range intensity ring geomid; intensity is a zeros slot)."""
+    of the returns (x y z [intensity] range ring geomid) in the site frame, or with ``--frame world`` in
+    the world frame; ``--intensity`` turns on the Intensity effect and writes its column."""
     model, data = _load(args.model)
     try:
-        lidar = Lidar(model, args.site, PATTERNS[args.pattern]())
-    except ValueError as err:
+        lidar = Lidar(model, args.site, PATTERNS[args.pattern](), effects=[Intensity()] if args.intensity else (),
+                      **_filters(args))
+    except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
     result = lidar.scan(data)
     hit = result.hit
-    try:
-        save_ply(args.output, result.points[hit], range=result.range[hit].astype(np.float32),
-                 intensity=np.zeros(int(hit.sum()), np.float32), ring=result.ring[hit].astype(np.uint16),
-                 geomid=result.geomid[hit].astype(np.int32))
-    except OSError as err:
-        raise _UserError(f"cannot write {args.output!r}: {err.strerror or err}") from None
+    points = result.points_world if args.frame == "world" else result.points
+    columns = {"intensity": result.intensity[hit].astype(np.float32)} if args.intensity else {}
+    with _writing(args.output):
+        save_ply(args.output, points[hit], **columns, range=result.range[hit].astype(np.float32),
+                 ring=result.ring[hit].astype(np.uint16), geomid=result.geomid[hit].astype(np.int32))
     print(f"raysensor scan: {args.pattern} ({lidar.nray} rays) from site {args.site!r}: {int(hit.sum())} returns "
-          f"({hit.mean():.1%}), nearest {np.min(result.range, initial=np.inf):.3f}; wrote {args.output}")
+          f"({hit.mean():.1%}), nearest {np.min(result.range[hit], initial=np.inf):.3f}; wrote {args.output} "
+          f"({args.frame} frame{', with intensity' if args.intensity else ''})")
     return 0
 
 
@@ -153,6 +209,10 @@ def check_model(args: argparse.Namespace) -> int:
     if args.rays < 1:
         raise _UserError(f"--rays must be >= 1, got {args.rays}")
     model, data = _load(args.model)
+    try:
+        filters = _filters(args)
+    except ValueError as err:
+        raise _UserError(str(err)) from None
     hidden = spheres_and_planes_only(model)
     mujoco.mj_forward(model, data)
     rng = np.random.default_rng(args.seed)
@@ -181,11 +241,38 @@ def check_model(args: argparse.Namespace) -> int:
               "in a copy of the model, so mj_ray answers the same question")
     ok = True
     for name, pnt, vec, body in groups:
-        result = check(model, data, pnt, vec, bodyexclude=body)
+        result = check(model, data, pnt, vec, bodyexclude=body, **filters)
         ok &= result.ok
         print(f"  {name}: {result.summary()}")
     print("  OK: every ray agrees with mj_ray within rounding" if ok else "  FAILED: disagreements beyond rounding")
     return 0 if ok else 1
+
+
+def _add_filters(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--geomgroup", default=None, metavar="G,G,...",
+                        help="cast only against geoms in these groups (0-5), e.g. 0,1,2 for what mujoco.Renderer "
+                             "draws by default (default: every group)")
+    parser.add_argument("--no-static", action="store_true",
+                        help="skip static geoms (those welded to the world body), as mj_ray's flg_static=0")
+
+
+def _init_warp() -> None:
+    """Initialise Warp without its banner (stdout) or its note that CUDA is missing (stderr, printed by
+    its native library); any other line it writes to stderr is passed on."""
+    wp.config.log_level = wp.LOG_WARNING
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        for line in captured.read().decode(errors="replace").splitlines():
+            if "Could not find or load the NVIDIA CUDA driver" not in line:
+                print(line, file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,30 +280,57 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="cast rays at a built-in scene, cross-check them against mj_ray, write pictures")
     p.add_argument("--out", default="raysensor-demo", help="directory for the files (default ./raysensor-demo)")
-    p = sub.add_parser("render", help="render a depth image from a model's camera and write 16-bit and preview PNGs")
+    p = sub.add_parser("render", help="render a depth image from a model's camera: a 16-bit PNG or a float32 .npy, "
+                                      "and a preview PNG")
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--camera", required=True, help="camera name (or id)")
-    p.add_argument("-W", "--width", type=int, default=None, help="image width (default: the camera's resolution)")
-    p.add_argument("-H", "--height", type=int, default=None, help="image height (default: the camera's resolution)")
-    p.add_argument("-o", "--output", default="depth.png", help="16-bit PNG to write (default depth.png)")
+    p.add_argument("-W", "--width", type=int, default=None,
+                   help="image width (default: the camera's resolution, or 320 x 240 where it declares none; one "
+                        "side alone keeps the aspect ratio)")
+    p.add_argument("-H", "--height", type=int, default=None, help="image height (default: as for --width)")
+    p.add_argument("-o", "--output", default="depth.png",
+                   help="depth file: .png (16-bit) or .npy (float32, lossless) (default depth.png)")
+    p.add_argument("--unit", type=float, default=0.001,
+                   help="the PNG's length units per count (default 0.001: millimetres for a model in metres)")
+    _add_filters(p)
     p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY point cloud")
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--site", required=True, help="site name the lidar sits on")
     p.add_argument("--pattern", default="vlp16", choices=sorted(PATTERNS), help="scan pattern preset")
+    p.add_argument("--frame", default="site", choices=["site", "world"], help="frame of the points (default site)")
+    p.add_argument("--intensity", action="store_true", help="turn on the Intensity effect and write its column")
     p.add_argument("-o", "--output", default="scan.ply", help="PLY file to write (default scan.ply)")
+    _add_filters(p)
     p = sub.add_parser("check", help="cross-check raysensor against mj_ray on a model; exit 1 on a disagreement")
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--rays", type=int, default=10000, help="random rays (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    _add_filters(p)
     bench.add_parser(sub)
     args = parser.parse_args(argv)
-    wp.config.log_level = wp.LOG_WARNING
-    try:
-        commands = {"demo": demo, "render": render, "scan": scan, "check": check_model, "bench": bench.run}
-        return commands[args.command](args)
-    except _UserError as err:
-        print(f"raysensor {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    _init_warp()
+    commands = {"demo": demo, "render": render, "scan": scan, "check": check_model, "bench": _bench}
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+
+        def one_line(message, category, filename, lineno, file=None, line=None) -> None:
+            print(f"raysensor {args.command}: warning: {message}", file=sys.stderr)
+
+        warnings.showwarning = one_line
+        try:
+            return commands[args.command](args)
+        except _UserError as err:
+            print(f"raysensor {args.command}: error: {err}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            print(f"raysensor {args.command}: error: out of memory (ask for fewer pixels or rays)", file=sys.stderr)
+            return 2
+
+
+def _bench(args: argparse.Namespace) -> int:
+    if getattr(args, "repeat", 1) < 1:
+        raise _UserError(f"--repeat must be >= 1, got {args.repeat}")
+    return bench.run(args)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Writers for sensor outputs: 16-bit depth PNGs, colour previews, PLY point clouds, scan top views.
+"""Writers for sensor outputs: 16-bit depth PNGs, lossless float32 depth ``.npy``, colour previews,
+PLY point clouds, scan top views.
 
 PNGs are written with zlib and struct only (no image library needed).
 """
@@ -10,6 +11,8 @@ import zlib
 from os import PathLike
 
 import numpy as np
+
+from .guards import warn
 
 # anchor colours of the preview colour map, from 0 (near) to 1 (far)
 _COLOURS = np.array([[255, 240, 120], [250, 150, 40], [215, 50, 90], [120, 30, 150], [30, 30, 110]], np.float64)
@@ -53,20 +56,40 @@ def _as_image(name: str, depth) -> np.ndarray:
     return arr
 
 
-def save_depth_png(path: str | PathLike, depth, *, scale: float = 1000) -> None:
-    """Write ``depth`` (H, W) as a 16-bit greyscale PNG of ``round(depth * scale)``.
+def save_depth_png(path: str | PathLike, depth, *, unit: float = 0.001) -> None:
+    """Write ``depth`` (H, W) as a 16-bit greyscale PNG of ``round(depth / unit)``.
 
-    With the default scale, depth in metres is stored in millimetres. No-hit pixels (not finite, or
-    depth <= 0) are stored as 0; values are clipped to 65535 (65.535 m at the default scale).
+    unit: the depth one count stands for, in the model's length units (default 0.001: millimetres for a
+    model in metres, so at most 65.535 m; 0.01: centimetres, up to 655.35 m). 0 means no data: no-hit
+    pixels (not finite, or depth <= 0) and depths under half a unit are stored as 0, and so are depths
+    beyond ``65535 * unit``, with a warning saying how many (a clipped value would read as a valid
+    depth). For every depth without loss use :func:`save_depth_npy`.
     """
     arr = _as_image("depth", depth)
-    if isinstance(scale, (bool, np.bool_)) or not isinstance(scale, (int, float, np.integer, np.floating)):
-        raise TypeError(f"scale must be a positive number, got {type(scale).__name__}")
-    if not (np.isfinite(scale) and scale > 0):
-        raise ValueError(f"scale must be a positive finite number, got {scale}")
+    if isinstance(unit, (bool, np.bool_)) or not isinstance(unit, (int, float, np.integer, np.floating)):
+        raise TypeError(f"unit must be a positive number (length units per count), got {type(unit).__name__}")
+    if not (np.isfinite(unit) and unit > 0):
+        raise ValueError(f"unit must be a positive finite number (length units per count), got {unit}")
     valid = np.isfinite(arr) & (arr > 0)
-    scaled = np.clip(np.rint(np.where(valid, arr, 0) * scale), 0, 65535)
-    _write_png(path, scaled.astype(np.uint16))
+    counts = np.rint(np.where(valid, arr, 0) / unit)
+    beyond = counts > 65535
+    if beyond.any():
+        warn(f"save_depth_png: {int(beyond.sum())} pixel(s) deeper than {65535 * unit:g} (65535 x unit {unit:g}) "
+             f"written as 0 (no data); pass a larger unit or use save_depth_npy")
+        counts[beyond] = 0
+    _write_png(path, counts.astype(np.uint16))
+
+
+def save_depth_npy(path: str | PathLike, depth) -> None:
+    """Write ``depth`` (any shape, e.g. (H, W) or a batch) losslessly as a float32 ``.npy`` file
+    (``numpy.load`` reads it), in the model's length units; no-hit values (inf, 0, NaN) are kept as
+    they are. float64 depth is rounded to float32."""
+    try:
+        arr = np.asarray(depth, dtype=np.float32)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"depth must be a numeric array, got {type(depth).__name__}") from err
+    with open(path, "wb") as f:  # np.save would append .npy to a path without it
+        np.save(f, arr)
 
 
 def colourise(t: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ import numpy as np
 from .camera import pixel_rays
 from .cast import PRECISIONS
 from .effects import RangeNoise, Status, check_seed, prepare, world_indices
+from .guards import RebuildOnLoad, check_pose
 from .scene import Scene, check_device, check_precision
 
 RANGEFINDER = int(mujoco.mjtSensor.mjSENS_RANGEFINDER)
@@ -76,7 +77,7 @@ def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | N
     return origins.reshape(-1, 3), directions.reshape(-1, 3)
 
 
-class Rangefinders:
+class Rangefinders(RebuildOnLoad):
     """Every rangefinder sensor of a model, computed with raysensor; build once per model.
 
     Calling it with an MjData (after ``mj_forward``) returns the concatenation, in sensor order, of the
@@ -87,13 +88,17 @@ class Rangefinders:
 
     ``noise=True`` applies each sensor's declared ``noise`` (see the module doc); :attr:`frame` counts
     calls (it advances by one per call; set it to replay a frame) and keys the draws with ``seed``.
+    It pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load.
     """
+
+    _pickled_state = ("frame",)
 
     def __init__(self, model: mujoco.MjModel, *, noise: bool = False, seed: int = 0, precision: str = "float32",
                  device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self.model = model
+        self._init_kwargs = dict(model=model, noise=noise, seed=seed, precision=precision, device=device)
         self._dtype = PRECISIONS[check_precision(precision)][1]
         check_device(device)
         self.sensor_ids = np.flatnonzero(model.sensor_type == RANGEFINDER).astype(np.int32)
@@ -157,6 +162,12 @@ class Rangefinders:
         if not self.size:
             return out if batched else out[0]
         self.scene.update(worlds)  # checks the data, reads the geom poses
+        for s in self.sensor_ids:
+            obj = int(self.model.sensor_objid[s])
+            kind = "site" if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE else "camera"
+            poses = [self._frames(d, s) for d in worlds]
+            check_pose(kind, mujoco.mj_id2name(self.model, self.model.sensor_objtype[s], obj) or str(obj),
+                       np.stack([p for p, _ in poses]), np.stack([m for _, m in poses]))
         # world-frame rays of every rangefinder in every world
         pnt = np.empty((W, self.nray, 3))
         vec = np.empty((W, self.nray, 3))

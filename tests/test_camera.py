@@ -352,14 +352,14 @@ def test_cli_demo(tmp_path, capsys):
     assert main(["demo", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "depth pixels on a 1-in-8 grid against mj_ray: 4800 rays: 4800 agree" in printed
-    depth = read_png(out / "depth.png")
+    depth = np.load(out / "depth.npy")  # lossless: the floor reaches beyond 16-bit millimetres
     assert depth.shape == (480, 640) and read_png(out / "depth_preview.png").shape == (480, 640, 3)
     model = demo_model()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     frame = rs.DepthCamera(model, "depth").render(data)
-    expected = np.where(np.isfinite(frame.depth), np.clip(np.rint(frame.depth.astype(np.float64) * 1000), 0, 65535), 0)
-    np.testing.assert_array_equal(depth, expected)
+    assert np.nanmax(depth[np.isfinite(depth)]) > 65.535
+    np.testing.assert_array_equal(depth, frame.depth)
     header, table, _ = read_ply(out / "scan.ply")
     assert "property ushort ring" in header and len(table) > 1000 and set(np.unique(table["ring"])) == set(range(16))
     assert read_png(out / "scan_topview.png").shape == (512, 512, 3)
@@ -377,7 +377,8 @@ def test_cli_render(tmp_path, capsys):
     assert f"wrote {out}" in capsys.readouterr().out
     model, data = posed(scene_xml(FOVY, 32, 24, sensor=False), qpos=(0, 0))
     frame = rs.DepthCamera(model, "cam", 20, 14).render(data)
-    expected = np.where(np.isfinite(frame.depth), np.clip(np.rint(frame.depth.astype(np.float64) * 1000), 0, 65535), 0)
+    mm = np.rint(frame.depth.astype(np.float64) * 1000)
+    expected = np.where(np.isfinite(frame.depth) & (mm <= 65535), mm, 0)  # beyond 16 bits: 0, no data
     np.testing.assert_array_equal(read_png(out), expected)
     assert read_png(tmp_path / "img" / "d_preview.png").shape == (14, 20, 3)
 

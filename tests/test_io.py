@@ -46,13 +46,26 @@ def read_ply(path):
 def test_depth_png_millimetres(tmp_path):
     depth = np.array([[0.0004, 0.0016, 1.2344, 2.5], [np.inf, np.nan, -1.0, 70.0], [0, 65.535, 65.5354, 1e-4]],
                      np.float32)
-    io.save_depth_png(tmp_path / "d.png", depth)
+    with pytest.warns(UserWarning, match="1 pixel.*deeper than 65.535.*written as 0") as caught:
+        io.save_depth_png(tmp_path / "d.png", depth)
+    assert caught[0].filename == __file__  # the warning points at the caller's line
     got = read_png(tmp_path / "d.png")
     assert got.dtype == np.dtype(">u2") and got.shape == (3, 4)
-    expected = [[0, 2, 1234, 2500], [0, 0, 0, 65535], [0, 65535, 65535, 0]]  # inf, nan, <= 0 -> 0; clip
+    # inf, nan, <= 0 -> 0 (no data); beyond 65535 mm -> 0 too, never a clipped valid-looking depth
+    expected = [[0, 2, 1234, 2500], [0, 0, 0, 0], [0, 65535, 65535, 0]]
     np.testing.assert_array_equal(got, expected)
-    io.save_depth_png(tmp_path / "cm.png", depth, scale=100)
-    assert read_png(tmp_path / "cm.png")[0, 3] == 250
+    io.save_depth_png(tmp_path / "cm.png", depth, unit=0.01)
+    assert read_png(tmp_path / "cm.png")[0, 3] == 250 and read_png(tmp_path / "cm.png")[1, 3] == 7000
+
+
+def test_depth_npy_is_lossless(tmp_path):
+    depth = np.array([[0.0004, 531.25, np.inf], [np.nan, 1e-7, 12345.678]], np.float32)
+    io.save_depth_npy(tmp_path / "d.npy", depth)
+    got = np.load(tmp_path / "d.npy")
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, depth)
+    io.save_depth_npy(tmp_path / "noext", depth.astype(np.float64))  # written where asked, no suffix added
+    np.testing.assert_array_equal(np.load(tmp_path / "noext"), depth)
 
 
 def test_depth_png_pillow(tmp_path):
@@ -121,8 +134,8 @@ def test_bad_input(tmp_path):
         io.save_depth_png(tmp_path / "x.png", np.zeros(5))
     with pytest.raises(TypeError, match="depth must be a numeric"):
         io.save_depth_png(tmp_path / "x.png", [["a"]])
-    with pytest.raises(ValueError, match="scale must be"):
-        io.save_depth_png(tmp_path / "x.png", np.ones((2, 2)), scale=0)
+    with pytest.raises(ValueError, match="unit must be"):
+        io.save_depth_png(tmp_path / "x.png", np.ones((2, 2)), unit=0)
     with pytest.raises(ValueError, match="vmin and vmax"):
         io.save_depth_preview(tmp_path / "x.png", np.ones((2, 2)), vmin=0.0)
     with pytest.raises(ValueError, match="points must be"):
