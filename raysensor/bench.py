@@ -360,7 +360,7 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
         # the fine grid's rays, reordered so that a pixel's k * k sub-rays are contiguous
         pnt, vec = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
                     for a in pixel_rays(model, data, cam, width * k, height * k))
-        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.bodyexclude)
+        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.excluded_body(data))
         cos = vec @ -data.cam_xmat[camera.camid].reshape(3, 3)[:, 2]  # depth = range * cos
         depth = np.where(ref.geomid >= 0, ref.dist * cos, np.inf).reshape(-1, k * k).min(axis=1)
         ours = frame.depth.ravel()

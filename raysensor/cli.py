@@ -182,7 +182,7 @@ def _load(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
 
 def scan(args: argparse.Namespace) -> int:
     """``raysensor scan MODEL --site NAME --pattern P -o scan.ply``: one scan after mj_forward, as a PLY
-    of the returns (x y z [intensity] range ring geomid) in the site frame, or with ``--frame world`` in
+    of the returns (x y z range [intensity] ring geomid) in the site frame, or with ``--frame world`` in
     the world frame; ``--intensity`` turns on the Intensity effect and writes its column."""
     model, data = _load(args.model)
     try:
@@ -193,10 +193,12 @@ def scan(args: argparse.Namespace) -> int:
     result = lidar.scan(data)
     hit = result.hit
     points = result.points_world if args.frame == "world" else result.points
-    columns = {"intensity": result.intensity[hit].astype(np.float32)} if args.intensity else {}
+    columns = {"range": result.range[hit].astype(np.float32)}
+    if args.intensity:
+        columns["intensity"] = result.intensity[hit].astype(np.float32)
     with _writing(args.output):
-        save_ply(args.output, points[hit], **columns, range=result.range[hit].astype(np.float32),
-                 ring=result.ring[hit].astype(np.uint16), geomid=result.geomid[hit].astype(np.int32))
+        save_ply(args.output, points[hit], **columns, ring=result.ring[hit].astype(np.uint16),
+                 geomid=result.geomid[hit].astype(np.int32))
     print(f"raysensor scan: {args.pattern} ({lidar.nray} rays) from site {args.site!r}: {int(hit.sum())} returns "
           f"({hit.mean():.1%}), nearest {np.min(result.range[hit], initial=np.inf):.3f}; wrote {args.output} "
           f"({args.frame} frame{', with intensity' if args.intensity else ''})")

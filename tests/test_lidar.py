@@ -228,11 +228,14 @@ def model_file(tmp_path_factory):
 
 def test_cli_scan_writes_the_scan(model_file, tmp_path, capsys):
     out = tmp_path / "scan.ply"
-    with pytest.warns(UserWarning, match="1 box"):  # the box is not scanned, and the user is told
-        assert cli.main(["scan", model_file, "--site", "lidar", "--pattern", "vlp16", "-o", str(out)]) == 0
-    assert "returns" in capsys.readouterr().out
+    assert cli.main(["scan", model_file, "--site", "lidar", "--pattern", "vlp16", "-o", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "returns" in printed.out
+    # the box is not scanned, and the user is told in one line, not a raw Python warning
+    assert printed.err.strip().startswith("raysensor scan: warning: ") and "1 box" in printed.err
+    assert len(printed.err.strip().splitlines()) == 1
     cloud = read_ply(out)
-    assert cloud.dtype.names == ("x", "y", "z", "range", "intensity", "ring", "geomid")
+    assert cloud.dtype.names == ("x", "y", "z", "range", "ring", "geomid")  # no intensity column unless asked
     model = mujoco.MjModel.from_xml_path(model_file)
     data = posed(model, np.zeros(model.nq))
     with pytest.warns(UserWarning, match="1 box"):
@@ -243,7 +246,24 @@ def test_cli_scan_writes_the_scan(model_file, tmp_path, capsys):
     np.testing.assert_array_equal(cloud["range"], scan.range[hit])
     np.testing.assert_array_equal(cloud["ring"], scan.ring[hit])
     np.testing.assert_array_equal(cloud["geomid"], scan.geomid[hit])
-    assert np.all(cloud["intensity"] == 0) and set(np.unique(cloud["ring"])) == set(range(16))
+    assert set(np.unique(cloud["ring"])) == set(range(16))
+
+
+def test_cli_scan_world_frame_and_intensity(model_file, tmp_path, capsys):
+    """--frame world writes points_world; --intensity fills the intensity column from the effect."""
+    out = tmp_path / "world.ply"
+    assert cli.main(["scan", model_file, "--site", "lidar", "--frame", "world", "--intensity", "-o", str(out)]) == 0
+    assert "world frame, with intensity" in capsys.readouterr().out
+    cloud = read_ply(out)
+    assert cloud.dtype.names == ("x", "y", "z", "range", "intensity", "ring", "geomid")
+    model = mujoco.MjModel.from_xml_path(model_file)
+    data = posed(model, np.zeros(model.nq))
+    with pytest.warns(UserWarning, match="1 box"):
+        scan = rs.Lidar(model, "lidar", patterns.vlp16(), effects=[rs.effects.Intensity()]).scan(data)
+    hit = scan.hit
+    np.testing.assert_array_equal(np.stack([cloud["x"], cloud["y"], cloud["z"]], -1), scan.points_world[hit])
+    np.testing.assert_array_equal(cloud["intensity"], scan.intensity[hit])
+    assert np.all(cloud["intensity"] > 0)
 
 
 def test_cli_check_passes_on_a_good_model(model_file, capsys):
