@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 import raysensor as rs
-from raysensor.check import check, spheres_and_planes_only
+from raysensor.check import check, compare, mj_ray_reference, spheres_and_planes_only
 from raysensor.models import DEMO_XML
 
 
@@ -46,13 +46,13 @@ def test_every_site_lidar_matches_mj_ray():
     for site in range(model.nsite):
         lidar = rs.Lidar(model, site, pattern)
         scan = lidar.scan(data)
-        R = data.site_xmat[site].reshape(3, 3)
-        vec = pattern.directions @ R.T
-        result = check(model, data, data.site_xpos[site], vec, bodyexclude=lidar.bodyexclude)
+        vec = pattern.directions @ data.site_xmat[site].reshape(3, 3).T
+        # the lidar's own ranges, judged against mj_ray with the tolerance model (the lidar rotates its
+        # rays in float32 in the kernel, so they may differ from any host-side cast by rounding)
+        hits = rs.RayHits(np.where(scan.hit, scan.range, -1), scan.geomid, scan.normal)
+        reference = mj_ray_reference(model, data, data.site_xpos[site], vec, bodyexclude=lidar.excluded_body(data))
+        result = compare(model, data, data.site_xpos[site], vec, hits, reference)
         assert result.ok, f"site {model.site(site).name}: {result.summary()}"
-        # the lidar's ranges are the checked distances (no-return rays read +inf)
-        hits = rs.ray(model, data, data.site_xpos[site], vec, bodyexclude=lidar.bodyexclude)
-        np.testing.assert_array_equal(scan.range, np.where(hits.geomid >= 0, hits.dist, np.inf))
 
 
 def test_rangefinder_sensors_match_sensordata():
