@@ -159,9 +159,9 @@ class Rangefinders(RebuildOnLoad):
         keys = world_indices(world, W, batched)
         frame, self.frame = self.frame, self.frame + 1
         out = np.empty((W, self.size), self._dtype)
+        self.scene.update(worlds)  # checks the data, reads the geom poses
         if not self.size:
             return out if batched else out[0]
-        self.scene.update(worlds)  # checks the data, reads the geom poses
         for s in self.sensor_ids:
             obj = int(self.model.sensor_objid[s])
             kind = "site" if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE else "camera"
