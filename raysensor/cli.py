@@ -21,7 +21,7 @@ from .io import save_depth_npy, save_depth_png, save_depth_preview, save_ply, sa
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
-from .scene import RayHits, Scene, _check_geomgroup
+from .scene import RayHits, Scene, _check_geomgroup, object_id
 
 MAX_PIXELS = 1 << 26  # render's image size limit (8192 x 8192): its arrays take ~100 bytes per pixel
 
@@ -104,7 +104,7 @@ def render(args: argparse.Namespace) -> int:
     model, data = _load(args.model)
     try:
         camera = int(args.camera) if args.camera.isdigit() else args.camera
-        cam_id = DepthCamera(model, camera, 1, 1).camid
+        cam_id = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
         width, height = image_size(model, cam_id, args.width, args.height)
         if width * height > MAX_PIXELS:
             raise ValueError(f"{width} x {height} is {width * height} pixels; render takes at most {MAX_PIXELS}")
