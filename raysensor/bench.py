@@ -360,7 +360,7 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
         # the fine grid's rays, reordered so that a pixel's k * k sub-rays are contiguous
         pnt, vec = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
                     for a in pixel_rays(model, data, cam, width * k, height * k))
-        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.bodyexclude)
+        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.excluded_body(data))
         cos = vec @ -data.cam_xmat[camera.camid].reshape(3, 3)[:, 2]  # depth = range * cos
         depth = np.where(ref.geomid >= 0, ref.dist * cos, np.inf).reshape(-1, k * k).min(axis=1)
         ours = frame.depth.ravel()
@@ -375,8 +375,8 @@ def accuracy(args: argparse.Namespace) -> int:
     error against float64 mj_ray, wrong hits, speed; optionally a plot (error vs time)."""
     try:
         model, data, cam = _typical(args.model)
-    except ValueError as err:  # also what mujoco raises for a file that does not load
-        print(f"raysensor bench accuracy: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:  # ValueError: also what mujoco raises for a file that does not load
+        print(f"raysensor bench accuracy: error: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
         return 2
     quick = args.quick
     width, height = (64, 48) if quick else (640, 480)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -11,6 +10,7 @@ import numpy as np
 import warp as wp
 
 from .assets import TriangleSets
+from .guards import RebuildOnLoad, check_threads, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 
@@ -161,7 +161,7 @@ class _Table:
         return kernel
 
 
-class Scene:
+class Scene(RebuildOnLoad):
     """The geoms of a model that rays can hit, with poses for one or many worlds.
 
     Build once per model and filter set; call :meth:`update` each step (or :meth:`posed`, for a state
@@ -173,6 +173,9 @@ class Scene:
     Geoms mj_ray hits that raysensor does not (SDF geoms) are skipped: a warning names how many, and
     ``strict=True`` raises ``ValueError`` instead. A geom whose pose is not finite (a diverged body) is
     never hit, as in mj_ray; a warning names it once.
+
+    A Scene pickles as its model and arguments and is rebuilt on load (it then needs an ``update``);
+    it accepts only MjData made from its own model (``data.model is scene.model``).
     """
 
     def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
@@ -185,6 +188,8 @@ class Scene:
         self.model = model
         self.precision = check_precision(precision)
         self.device = check_device(device)
+        self._init_kwargs = dict(model=model, geomgroup=geomgroup, flg_static=flg_static, bodyexclude=bodyexclude,
+                                 precision=precision, device=self.device.alias, method=method, strict=strict)
         self.method = method
         self.geomgroup = _check_geomgroup(geomgroup)
         self.flg_static = bool(flg_static)
@@ -201,7 +206,7 @@ class Scene:
             msg = f"raysensor does not cast against {what} geom(s) that mj_ray would hit; skipping them"
             if strict:
                 raise ValueError(msg)
-            warnings.warn(msg, stacklevel=2)
+            warn(msg)
         table.kernel(self)
 
         dev, s = self.device, self._scalar
@@ -250,10 +255,10 @@ class Scene:
     def _check_data(self, data) -> None:
         if not isinstance(data, mujoco.MjData):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        if data.model is not self.model and (data.model.ngeom != self.model.ngeom
-                                              or data.model.nbody != self.model.nbody
-                                              or not np.array_equal(data.model.geom_type, self.model.geom_type)):
-            raise ValueError("data belongs to another model (geoms differ from the Scene's model)")
+        if data.model is not self.model:
+            raise ValueError("data belongs to another model (data.model is not the MjModel this Scene or sensor "
+                             "was built with): make it with mujoco.MjData(model) from that model (after unpickling "
+                             "a Scene or sensor, from its .model)")
 
     def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
                end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
@@ -319,8 +324,8 @@ class Scene:
         if new:
             self._nonfinite_warned.update(new)
             names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}" for g in new]
-            warnings.warn(f"geom(s) {', '.join(names)} have a non-finite pose (geom_xpos / geom_xmat); rays pass "
-                          "through them, as in mj_ray", stacklevel=4)
+            warn(f"geom(s) {', '.join(names)} have a non-finite pose (geom_xpos / geom_xmat); rays pass through "
+                 "them, as in mj_ray")
 
     def _tree(self, table: _Table, xpos, xpos_end, rbound, finite):
         """The bounded geoms' culling tree (cached while they stand still): (order (W, nb) of table
@@ -460,9 +465,13 @@ class Scene:
              out_shape, threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``. ``origins`` (Wo, No, 3):
         one per world (``per_world``) or one in all, one per ray (``per_ray``) or one per world."""
+        check_threads(threads)
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
         W = state.nworld
+        if nray == 0:
+            return RayHits(np.empty(out_shape, self._np_dtype), np.empty(out_shape, np.int32),
+                           np.empty((*out_shape, 3), self._np_dtype))
         ref = np.broadcast_to(origins[:, 0], (W, 3)) if per_world else np.broadcast_to(origins[0, 0], (W, 3))
         rel = (origins - origins[:, :1]).reshape(-1, 3)  # each world's origins about its first
         R = W * nray

@@ -64,7 +64,9 @@ def test_no_effects_is_the_bare_cast(model):
     scan = lidar.scan(data)
     assert scan.status is None and scan.intensity is None
     site = model.site("down").id
-    bare = lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)
+    lidar.scene.update(data)
+    bare = lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions,
+                                  bodyexclude=np.full(len(pattern.directions), lidar.excluded_body(data)))
     hit = bare.geomid >= 0
     assert hit.any() and (~hit).any()
     np.testing.assert_array_equal(scan.range, np.where(hit, bare.dist, np.inf))

@@ -154,9 +154,9 @@ def test_scene_reuses_kernel_and_reads_new_poses(one):
     d2 = mujoco.MjData(model)
     d2.qpos[:3] = [2, 0, 3]
     mujoco.mj_forward(model, d2)
-    kernel = scene._kernel
+    table = scene._table()
     scene.update(d2)
-    assert scene._kernel is kernel
+    assert scene._table() is table  # the same geom table and kernel
     assert before == 8.5 and scene.cast([2, 0, 10], [[0, 0, -1]]).dist[0] == 6.5
 
 
@@ -319,10 +319,10 @@ def test_per_ray_bodyexclude_matches_mj_ray():
         ref = mj_ray_reference(model, data, pnt[sel], vec[sel], bodyexclude=int(b))
         result = compare(model, data, pnt[sel], vec[sel], rs.RayHits(*(x[sel] for x in got)), ref)
         assert result.ok, result.summary()
-        # the same as a Scene built with that bodyexclude, bit for bit
-        alone = rs.ray(model, data, pnt[sel], vec[sel], bodyexclude=int(b))
+        # the same as a Scene built with that bodyexclude, bit for bit (same rays: same recentring)
+        alone = rs.ray(model, data, pnt, vec, bodyexclude=int(b))
         for a, c in zip(alone, got):
-            np.testing.assert_array_equal(a, c[sel])
+            np.testing.assert_array_equal(a[sel], c[sel])
     with pytest.raises(ValueError, match="one per ray"):
         hits.cast(pnt, vec, bodyexclude=body[:10])
     with pytest.raises(ValueError, match="body ids in"):
