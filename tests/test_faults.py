@@ -334,3 +334,89 @@ def test_matches_mujoco_renderer_depth_and_segmentation():
     assert not result["collider_drawn"] and not result["collider_seen"]
     assert result["same"] > 0.97  # sphere silhouettes differ by the renderer's tessellation
     assert result["rel"] < 2e-3
+
+
+# ---- 1: a NaN geom pose is ignored, as mj_ray ignores it -------------------------------------------
+
+def _spheres(n):
+    geoms = "".join(f'<geom name="s{k}" size="0.3" pos="{k % 5} {k // 5} 1"/>' for k in range(n))
+    model = mujoco.MjModel.from_xml_string(f'<mujoco><worldbody><geom type="plane" size="0 0 1"/>{geoms}'
+                                           '</worldbody></mujoco>')
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+@pytest.mark.parametrize("n", [4, 20])  # brute force and culled
+def test_nan_geom_pose_hides_only_that_geom(n):
+    from raysensor.check import compare, mj_ray_reference
+
+    model, data = _spheres(n)
+    data.geom_xpos[3] = np.nan
+    rng = np.random.default_rng(n)
+    targets = data.geom_xpos[rng.choice([g for g in range(1, model.ngeom) if g != 3], 2000)]
+    pnt = np.array([2.0, 2.0, 6.0])
+    vec = targets + rng.normal(size=(2000, 3)) * 0.1 - pnt
+    with pytest.warns(UserWarning, match="s2 have a non-finite pose"):
+        hits = rs.ray(model, data, pnt, vec)
+    result = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec))
+    assert result.ok, result.summary()
+    assert (hits.geomid > 0).mean() > 0.5  # the other spheres are seen
+
+
+# ---- 3: threads sharing one sensor get their own poses ---------------------------------------------
+
+def test_threads_sharing_a_camera_get_their_own_frames():
+    from concurrent.futures import ThreadPoolExecutor
+
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><geom type="plane" size="0 0 1"/>'
+        '<body name="b" pos="0 0 1"><freejoint/><geom size=".5"/></body>'
+        + "".join(f'<geom size="0.3" pos="{k % 5} {k // 5} 1"/>' for k in range(12))
+        + '<camera name="c" pos="2 -6 3" xyaxes="1 0 0 0 .4 1"/></worldbody></mujoco>')
+    worlds = []
+    for x in (0.0, 3.0):
+        d = mujoco.MjData(model)
+        d.qpos[:3] = [x, 0, 1]
+        mujoco.mj_forward(model, d)
+        worlds.append(d)
+    cam = rs.DepthCamera(model, "c", 64, 48)
+    serial = [cam.render(d).depth for d in worlds]
+    assert not np.array_equal(serial[0], serial[1])
+    with ThreadPoolExecutor(4) as pool:
+        frames = list(pool.map(lambda k: (k % 2, cam.render(worlds[k % 2], threads=1).depth), range(200)))
+    wrong = sum(not np.array_equal(depth, serial[k]) for k, depth in frames)
+    assert wrong == 0
+
+
+# ---- 4: run-time model edits are honoured as mj_ray honours them -----------------------------------
+
+@pytest.mark.parametrize("n", [4, 10])  # brute force and culled
+def test_model_edits_sizes_visibility_groups_rbound(n):
+    from raysensor.check import mj_ray_reference
+
+    model, data = _spheres(n)
+    scene = rs.Scene(model, geomgroup=[1, 1, 0, 0, 0, 0])
+    pnt, vec = np.array([[1.0, 0.0, 5.0], [1.0, 0.0, 5.0], [3.0, 0.0, 5.0]]), np.array([[0, 0, -1.0]] * 3)
+    vec[1] = [0.0, 0.09, -1.0]  # misses the r = 0.3 sphere s1, hits it grown to r = 0.6
+
+    def same():
+        scene.update(data)
+        ours = scene.cast(pnt, vec)
+        ref = mj_ray_reference(model, data, pnt, vec, geomgroup=[1, 1, 0, 0, 0, 0])
+        np.testing.assert_array_equal(ours.geomid, ref.geomid)
+        np.testing.assert_allclose(ours.dist, ref.dist, rtol=1e-5)
+        return ours
+
+    same()
+    model.geom_size[2, 0] = 0.6  # grown, geom_rbound left at 0.3: mj_ray clips it to that sphere
+    assert same().geomid[1] != 2
+    model.geom_rbound[2] = 0.6  # ... and with its rbound: hit
+    assert same().geomid[1] == 2
+    model.geom_rgba[4, 3] = 0  # hidden at run time (the sphere at x = 3)
+    assert same().geomid[2] != 4
+    model.geom_rgba[4, 3] = 1
+    model.geom_group[4] = 3  # moved to a group the filter hides
+    assert same().geomid[2] != 4
+    model.geom_group[4] = 1
+    assert same().geomid[2] == 4
