@@ -578,7 +578,7 @@ def speed(args: argparse.Namespace) -> int:
           f"{_rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
     if not have_open3d:
         print("\nOpen3D is not installed: its column is left out (pip install open3d-cpu to add it).")
-    print("Mitsuba and MuJoCo Warp are not run by this benchmark; the README quotes shared/DESIGN.md's figures.")
+    print("Mitsuba and MuJoCo Warp are not run by this benchmark.")
     return 0
 
 

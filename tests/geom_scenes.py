@@ -1,7 +1,7 @@
 """Random MuJoCo scenes with every geom type mj_ray casts against, and rays aimed at each type's
 hard spots (shared by tests/test_geoms.py). Everything is seeded and deterministic.
 
-Rules these generators aim at are in /work/notes/mjray_rules.md (measured on MuJoCo 4.0.1).
+The rules these generators aim at were read from MuJoCo 4.0.1 by experiment (README, "Semantics").
 """
 
 from __future__ import annotations
