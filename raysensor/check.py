@@ -154,9 +154,9 @@ class _Geometry:
             S = np.maximum(S0, t)
             sph = 4 * e * S * (1 + 1 / np.maximum(cos, np.sqrt(2 * e * S / r)))
             pla = 4 * e * ((S + t) / np.maximum(np.abs(self.nu), 1e-300) + t)
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 floor = np.where(np.isfinite(self.rho), np.sqrt(2 * e * S / self.rho), 0.0)
-            oth = 8 * e * ((S + t) / np.maximum(np.maximum(self.cos, floor), 1e-300) + t)
+                oth = 8 * e * ((S + t) / np.maximum(np.maximum(self.cos, floor), 1e-300) + t)
             out += np.where(self.sphere, sph, np.where(self.plane, pla, oth))
         if not reference:
             return out
