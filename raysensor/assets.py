@@ -45,15 +45,15 @@ class TriangleSets:
     """The triangle sets of one Scene's meshes and height fields, and the ``Assets`` struct the kernel
     reads. ``slot(geom)`` gives a mesh or height-field geom's set index, building it on first use."""
 
-    def __init__(self, model: mujoco.MjModel, assets_type: type, np_dtype, device: wp.Device) -> None:
+    def __init__(self, model: mujoco.MjModel, assets_type: type, scalar: type, device: wp.Device) -> None:
         self.model = model
         self._assets_type = assets_type
-        self._dtype = np_dtype
+        self._scalar = scalar  # wp.float32 or wp.float64
+        self._dtype = np.float64 if scalar == wp.float64 else np.float32
         self._device = device
         self._keys: list[tuple[int, int]] = []  # (geom type, asset id) of each set
         self._sets: list[dict] = []
         self._struct = None
-        self.version = 0  # bumped whenever a set is added or rebuilt
 
     def slot(self, geom: int) -> int:
         key = (int(self.model.geom_type[geom]), int(self.model.geom_dataid[geom]))
@@ -61,25 +61,24 @@ class TriangleSets:
             self._keys.append(key)
             self._sets.append(self._build(key))
             self._struct = None
-            self.version += 1
         return self._keys.index(key)
 
-    def radius(self, slot: int) -> float:
-        """Bounding-sphere radius of a set about its geom's origin."""
-        return self._sets[slot]["radius"]
+    def radii(self, slots: np.ndarray) -> np.ndarray:
+        """Bounding-sphere radius of each set about its geom's origin (0 where ``slots`` is -1)."""
+        radius = np.array([s["radius"] for s in self._sets] + [0.0])
+        return radius[np.where(slots >= 0, slots, -1)]
 
     def refresh(self) -> None:
         """Rebuild every height field whose samples or size changed since it was built."""
+        m = self.model
         for k, (geom_type, asset) in enumerate(self._keys):
-            if geom_type == GEOM_HFIELD and not np.array_equal(self._sets[k]["source"], self._hfield_source(asset)):
+            if geom_type != GEOM_HFIELD:
+                continue
+            built, adr = self._sets[k], m.hfield_adr[asset]
+            if not (np.array_equal(built["size"], m.hfield_size[asset])
+                    and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
                 self._sets[k] = self._build((geom_type, asset))
                 self._struct = None
-                self.version += 1
-
-    def _hfield_source(self, hfield: int) -> np.ndarray:
-        m = self.model
-        adr, n = m.hfield_adr[hfield], m.hfield_nrow[hfield] * m.hfield_ncol[hfield]
-        return np.concatenate([m.hfield_size[hfield], m.hfield_data[adr:adr + n]])
 
     def _build(self, key: tuple[int, int]) -> dict:
         geom_type, asset = key
@@ -87,7 +86,7 @@ class TriangleSets:
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
-                     "shape": (0, 0), "samples": np.zeros(0), "source": None}
+                     "shape": (0, 0), "samples": np.zeros(0)}
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
@@ -96,8 +95,7 @@ class TriangleSets:
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64),
-                     "source": self._hfield_source(asset)}
+                     "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         points = wp.array(np.asarray(vert, np.float32), dtype=wp.vec3f, device=self._device)
         indices = wp.array(face.reshape(-1), dtype=wp.int32, device=self._device)
@@ -111,8 +109,7 @@ class TriangleSets:
         return self._struct
 
     def _pack(self):
-        scalar_vec3 = wp.types.vector(3, wp.float32 if self._dtype == np.float32 else wp.float64)
-        scalar_vec4 = wp.types.vector(4, scalar_vec3._wp_scalar_type_)
+        scalar_vec3, scalar_vec4 = wp.types.vector(3, self._scalar), wp.types.vector(4, self._scalar)
         dev, dt = self._device, self._dtype
         vert_adr = np.cumsum([0] + [len(s["vert"]) for s in self._sets])
         face_adr = np.cumsum([0] + [len(s["face"]) for s in self._sets])
@@ -132,6 +129,6 @@ class TriangleSets:
                                  device=dev)
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
-        a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=scalar_vec3._wp_scalar_type_, device=dev)
+        a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=self._scalar, device=dev)
         self._keep = [s["mesh"] for s in self._sets]  # the wp.Mesh objects must outlive their ids
         return a

@@ -4,15 +4,17 @@ One thread handles a tile of ``TILE`` rays of one world — consecutive ones, or
 pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
 lanes is what the CPU vectorises; its arithmetic is kept in scalar components where vec3 code would
 not vectorise).
-Spheres are sorted per world along a Morton curve and grouped into leaves of ``LEAF`` spheres; a
-complete binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and
-2k+1). A tile walks the tree depth first, nearer child first, descending only into nodes whose
-bounding sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it
-tests each member sphere of a reached leaf the same way, and only then runs the lane test. Culling
-is conservative — it never drops a sphere that a ray of the tile can touch — so results are
-identical with and without it (tested).
+Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
+go through one function per type, :mod:`raysensor.intersect`). The bounded geoms' bounding spheres
+are sorted per world along a Morton curve and grouped into leaves of ``LEAF``; a complete binary tree
+of bounding spheres sits over the leaves (heap order: node k has children 2k and 2k+1). A tile tests
+the planes first, then walks the tree depth first, nearer child first, descending only into nodes
+whose bounding sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so
+far; it tests each member geom of a reached leaf the same way, and only then runs the lane test.
+Culling is conservative — it never drops a geom that a ray of the tile can touch — so results are
+identical with and without it (tested). The hit's normal is computed once per ray, at the end.
 
-Kernels are specialised per (precision, method, which geometry types the scene has, culling, and the
+Kernels are specialised per (precision, method, which geom types the scene has, culling, and the
 opt-in per-ray body exclusion, two-state motion and test counting): code for what a scene or cast
 does not use is not compiled in. Warp caches compiled kernels on disk.
 """
@@ -25,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from .intersect import GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
+from .intersect import GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
@@ -36,7 +38,7 @@ TILE = 32  # rays per thread (lanes); measured on a 640x480 camera: 32 beat 16 a
 # slower, 8.27 vs 7.57 ms on 100 spheres, their four rows of loads costing more than the cone saves).
 TILE_COLS, TILE_ROWS = 8, 4
 BLOCKS_BELOW_WIDTH = 320
-LEAF = 4  # spheres per leaf of the culling tree
+LEAF = 4  # geoms per leaf of the culling tree
 # Culling costs scalar cone tests per tile; testing every sphere in vector lanes was faster for scenes
 # this small (measured on a 640x480 camera, one thread: 4 spheres 4.45 ms brute vs 4.66 culled; 8: 5.42
 # vs 5.23; 16: 7.70 vs 6.56; 64: 21.6 vs 9.5).
@@ -47,42 +49,28 @@ CULL_ABOVE = 6
 MIN_TILES_PER_THREAD = 256
 
 
-def _dispatch(funcs: dict, types: tuple, what: str):
-    """One @wp.func that calls ``funcs[t]`` for geom type t of ``types`` (the types present); code for
-    other types is not compiled in, and a single type needs no test."""
+def _dispatch(funcs: dict, types: tuple):
+    """One @wp.func ``f(gt, *args)`` that calls ``funcs[gt](*args)`` for geom type gt of ``types`` (the
+    types present; each function takes the same nine arguments): code for other types is not
+    compiled in, and a single type needs no test."""
     head = funcs[types[0]]
     if len(types) == 1:
-        if what == "ray":
-            @wp.func
-            def only(gt: int, o: typing.Any, u: typing.Any, length: typing.Any, limit: typing.Any, pos: typing.Any,
-                     rot: typing.Any, size: typing.Any, data: int, assets: typing.Any):
-                return wp.static(head)(o, u, length, limit, pos, rot, size, data, assets)
-            return only
-
         @wp.func
-        def only_normal(gt: int, o: typing.Any, u: typing.Any, t: typing.Any, pos: typing.Any, rot: typing.Any,
-                        size: typing.Any, part: int, data: int, assets: typing.Any):
-            return wp.static(head)(o, u, t, pos, rot, size, part, data, assets)
-        return only_normal
+        def only(gt: int, a0: typing.Any, a1: typing.Any, a2: typing.Any, a3: typing.Any, a4: typing.Any,
+                 a5: typing.Any, a6: typing.Any, a7: typing.Any, a8: typing.Any):
+            return wp.static(head)(a0, a1, a2, a3, a4, a5, a6, a7, a8)
+        return only
 
-    tail = _dispatch(funcs, types[1:], what)
+    tail = _dispatch(funcs, types[1:])
     first = types[0]
-    if what == "ray":
-        @wp.func
-        def either(gt: int, o: typing.Any, u: typing.Any, length: typing.Any, limit: typing.Any, pos: typing.Any,
-                   rot: typing.Any, size: typing.Any, data: int, assets: typing.Any):
-            if gt == wp.static(first):
-                return wp.static(head)(o, u, length, limit, pos, rot, size, data, assets)
-            return wp.static(tail)(gt, o, u, length, limit, pos, rot, size, data, assets)
-        return either
 
     @wp.func
-    def either_normal(gt: int, o: typing.Any, u: typing.Any, t: typing.Any, pos: typing.Any, rot: typing.Any,
-                      size: typing.Any, part: int, data: int, assets: typing.Any):
+    def either(gt: int, a0: typing.Any, a1: typing.Any, a2: typing.Any, a3: typing.Any, a4: typing.Any,
+               a5: typing.Any, a6: typing.Any, a7: typing.Any, a8: typing.Any):
         if gt == wp.static(first):
-            return wp.static(head)(o, u, t, pos, rot, size, part, data, assets)
-        return wp.static(tail)(gt, o, u, t, pos, rot, size, part, data, assets)
-    return either_normal
+            return wp.static(head)(a0, a1, a2, a3, a4, a5, a6, a7, a8)
+        return wp.static(tail)(gt, a0, a1, a2, a3, a4, a5, a6, a7, a8)
+    return either
 
 
 @functools.cache
@@ -101,10 +89,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     rays = dict(fn.ray)
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
-    ray_geom = _dispatch(rays, types, "ray")
+    ray_geom = _dispatch(rays, types)
     sphere = fn.ray_sphere
-    geom_normal = _dispatch(fn.normal, types, "normal")
-    has_planes = GEOM_PLANE in types
+    geom_normal = _dispatch(fn.normal, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)

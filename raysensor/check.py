@@ -179,12 +179,15 @@ class _Geometry:
         ``target`` (distances), the question is whether a moved ray lands nearer to it than the
         unmoved one: a jump in the surface (a non-convex mesh's silhouette, an origin on a surface)."""
         out = np.zeros(len(rays), bool)
+        if not len(rays):
+            return out
+        bound = self.bound(t, eps)
         for k, i in enumerate(rays):
             g = int(self.gid[i])
             o, u = self.o[i], self.u[i]
             # the band's width, times sqrt(2): one of the four sideways moves then crosses any edge
             # within the band
-            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + self._bound_at(i, t[i], eps))
+            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + bound[i])
             e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(u, e1)
@@ -201,10 +204,6 @@ class _Geometry:
                 out[k] = any(m >= 0 and abs(m - target[i]) < gap / 2 for m in moved) or \
                     any((m >= 0) != (base >= 0) for m in moved)
         return out
-
-    def _bound_at(self, i: int, t: float, eps: float) -> float:
-        sub = _Subset(self, i)
-        return float(_Geometry.bound(sub, np.array([t]), eps)[0])
 
     def in_band(self, eps: float, rays: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
         """Rays for which hit/miss of this geom is within rounding (see module docstring); the other
@@ -227,14 +226,6 @@ class _Geometry:
             rays = rays[self.other[rays]]
             band[rays] = self.probe(rays, eps, t)
         return band
-
-
-class _Subset:
-    """One ray of a _Geometry, for a scalar bound."""
-
-    def __init__(self, geo: _Geometry, i: int) -> None:
-        for name in ("r", "h", "S", "S_world", "nu", "cos", "rho", "f", "sphere", "plane", "other"):
-            setattr(self, name, getattr(geo, name)[i:i + 1])
 
 
 @dataclass

@@ -12,7 +12,7 @@ import warp as wp
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
-from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
+from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_TYPES, geom_funcs, geom_name
 
 NGROUP = mujoco.mjNGROUP  # 6
 
@@ -145,19 +145,23 @@ class _Table:
         tri = np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD])
         self.dataid = np.full(len(self.ids), -1, np.int32)
         self.dataid[tri] = [scene._sets.slot(g) for g in self.ids[tri]]
-        self.set_radius = np.array([scene._sets.radius(d) if d >= 0 else 0.0 for d in self.dataid])
         self.cull = self.nbounded > CULL_ABOVE
         dev = scene.device
         self.geom_type = wp.array(types[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
         self.geom_body = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_dataid = wp.array(self.dataid, dtype=wp.int32, device=dev)
+        self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (culling, test counts, exclusion, motion)
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False) -> wp.Kernel:
-        kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
-                            count_tests=scene._tests is not None, exclude_per_ray=exclude_per_ray, moving=moving)
-        # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
-        kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
+        key = (self.cull, scene._tests is not None, exclude_per_ray, moving)
+        kernel = self._kernels.get(key)
+        if kernel is None:
+            kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
+                                count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving)
+            # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
+            kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
+            self._kernels[key] = kernel
         return kernel
 
 
@@ -195,7 +199,7 @@ class Scene(RebuildOnLoad):
         self.flg_static = bool(flg_static)
         self.bodyexclude = _check_bodyexclude(model, bodyexclude)
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._np_dtype, self.device)
+        self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._scalar, self.device)
         self._tables: dict[bytes, _Table] = {}
         self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
         self._tree_cache = None  # (key, tree): the culling tree and the poses it was built for
@@ -294,9 +298,11 @@ class Scene(RebuildOnLoad):
             self._warn_nonfinite(ids[~finite.all(axis=0)])
         size = self.model.geom_size[ids]
         own = np.zeros(len(ids))  # the bounding radius of each geom's shape as it is now
+        set_radius = self._sets.radii(table.dataid)
+        types = self.model.geom_type[ids]
         for t in table.types:
-            of = np.flatnonzero(self.model.geom_type[ids] == t)
-            own[of] = GEOM_TYPES[t].rbound(size[of], table.set_radius[of])
+            of = np.flatnonzero(types == t)
+            own[of] = GEOM_TYPES[t].rbound(size[of], set_radius[of])
         # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray misses: a geom
         # grown at run time without its rbound is clipped to that sphere; it needs the test (cut)
         rb = self.model.geom_rbound[ids]

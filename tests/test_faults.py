@@ -18,7 +18,7 @@ import raysensor as rs
 from humanoid import humanoid_model
 from raysensor.check import compare, mj_ray_reference
 from raysensor.cli import main
-from raysensor.models import demo_model, spheres_model
+from raysensor.models import demo_model
 
 ROOT = Path(__file__).parent.parent
 

@@ -24,7 +24,6 @@ def test_convex_geoms_agree_with_mj_ray():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     rng = np.random.default_rng(1)
-    gid = np.zeros(1, np.int32)
     convex = np.flatnonzero(model.geom_type != mujoco.mjtGeom.mjGEOM_HFIELD)
     counts = np.zeros(model.ngeom, int)
     for _ in range(3000):
