@@ -11,7 +11,7 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad, check_pose
-from .inside import auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
+from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
 from .scene import Scene, object_id
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
@@ -333,7 +333,7 @@ class DepthCamera(RebuildOnLoad):
         keys = world_indices(world, len(worlds), batched)
         self._check_worlds(worlds)
         bodies = None if self._auto_geoms is None else \
-            np.array([auto_body(self.model, d, d.cam_xpos[self.camid], self._auto_geoms) for d in worlds])
+            auto_bodies(self.model, worlds, np.stack([d.cam_xpos[self.camid] for d in worlds]), self._auto_geoms)
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
         nray = len(self._rays)

@@ -27,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from .intersect import GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
+from .intersect import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
@@ -75,14 +75,16 @@ def _dispatch(funcs: dict, types: tuple):
 
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
-               exclude_per_ray: bool = False, moving: bool = False) -> wp.Kernel:
+               exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
     every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
     tests each tile ran into ``tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for
     each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
     ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
-    between two states: positions interpolated linearly, orientations by slerp."""
+    between two states: positions interpolated linearly, orientations by slerp; ``clipped=True``
+    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` (those that outgrew
+    their geom_rbound at run time)."""
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
     vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
@@ -93,11 +95,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     sphere = fn.ray_sphere
     geom_normal = _dispatch(fn.normal, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
+    has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
     quat = wp.types.quaternion(scalar)
-    half = scalar(0.5)
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / TILE)
     minval = scalar(MJ_MINVAL)
@@ -153,10 +155,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     def cast(
         geom_type: wp.array(dtype=wp.int32),  # the geom table: planes first, then the bounded geoms
         geom_id: wp.array(dtype=wp.int32),  # model geom id
+        table_index: wp.array(dtype=wp.int32),  # per model geom id: its index in the table
         geom_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each geom's body
         geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
         geom_size: wp.array(dtype=vec3),
-        geom_rbound: wp.array(dtype=scalar),  # bounding-sphere radius (bounded geoms)
         geom_cut: wp.array(dtype=scalar),  # >= 0: mj_ray's geom_rbound test applies (the geom outgrew it)
         nplane: int,
         geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
@@ -165,6 +167,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         geom_quat: wp.array2d(dtype=quat),  # with moving: orientations at the first state
         geom_quat_end: wp.array2d(dtype=quat),  # ... and at the second
         order: wp.array2d(dtype=wp.int32),  # (world, k): the bounded geoms' table indices in tree order
+        member_pos: wp.array2d(dtype=vec3),  # (world, k): their bounding spheres, in tree order (culling)
+        member_radius: wp.array2d(dtype=scalar),
         node_pos: wp.array2d(dtype=vec3),  # (world, node) bounding spheres of the tree, heap order
         node_radius: wp.array2d(dtype=scalar),  # < 0: empty node
         assets: Assets,
@@ -200,8 +204,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         length = lanes()
         best = lanes()
         best_geom = lanes_int()  # model geom id (ties go to the lowest)
-        best_j = lanes_int()  # table index, -1: no hit
-        best_part = lanes_int()
+        best_part = lanes_int()  # which face, cap or triangle (types with parts only)
         skip_body = lanes_int()
         tau = lanes()
         axis = vec3()
@@ -225,7 +228,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             length_min = wp.min(length_min, n)
             best[l] = inf
             best_geom[l] = -1
-            best_j[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = ray_body[i]
             if wp.static(moving):
@@ -280,15 +282,12 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             for k in range(first, last):
                 j = k
                 if node > 0:
+                    # the geom's bounding sphere, in tree order (a moving geom's path stays inside it)
+                    if wp.static(cull and has_bounded):
+                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, member_pos[w, k], member_radius[w, k]):
+                            continue
                     j = order[w, k]
                 p = geom_pos[w, j]
-                move = vec3()
-                if wp.static(moving):
-                    move = geom_pos_end[w, j] - p
-                if wp.static(cull and has_bounded):  # a moving geom stays inside this sphere
-                    if node > 0 and not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, p + half * move,
-                                                     geom_rbound[j] + half * wp.length(move)):
-                        continue
                 gt = geom_type[j]
                 g = geom_id[j]
                 size = geom_size[j]
@@ -306,7 +305,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                                        tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
-                    if cut >= zero:
+                    if wp.static(clipped) and cut >= zero:
                         t = wp.where(sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut) < inf, t, inf)
                     if wp.static(exclude_per_ray):
                         t = wp.where(skip_body[l] == body, inf, t)
@@ -314,8 +313,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     better = wp.where(t == best[l], g < best_geom[l], t < best[l])
                     best[l] = wp.where(better, t, best[l])
                     best_geom[l] = wp.where(better, g, best_geom[l])
-                    best_j[l] = wp.where(better, j, best_j[l])
-                    best_part[l] = wp.where(better, part, best_part[l])
+                    if wp.static(has_parts):
+                        best_part[l] = wp.where(better, part, best_part[l])
             if wp.static(cull and has_bounded):
                 if last > first:
                     far = best[0]
@@ -336,10 +335,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
             out = w * nray + lane_ray(tile, l, nray, image_width)
-            j = best_j[l]
+            j = table_index[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
-            if j >= 0:
+            if best_geom[l] >= 0:
                 p = geom_pos[w, j]
                 r = geom_rot[w, j]
                 if wp.static(moving):

@@ -12,12 +12,12 @@ import mujoco
 import numpy as np
 
 from .guards import warn
-from .scene import GEOM_PLANE, RayHits, Scene, _check_bodyexclude, geom_mask
+from .intersect import (GEOM_BOX as _BOX, GEOM_CAPSULE as _CAPSULE, GEOM_CYLINDER as _CYLINDER,
+                        GEOM_ELLIPSOID as _ELLIPSOID, GEOM_HFIELD as _HFIELD, GEOM_MESH as _MESH, GEOM_PLANE,
+                        GEOM_SPHERE as _SPHERE, GEOM_TYPES)
+from .scene import RayHits, Scene, _check_bodyexclude, geom_mask
 
-_T = mujoco.mjtGeom
-_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH, _HFIELD, _SDF = (
-    int(t) for t in (_T.mjGEOM_SPHERE, _T.mjGEOM_CAPSULE, _T.mjGEOM_ELLIPSOID, _T.mjGEOM_CYLINDER, _T.mjGEOM_BOX,
-                     _T.mjGEOM_MESH, _T.mjGEOM_HFIELD, _T.mjGEOM_SDF))
+_SDF = int(mujoco.mjtGeom.mjGEOM_SDF)
 
 
 def geoms_containing(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: np.ndarray | None = None) -> np.ndarray:
@@ -102,6 +102,30 @@ def auto_candidates(scene: Scene) -> np.ndarray:
     model = scene.model
     mask = geom_mask(model, scene.geomgroup, scene.flg_static) & (model.geom_type != GEOM_PLANE)
     return np.flatnonzero(mask)
+
+
+def auto_bodies(model: mujoco.MjModel, worlds: list[mujoco.MjData], points: np.ndarray, geoms: np.ndarray
+                ) -> np.ndarray:
+    """:func:`auto_body` for each world (``points`` (W, 3)): (W,) body ids. Geoms whose bounding
+    sphere (``geom_rbound``) does not hold the point are ruled out for every world at once, so a
+    sensor outside every geom (the usual case) costs no per-world test."""
+    centres = np.stack([d.geom_xpos[geoms] for d in worlds])  # (W, G, 3)
+    near = np.linalg.norm(centres - points[:, None], axis=-1) <= _reach(model, geoms)
+    bodies = np.full(len(worlds), -1)
+    for w in np.flatnonzero(near.any(axis=1)):
+        bodies[w] = auto_body(model, worlds[w], points[w], geoms[near[w]])
+    return bodies
+
+
+def _reach(model: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray:
+    """A radius about each geom's centre that holds its solid: geom_rbound, or the bound of its size
+    as it is now where that is larger (a size changed at run time); inf where neither bounds it."""
+    reach = np.where(model.geom_rbound[geoms] > 0, model.geom_rbound[geoms], np.inf)
+    kind, size = model.geom_type[geoms], model.geom_size[geoms]
+    for t in (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX):
+        of = kind == t
+        reach[of] = np.maximum(reach[of], GEOM_TYPES[t].rbound(size[of], np.zeros(of.sum())))
+    return reach
 
 
 def auto_body(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: np.ndarray) -> int:

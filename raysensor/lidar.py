@@ -12,7 +12,7 @@ from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
 from .guards import RebuildOnLoad, check_pose
-from .inside import auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
+from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
 from .scene import Scene, object_id
 
 
@@ -213,7 +213,7 @@ class Lidar(RebuildOnLoad):
         """Each world's body that "auto" skips, or None without "auto"."""
         if self._auto_geoms is None:
             return None
-        return np.array([auto_body(self.model, d, d.site_xpos[self.site], self._auto_geoms) for d in worlds])
+        return auto_bodies(self.model, worlds, np.stack([d.site_xpos[self.site] for d in worlds]), self._auto_geoms)
 
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
              threads: int | None = None) -> Scan:

@@ -116,11 +116,13 @@ class Poses(NamedTuple):
     xpos: np.ndarray  # (W, n, 3) float64 world-frame centres, table order
     rot: wp.array  # (W, n) rows = local axes
     size: wp.array  # (n,) geom_size as the model has it now
-    rbound: wp.array  # (n,) bounding-sphere radii (for culling)
     cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
+    clipped: bool  # some geom has cut >= 0
     order: wp.array  # (W, nbounded) table indices of the bounded geoms in tree order
     node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
     node_radius: wp.array  # (W, 2L)
+    member_pos: np.ndarray  # (W, nbounded, 3) float64 the bounded geoms' bounding spheres in tree order
+    member_radius: wp.array  # (W, nbounded)
     xpos_end: np.ndarray | None  # with two states: (W, n, 3)
     quat: wp.array | None  # with two states: (W, n) orientations at each state
     quat_end: wp.array | None
@@ -149,16 +151,20 @@ class _Table:
         dev = scene.device
         self.geom_type = wp.array(types[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
+        index = np.zeros(max(model.ngeom, 1), np.int32)
+        index[self.ids] = np.arange(len(self.ids))
+        self.table_index = wp.array(index, dtype=wp.int32, device=dev)
         self.geom_body = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_dataid = wp.array(self.dataid, dtype=wp.int32, device=dev)
-        self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (culling, test counts, exclusion, motion)
+        self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (see ray_kernel)
 
-    def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False) -> wp.Kernel:
-        key = (self.cull, scene._tests is not None, exclude_per_ray, moving)
+    def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
+               clipped: bool = False) -> wp.Kernel:
+        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped)
         kernel = self._kernels.get(key)
         if kernel is None:
             kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
-                                count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving)
+                                count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped)
             # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
             kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
             self._kernels[key] = kernel
@@ -204,6 +210,7 @@ class Scene(RebuildOnLoad):
         self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
         self._tree_cache = None  # (key, tree): the culling tree and the poses it was built for
         self._nonfinite_warned: set[int] = set()
+        self._arrays: dict[str, tuple[np.ndarray, wp.array]] = {}  # see _frozen
         table = self._table()
         if table.skipped:
             what = ", ".join(f"{n} {t}" for t, n in table.skipped.items())
@@ -308,7 +315,7 @@ class Scene(RebuildOnLoad):
         rb = self.model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         rbound = np.where(rb > 0, np.minimum(rb, own), own)
-        order, node_pos, node_radius = self._tree(table, xpos, xpos_end, rbound, finite)
+        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, rbound, finite)
         s = self._scalar
         dev = self.device
         quat = quat_end = None
@@ -316,14 +323,24 @@ class Scene(RebuildOnLoad):
             qtype = wp.types.quaternion(s)
             quat = wp.array(_warp_quats(xmat).astype(self._np_dtype), dtype=qtype, device=dev)
             quat_end = wp.array(_warp_quats(xmat_end).astype(self._np_dtype), dtype=qtype, device=dev)
-        dt = self._np_dtype
+        frozen = self._frozen
         return Poses(
-            table, len(worlds), batched, xpos,
-            wp.array(np.swapaxes(xmat, -1, -2).astype(dt), dtype=wp.types.matrix((3, 3), s), device=dev),
-            wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
-            wp.array(rbound.astype(dt), dtype=s, device=dev), wp.array(cut.astype(dt), dtype=s, device=dev),
-            wp.array(order, dtype=wp.int32, device=dev), node_pos,
-            wp.array(node_radius.astype(dt), dtype=s, device=dev), xpos_end, quat, quat_end, self._sets.assets())
+            table, len(worlds), batched, xpos, frozen("rot", np.swapaxes(xmat, -1, -2), wp.types.matrix((3, 3), s)),
+            frozen("size", size, wp.types.vector(3, s)), frozen("cut", cut, s), bool((cut >= 0).any()),
+            frozen("order", order, wp.int32), node_pos, frozen("node_radius", node_radius, s), member_pos,
+            frozen("member_radius", member_radius, s), xpos_end, quat, quat_end, self._sets.assets())
+
+    def _frozen(self, name: str, values: np.ndarray, dtype) -> wp.array:
+        """A device array holding ``values``: the previous update's for ``name`` if they are unchanged
+        (a still scene, a model nobody edited), else a new one. Arrays are never written after they
+        are made, so states made by different threads can share them."""
+        values = np.asarray(values, dtype=np.int32 if dtype == wp.int32 else self._np_dtype)
+        cached = self._arrays.get(name)
+        if cached is not None and cached[0].shape == values.shape and np.array_equal(cached[0], values):
+            return cached[1]
+        arr = wp.array(values, dtype=dtype, device=self.device)
+        self._arrays[name] = values, arr
+        return arr
 
     def _warn_nonfinite(self, geoms: np.ndarray) -> None:
         new = [int(g) for g in geoms if int(g) not in self._nonfinite_warned]
@@ -335,11 +352,12 @@ class Scene(RebuildOnLoad):
 
     def _tree(self, table: _Table, xpos, xpos_end, rbound, finite):
         """The bounded geoms' culling tree (cached while they stand still): (order (W, nb) of table
-        indices, node centres (W, 2L, 3), node radii (W, 2L)); a trivial one without culling."""
+        indices, node centres (W, 2L, 3), node radii (W, 2L), and the geoms' own bounding spheres in
+        that order, centres (W, nb, 3) and radii (W, nb)); a trivial one without culling."""
         nw, nb, k0 = len(xpos), table.nbounded, table.nplane
         if not table.cull:
             return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nw, nb))),
-                    np.zeros((nw, 2, 3)), np.full((nw, 2), -1.0))
+                    np.zeros((nw, 2, 3)), np.full((nw, 2), -1.0), np.zeros((nw, 0, 3)), np.zeros((nw, 0)))
         pos = xpos[:, k0:]
         move = np.zeros_like(pos) if xpos_end is None else xpos_end[:, k0:] - pos
         key = (table, np.stack([pos, move]), rbound[k0:], finite)
@@ -353,7 +371,8 @@ class Scene(RebuildOnLoad):
         radius = np.where(ok, rbound[k0:] + np.linalg.norm(move, axis=-1) / 2, -np.inf)
         centre = np.where(ok[..., None], pos + move / 2, 0.0)
         order, node_pos, node_radius = bounding_tree(centre, radius)
-        tree = ((order + k0).astype(np.int32), node_pos, node_radius)
+        tree = ((order + k0).astype(np.int32), node_pos, node_radius,
+                np.take_along_axis(centre, order[..., None], axis=1), np.take_along_axis(radius, order, axis=1))
         self._tree_cache = (key, tree)
         return tree
 
@@ -512,16 +531,17 @@ class Scene(RebuildOnLoad):
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad,
                 self._no_tests if self._tests is None else self._tests]
-        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None)
+        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
+                              clipped=state.clipped)
         bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
         geom_pos = recentred(state.xpos)
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
             moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
-        inputs = [table.geom_type, table.geom_id, table.geom_body, table.geom_dataid, state.size, state.rbound, state.cut,
-                  table.nplane, geom_pos, state.rot, *moving[:3], state.order, recentred(state.node_pos),
-                  state.node_radius, state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride,
+        inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size, state.cut,
+                  table.nplane, geom_pos, state.rot, *moving[:3], state.order, recentred(state.member_pos),
+                  state.member_radius, recentred(state.node_pos), state.node_radius, state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride,
                   arg(dirs, vec3), vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray,
                   image_width]
         ntile = tile_count(1, nray, image_width)
