@@ -414,8 +414,8 @@ def accuracy(args: argparse.Namespace) -> int:
               f"{row.nray / row.seconds / 1e6:.1f}", f"{row.seconds / rows[0].seconds:.2f}"] for row in rows]
     print(format_table(["choice", "typical max err (m)", "p99 (m)", "wrong", "hard max err/S", "p99", "wrong",
                         "Mrays/s", "frame time vs default"], table))
-    print("\nS: the largest of |origin|, |centre|, radius and distance (err/S is a relative error). "
-          "DepthCamera rows: depth error against the nearest of mj_ray's k x k sub-pixel rays; their speed "
+    print("\nS: the largest of |origin|, |centre|, radius and distance, measured from the first ray's origin "
+          "(the cast's recentring point; err/S is a relative error). DepthCamera rows: depth error against the nearest of mj_ray's k x k sub-pixel rays; their speed "
           "counts every sub-ray and times a whole render.\n")
     print(format_table(["hard-case family", *CHOICES], [[c.name, *(per_family[c.name, ch] for ch in CHOICES)]
                                                         for c in cases]))
