@@ -22,7 +22,7 @@ import warp as wp
 
 from .camera import DepthCamera
 from .check import IN_BAND, compare, mj_ray_reference
-from .models import spheres_model
+from .models import capsule_robots_model, mesh_robots_model, spheres_model, terrain_model
 from .scene import Scene
 
 # ---------------------------------------------------------------- shared helpers
@@ -465,13 +465,15 @@ def _accuracy_args(parser: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------- speed: side by side with mj_multiRay
 
 
-def multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
-    """mj_multiRay over the same rays (MuJoCo's fast C path, one thread): (cast(), its geomid output)."""
+def multiray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray, bodyexclude: int = -1):
+    """mj_multiRay over the same rays (MuJoCo's fast C path, one thread; every geom group, static geoms
+    included, skipping body ``bodyexclude``): (cast(), its geomid output)."""
     flat = np.ascontiguousarray(vec, np.float64).ravel()
     geomid, dist = np.empty(len(vec), np.int32), np.empty(len(vec))
 
     def cast() -> None:
-        mujoco.mj_multiRay(model, data, pnt, flat, None, 1, -1, geomid, dist, None, len(vec), mujoco.mjMAXVAL)
+        mujoco.mj_multiRay(model, data, pnt, flat, None, 1, bodyexclude, geomid, dist, None, len(vec),
+                           mujoco.mjMAXVAL)
 
     return cast, geomid
 
@@ -522,13 +524,20 @@ def _rates(nray: int, times: np.ndarray) -> str:
 
 def speed(args: argparse.Namespace) -> int:
     """Mrays/s of the public sensors (``DepthCamera.render``, ``Lidar.scan``) against mj_multiRay on the
-    same rays, alternating in one process; best / median of the rounds."""
+    same rays, alternating in one process; best / median of the rounds. Sphere scenes, then robot
+    scenes (capsules, a height field, meshes; meshes also against Warp's ``mesh_query_ray``); with
+    ``--model FILE`` only that model's camera."""
     from .lidar import Lidar
     from .patterns import spinning
 
     repeat = 3 if args.quick else args.repeat
     counts = (10, 100) if args.quick else (10, 100, 1000)
     width, height = (160, 120) if args.quick else (640, 480)
+    if args.model:
+        return _speed_of_file(args, repeat, width, height)
+    if args.camera is not None:
+        print("raysensor bench speed: error: --camera needs --model", file=sys.stderr)
+        return 2
     print(f"raysensor bench speed: float32, {width}x{height} depth camera, a floor plane + N spheres "
           f"(models.spheres_model); Mrays/s best / median of {repeat} alternating rounds")
     rows, have_open3d = [], False
@@ -576,6 +585,8 @@ def speed(args: argparse.Namespace) -> int:
     times = round_times({"batch": lambda: batch_cam.render(worlds).depth}, repeat)
     print(f"Batch of {nworld} worlds, {side}x{side} camera, 100 spheres: "
           f"{_rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
+    print()
+    _robot_table(_robot_scenes(args.quick), width, height, repeat)
     if not have_open3d:
         print("\nOpen3D is not installed: its column is left out (pip install open3d-cpu to add it).")
     print("Mitsuba and MuJoCo Warp are not run by this benchmark.")
@@ -584,7 +595,196 @@ def speed(args: argparse.Namespace) -> int:
 
 def _speed_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=7, help="rounds (default 7)")
-    parser.add_argument("--quick", action="store_true", help="a tiny run: 160x120, 10 and 100 spheres")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 160x120, 10 and 100 spheres, small robot scenes")
+    parser.add_argument("--model", metavar="FILE", help="benchmark only this MJCF model's camera (a 640x480 DepthCamera "
+                                                        "against mj_multiRay; meshes also against Warp's mesh_query_ray)")
+    parser.add_argument("--camera", metavar="NAME", help="with --model: the camera, a name or id (default the model's first)")
+
+
+# ---------------------------------------------------------------- speed on robot models
+
+
+PEER_RUN = 32  # rays per Warp thread in the peer: a run of consecutive pixels, as raysensor's tiles
+
+
+@wp.kernel
+def _warp_mesh_rays(mesh: wp.uint64, pnt: wp.vec3, vec: wp.array(dtype=wp.vec3), start: int, stride: int,
+                    dist: wp.array(dtype=wp.float32), face: wp.array(dtype=wp.int32),
+                    normal: wp.array(dtype=wp.vec3)):
+    """The Warp peer: each thread casts a run of PEER_RUN rays, each the nearest hit of one BVH
+    (distance, face, face normal; -1, -1, zeros on a miss)."""
+    first = (wp.tid() * stride + start) * PEER_RUN
+    for i in range(first, wp.min(first + PEER_RUN, vec.shape[0])):
+        q = wp.mesh_query_ray(mesh, pnt, vec[i], 1.0e10)
+        if q.result:
+            dist[i] = q.t
+            face[i] = q.face
+            normal[i] = q.normal
+        else:
+            dist[i] = -1.0
+            face[i] = -1
+            normal[i] = wp.vec3(0.0)
+
+
+def world_triangles(model: mujoco.MjModel, data: mujoco.MjData, plane_half: float = 1000.0,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every mesh geom's triangles moved into the world frame (as posed by ``data``) and each plane as
+    two triangles of a ``plane_half``-wide square: (vertices (V, 3), faces (F, 3), geom id per face),
+    or None if the model has geoms of other types (the Warp peer would not see them)."""
+    from .assets import mesh_triangles
+
+    verts, faces, owner, n = [], [], [], 0
+    for g in range(model.ngeom):
+        kind = model.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_MESH:
+            v, f = mesh_triangles(model, int(model.geom_dataid[g]))
+        elif kind == mujoco.mjtGeom.mjGEOM_PLANE:
+            sx, sy = (s if s > 0 else plane_half for s in model.geom_size[g, :2])
+            v = np.array([[-sx, -sy, 0], [sx, -sy, 0], [sx, sy, 0], [-sx, sy, 0]])
+            f = np.array([[0, 1, 2], [0, 2, 3]])
+        else:
+            return None
+        verts.append(data.geom_xpos[g] + v.astype(np.float64) @ data.geom_xmat[g].reshape(3, 3).T)
+        faces.append(f + n)
+        owner.append(np.full(len(f), g))
+        n += len(v)
+    return np.concatenate(verts), np.concatenate(faces).astype(np.int32), np.concatenate(owner)
+
+
+def warp_mesh_peer(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray, threads: int):
+    """Warp's own ``mesh_query_ray`` over the same rays: one ``wp.Mesh`` of :func:`world_triangles`,
+    a minimal kernel (a run of 32 rays per thread; distance, face and normal out), launched as one launch on
+    one CPU thread (``threads=1``) or split over ``threads`` threads as raysensor splits its launches.
+    (cast(), geomid()) or None when the model has geoms other than meshes and planes."""
+    from .cast import launch_sliced
+
+    tris = world_triangles(model, data)
+    if tris is None:
+        return None
+    vert, face, owner = tris
+    cpu = wp.get_device("cpu")
+    mesh = wp.Mesh(points=wp.array(vert.astype(np.float32), dtype=wp.vec3, device=cpu),
+                   indices=wp.array(face.ravel(), dtype=wp.int32, device=cpu))
+    rays = wp.array(np.ascontiguousarray(vec, np.float32), dtype=wp.vec3, device=cpu)
+    outs = [wp.empty(len(vec), dtype=t, device=cpu) for t in (wp.float32, wp.int32, wp.vec3)]
+    inputs = [mesh.id, wp.vec3(*np.asarray(pnt, np.float32)), rays]
+
+    def cast() -> None:
+        launch_sliced(_warp_mesh_rays, -(-len(vec) // PEER_RUN), inputs, outs, cpu, threads)
+
+    def geomid() -> np.ndarray:
+        f = outs[1].numpy()
+        return np.where(f >= 0, owner[np.maximum(f, 0)], -1)
+
+    cast.mesh = mesh  # keep the BVH alive as long as the closure
+    return cast, geomid
+
+
+@dataclass
+class RobotScene:
+    """One row of the robot table: a model, its camera and how to describe it."""
+
+    name: str
+    model: mujoco.MjModel
+    camera: int | str = "cam"
+
+
+def _robot_scenes(quick: bool) -> list[RobotScene]:
+    if quick:
+        return [RobotScene("capsule robots", capsule_robots_model(nwalker=3, nsnake=1, ncrate=1)),
+                RobotScene("height-field terrain + robots", terrain_model(n=32, nwalker=1, nrock=1)),
+                RobotScene("mesh robots", mesh_robots_model(nwalker=2))]
+    return [RobotScene("capsule robots", capsule_robots_model()), RobotScene("height-field terrain + robots", terrain_model()),
+            RobotScene("mesh robots", mesh_robots_model())]
+
+
+def describe(model: mujoco.MjModel) -> str:
+    """The geoms of a model by type, with mesh triangles and height-field samples: '160 capsule, ...'."""
+    counts = np.bincount(model.geom_type[model.geom_type >= 0], minlength=8)
+    parts = [f"{n} {mujoco.mjtGeom(t).name[7:].lower()}" for t, n in enumerate(counts) if n and t < 8]
+    meshes = model.geom_dataid[model.geom_type == mujoco.mjtGeom.mjGEOM_MESH]
+    if len(meshes):
+        parts.append(f"{int(model.mesh_facenum[meshes].sum())} triangles")
+    for h in range(model.nhfield):
+        parts.append(f"{model.hfield_nrow[h]}x{model.hfield_ncol[h]} samples")
+    return ", ".join(parts)
+
+
+def _robot_table(scenes: list[RobotScene], width: int, height: int, repeat: int) -> None:
+    """Time each scene's camera (``DepthCamera.render`` against mj_multiRay on the same rays, and where
+    the scene is all meshes and planes against Warp's mesh_query_ray) and print the table."""
+    import os
+
+    threads = os.cpu_count() or 1
+    print(f"Robot models: float32, {width}x{height} DepthCamera (bodyexclude='auto'; mj_multiRay skips the same body); "
+          f"raysensor uses {threads} threads, mj_multiRay 1; Warp's mesh_query_ray (one wp.Mesh of every "
+          f"triangle in the world frame, planes as 2 triangles) as one launch on 1 thread and split over "
+          f"{threads}; Mrays/s best / median of {repeat} alternating rounds")
+    rows, notes = [], []
+    for sc in scenes:
+        model = sc.model
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        cam = DepthCamera(model, sc.camera, width, height)
+        pnt, vec = pixel_rays(model, data, sc.camera, width, height)
+        single_origin = np.allclose(pnt, pnt[0])
+        body = cam.excluded_body(data)
+        fns = {"raysensor": lambda: cam.render(data).depth}
+        peer, peer_geomid = multiray(model, data, pnt[0], vec, body) if single_origin else (None, None)
+        if peer is not None:
+            fns["mj_multiRay"] = peer
+        warp1 = warp_mesh_peer(model, data, pnt[0], vec, 1) if single_origin else None
+        if warp1 is not None:
+            fns["Warp, 1 thread"] = warp1[0]
+            fns[f"Warp, {threads} threads"] = warp_mesh_peer(model, data, pnt[0], vec, threads)[0]
+        times = round_times(fns, repeat)
+        frame = cam.render(data)
+        cells = [sc.name, describe(model), _rates(len(vec), times["raysensor"])]
+        if peer is not None:
+            same = np.mean(frame.geomid.ravel() == peer_geomid)
+            cells += [_rates(len(vec), times["mj_multiRay"]), f"{times['mj_multiRay'].min() / times['raysensor'].min():.1f}x",
+                      f"{geom_tests_per_ray(model, data, pnt[0], vec, width):.2f}", f"{same:.4%}"]
+        else:
+            cells += ["-"] * 4
+            notes.append(f"{sc.name}: an orthographic camera (one origin per pixel): no mj_multiRay column")
+        if warp1 is not None:
+            many = times[f"Warp, {threads} threads"]
+            warp1[0]()
+            agree = np.mean(warp1[1]() == frame.geomid.ravel())
+            cells += [_rates(len(vec), times["Warp, 1 thread"]), _rates(len(vec), many),
+                      f"{many.min() / times['raysensor'].min():.2f}x"]
+            notes.append(f"{sc.name}: Warp's mesh_query_ray hits the same geom as raysensor on {agree:.4%} of pixels")
+        else:
+            cells += ["-"] * 3
+            notes.append(f"{sc.name}: no Warp mesh_query_ray column (it runs only where every geom is a mesh or a plane)")
+        rows.append(cells)
+    print(format_table(["model", "geoms", "DepthCamera.render", "mj_multiRay", "ratio (best)", "geom tests per ray",
+                        "same geom as mj_multiRay", "Warp mesh_query_ray, 1 thread", f"Warp, {threads} threads",
+                        f"raysensor vs Warp ({threads} threads, best)"], rows))
+    for note in notes:
+        print(note)
+
+
+def _speed_of_file(args: argparse.Namespace, repeat: int, width: int, height: int) -> int:
+    """``bench speed --model FILE [--camera NAME]``: the robot table's row for the user's model."""
+    from .scene import object_id
+
+    try:
+        try:
+            model = mujoco.MjModel.from_xml_path(args.model)
+        except (ValueError, OSError) as err:  # ValueError: what mujoco raises for a file that does not load
+            raise ValueError(f"cannot load model {args.model!r}: {str(err).splitlines()[0] if str(err) else err}") from None
+        if model.ncam == 0:
+            raise ValueError(f"{args.model!r} has no camera to benchmark")
+        camera = 0 if args.camera is None else int(args.camera) if args.camera.isdigit() else args.camera
+        camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
+    except ValueError as err:
+        print(f"raysensor bench speed: error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    name = model.camera(camid).name or f"camera {camid}"
+    print(f"raysensor bench speed: {args.model}, camera {name!r}")
+    _robot_table([RobotScene(f"{Path(args.model).name} ({name})", model, camid)], width, height, repeat)
+    return 0
 
 
 # ---------------------------------------------------------------- what each effect costs
