@@ -3,11 +3,9 @@
 Run directly:   python examples/regression_vs_mj_ray.py [MODEL.xml]
 or with pytest: RAYSENSOR_MODEL=MODEL.xml python -m pytest -q examples/regression_vs_mj_ray.py
 
-Without a model it uses raysensor's built-in demo scene. raysensor casts only spheres and planes, so
-the tests first make every other geom type invisible (alpha 0) in their copy of the model: mj_ray
-then answers the same question. Each test casts with raysensor and with mj_ray and judges the
-difference with raysensor's tolerance model (``raysensor.check.compare``): float32 rounding is
-allowed, nothing else.
+Without a model it uses raysensor's built-in demo scene (planes, spheres, capsules, boxes, a
+cylinder and meshes). Each test casts with raysensor and with mj_ray and judges the difference with
+raysensor's tolerance model (``raysensor.check.compare``): float32 rounding is allowed, nothing else.
 """
 
 import os

@@ -10,7 +10,7 @@ EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
 
 
 def test_there_are_examples():
-    assert {"mobile_base_lidar.py", "regression_vs_mj_ray.py"} <= {p.name for p in EXAMPLES}
+    assert {"mobile_base_lidar.py", "regression_vs_mj_ray.py", "dm_control_style_depth.py"} <= {p.name for p in EXAMPLES}
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
@@ -32,3 +32,21 @@ def test_regression_example_passes_on_a_humanoid(tmp_path):
                           timeout=120)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "3 passed, 0 failed" in done.stdout
+
+
+def test_dm_control_style_example_sees_the_body_and_agrees_with_mj_ray(tmp_path):
+    """The dm_control-style example: its trackcom camera sees the runner, writes both images, and every
+    sampled pixel agrees with mj_ray."""
+    import re
+
+    path = Path(__file__).parent.parent / "examples" / "dm_control_style_depth.py"
+    done = subprocess.run([sys.executable, str(path), str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    body = float(re.search(r"([\d.]+)% on the runner's body", done.stdout).group(1))
+    assert body > 1.0, done.stdout
+    checked = re.search(r"(\d+) rays: (\d+) agree, (\d+) differ within rounding bands, 0 wrong geom, 0 beyond", done.stdout)
+    assert checked and int(checked.group(1)) > 3000, done.stdout
+    for name in ("runner_depth.png", "runner_depth_preview.png"):
+        assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "UserWarning" not in done.stderr  # nothing beyond the PNG's range is left to warn about
