@@ -50,3 +50,23 @@ def test_dm_control_style_example_sees_the_body_and_agrees_with_mj_ray(tmp_path)
     for name in ("runner_depth.png", "runner_depth_preview.png"):
         assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "UserWarning" not in done.stderr  # nothing beyond the PNG's range is left to warn about
+
+
+def test_demo_pictures_show_a_robots_geom_types():
+    """The built-in scene's depth camera (the README's picture) sees capsules, boxes, a cylinder and
+    meshes (a non-convex ring and the robot's head), not only spheres and planes."""
+    import mujoco
+    import numpy as np
+
+    import raysensor as rs
+    from raysensor.models import demo_model
+
+    model = demo_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    geomid = rs.DepthCamera(model, "depth", 160, 120).render(data).geomid
+    seen = {model.geom(g).name for g in np.unique(geomid[geomid >= 0])}
+    assert {"ring", "head", "upper_arm", "forearm", "pedestal", "torso", "crate", "barrel"} <= seen, seen
+    kinds = set(model.geom_type[np.unique(geomid[geomid >= 0])])
+    G = mujoco.mjtGeom
+    assert {G.mjGEOM_CAPSULE, G.mjGEOM_BOX, G.mjGEOM_MESH, G.mjGEOM_CYLINDER} <= kinds
