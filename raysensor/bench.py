@@ -651,7 +651,8 @@ def world_triangles(model: mujoco.MjModel, data: mujoco.MjData, plane_half: floa
     return np.concatenate(verts), np.concatenate(faces).astype(np.int32), np.concatenate(owner)
 
 
-def warp_mesh_peer(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray, threads: int):
+def warp_mesh_peer(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray, threads: int,
+                   ) -> tuple[Callable[[], None], Callable[[], np.ndarray]] | None:
     """Warp's own ``mesh_query_ray`` over the same rays: one ``wp.Mesh`` of :func:`world_triangles`,
     a minimal kernel (a run of 32 rays per thread; distance, face and normal out), launched as one launch on
     one CPU thread (``threads=1``) or split over ``threads`` threads as raysensor splits its launches.
