@@ -41,6 +41,29 @@ def hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np
     return vert, faces.astype(np.int32)
 
 
+# The BVH's boxes are grown by this fraction of the set's size (see _watertight_mesh).
+BOX_PAD = 1e-4
+
+
+def _watertight_mesh(vert: np.ndarray, face: np.ndarray, device: wp.Device) -> wp.Mesh:
+    """A wp.Mesh whose ray queries are watertight: Warp's ray/triangle test is (it has no cracks
+    between triangles that share vertices), but its BVH's slab test rounds, so a ray through a vertex
+    at the corner of a leaf's box can be culled with every triangle there. So the BVH is built over
+    boxes grown by ``BOX_PAD`` of the set's size (each face's box stands in for it, as a degenerate
+    triangle from its lower to its upper corner), and then the points are replaced by the faces' own
+    vertices, without a refit: the BVH keeps its grown boxes and the triangle tests run on the exact
+    triangles. Every face gets its own three points (the same values where faces share a vertex)."""
+    tri = vert[face]  # (F, 3, 3)
+    pad = np.float32(BOX_PAD * max(float(np.abs(vert).max(initial=0.0)), 1e-30))
+    lower, upper = tri.min(axis=1) - pad, tri.max(axis=1) + pad
+    boxes = np.stack([lower, upper, lower], axis=1).reshape(-1, 3)  # bounds: [lower, upper]
+    points = wp.array(boxes, dtype=wp.vec3f, device=device)
+    mesh = wp.Mesh(points, wp.array(np.arange(3 * len(face), dtype=np.int32), dtype=wp.int32, device=device),
+                   bvh_constructor="sah")
+    points.assign(wp.array(tri.reshape(-1, 3), dtype=wp.vec3f, device=device))  # in place, no refit
+    return mesh
+
+
 class TriangleSets:
     """The triangle sets of one Scene's meshes and height fields, and the ``Assets`` struct the kernel
     reads. ``slot(geom)`` gives a mesh or height-field geom's set index, building it on first use."""
@@ -97,9 +120,7 @@ class TriangleSets:
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
                      "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
-        points = wp.array(np.asarray(vert, np.float32), dtype=wp.vec3f, device=self._device)
-        indices = wp.array(face.reshape(-1), dtype=wp.int32, device=self._device)
-        entry["mesh"] = wp.Mesh(points, indices, bvh_constructor="sah") if len(face) else None
+        entry["mesh"] = _watertight_mesh(np.asarray(vert, np.float32), face, self._device) if len(face) else None
         return entry
 
     def assets(self):

@@ -92,7 +92,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
     ray_geom = _dispatch(rays, types)
-    sphere = fn.ray_sphere
+    within_rbound = fn.within_rbound
     geom_normal = _dispatch(fn.normal, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
@@ -306,7 +306,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
                     if wp.static(clipped) and cut >= zero:
-                        t = wp.where(sphere(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut) < inf, t, inf)
+                        t = wp.where(within_rbound(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut), t, inf)
                     if wp.static(exclude_per_ray):
                         t = wp.where(skip_body[l] == body, inf, t)
                     # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)

@@ -71,7 +71,7 @@ class GeomFuncs(NamedTuple):
     ray: dict  # geom type -> intersection function
     normal: dict  # geom type -> normal function
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
-    ray_sphere: wp.Function  # (o, u, centre, radius) -> t: a sphere by itself (mj_ray's rbound test)
+    within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
 
 
 @functools.cache
@@ -124,6 +124,15 @@ def geom_funcs(scalar: type) -> GeomFuncs:
 
 
     @wp.func
+    def within_rbound(o: vec3, u: vec3, c: vec3, rbound: scalar) -> bool:
+        """mj_ray's (4.0.1) test of a geom's bounding sphere, read by experiment: the ray's line passes
+        within rbound of the centre, at a point no more than rbound behind the origin."""
+        f = c - o
+        along = wp.dot(f, u)
+        perp = f - along * u
+        return wp.dot(perp, perp) <= rbound * rbound and along >= -rbound
+
+    @wp.func
     def quadric_roots(f: vec3, d: vec3, r: scalar, length: scalar):
         """Roots of |f + t d| = r (d need not be unit), stably: (real, smaller, larger). Not real
         also where mj_ray's leading coefficient |d|^2 |vec|^2 is below mjMINVAL."""
@@ -148,7 +157,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return wp.transpose(rot) * n
 
     @wp.func
-    def box_face(lo: vec3, lu: vec3, length: scalar, half: vec3, axis: int, side: scalar) -> scalar:
+    def box_face(lo: vec3, lu: vec3, length: scalar, half: vec3, axis: int, side: scalar, slack: scalar) -> scalar:
         """mj_ray's box face (axis, side): distance to the face's plane if >= 0 and the point lies in
         the face (edges inclusive), else inf; a face parallel to the ray (|vec_axis| <= mjMINVAL) is
         never hit."""
@@ -157,19 +166,19 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         ua = lu[axis]
         ok = wp.abs(ua) * length > minval
         sol = (side * half[axis] - lo[axis]) / wp.where(ok, ua, one)
-        # the face's edges widened by the rounding of the point (see roundoff)
-        seam = roundoff * wp.max(wp.max(wp.length(lo), wp.abs(sol)), wp.max(half[j], half[k]))
+        # the face's edges widened by slack times the coordinates (roundoff: see there)
+        seam = slack * wp.max(wp.max(wp.length(lo), wp.abs(sol)), wp.max(half[j], half[k]))
         inside = wp.abs(lo[j] + sol * lu[j]) <= half[j] + seam and wp.abs(lo[k] + sol * lu[k]) <= half[k] + seam
         return wp.where(ok and sol >= zero and inside, sol, inf)
 
     @wp.func
-    def ray_box_local(lo: vec3, lu: vec3, length: scalar, half: vec3):
+    def ray_box_local(lo: vec3, lu: vec3, length: scalar, half: vec3, slack: scalar):
         """(t, face) in the box's frame; face = 2 axis + (side + 1) / 2; the first nearest face in
         mj_ray's order (x-, x+, y-, y+, z-, z+) wins."""
         t = inf
         face = int(-1)
         for f in range(6):
-            sol = box_face(lo, lu, length, half, f // 2, scalar(2 * (f % 2) - 1))
+            sol = box_face(lo, lu, length, half, f // 2, scalar(2 * (f % 2) - 1), slack)
             if sol < t:
                 t = sol
                 face = f
@@ -311,7 +320,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         seam = roundoff * wp.max(wp.length(lo), wp.max(r, size[1]))  # the parts overlap by the rounding
         for cap in range(2):
             side = scalar(2 * cap - 1)
-            sol = box_face(lo, lu, length, vec3(r, r, size[1]), 2, side)  # the cap's plane, then its disc:
+            sol = box_face(lo, lu, length, vec3(r, r, size[1]), 2, side, roundoff)  # the cap's plane, then its disc:
             x = lo[0] + sol * lu[0]
             y = lo[1] + sol * lu[1]
             if sol < t and wp.sqrt(x * x + y * y) <= r + seam:
@@ -336,7 +345,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     def box(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
             assets: Assets):
         lo, lu = to_local(o, u, pos, rot)
-        return ray_box_local(lo, lu, length, size)
+        return ray_box_local(lo, lu, length, size, roundoff)
 
     @wp.func
     def box_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
@@ -346,8 +355,14 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     @wp.func
     def mesh(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
              assets: Assets):
-        """The mesh's own triangles, two-sided; part: the face."""
+        """The mesh's own triangles, two-sided; part: the face. As mj_ray, only where the ray meets the
+        box of half-sizes ``geom_size`` (which holds the mesh unless the size was changed at run time)."""
         lo, lu = to_local(o, u, pos, rot)
+        t_box, face = ray_box_local(lo, lu, length, size, zero)  # mj_ray's test, without a seam
+        # a flat box (a size set to 0 at run time) holds no mesh: mj_ray then hits it only where a
+        # ray's rounding lands exactly on the box
+        if t_box == inf or size[0] <= zero or size[1] <= zero or size[2] <= zero:
+            return inf, int(-1)
         return ray_triangles(lo, lu, limit, data, assets)
 
     @wp.func
@@ -383,19 +398,19 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         lo, lu = to_local(o, u, pos, rot)
         hs = assets.hfield_size[data]
         base = half * hs[3]
-        t, bface = ray_box_local(lo + vec3(zero, zero, base), lu, length, vec3(hs[0], hs[1], base))
+        t, bface = ray_box_local(lo + vec3(zero, zero, base), lu, length, vec3(hs[0], hs[1], base), roundoff)
         part = -1 - bface
         top = half * hs[2]
         top_half = vec3(hs[0], hs[1], top)
         top_o = lo - vec3(zero, zero, top)
-        t_top, top_face = ray_box_local(top_o, lu, length, top_half)
+        t_top, top_face = ray_box_local(top_o, lu, length, top_half, roundoff)
         if t_top < inf:
             tt, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets)
             if tt < t:
                 t = tt
                 part = face
             for f in range(4):
-                sol = box_face(top_o, lu, length, top_half, f // 2, scalar(2 * (f % 2) - 1))
+                sol = box_face(top_o, lu, length, top_half, f // 2, scalar(2 * (f % 2) - 1), roundoff)
                 if sol < t:
                     p = lo + sol * lu
                     # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
@@ -421,4 +436,4 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, ray_sphere)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, within_rbound)

@@ -310,12 +310,13 @@ class Scene(RebuildOnLoad):
         for t in table.types:
             of = np.flatnonzero(types == t)
             own[of] = GEOM_TYPES[t].rbound(size[of], set_radius[of])
-        # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray misses: a geom
-        # grown at run time without its rbound is clipped to that sphere; it needs the test (cut)
+        # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray's line misses (see
+        # intersect.within_rbound): a geom grown at run time without its rbound is clipped by it, so it
+        # needs the test (cut); a geom inside its rbound passes it wherever it is hit
         rb = self.model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
-        rbound = np.where(rb > 0, np.minimum(rb, own), own)
-        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, rbound, finite)
+        # culling bounds the geom's own extent: a clipped geom is hit where it sticks out of rbound too
+        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, own, finite)
         s = self._scalar
         dev = self.device
         quat = quat_end = None
