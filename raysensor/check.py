@@ -59,9 +59,11 @@ def mj_ray_geom(model: mujoco.MjModel, data: mujoco.MjData, geom: int, pnt, vec)
     -1 on a miss."""
     pnt, vec = np.asarray(pnt, np.float64), np.asarray(vec, np.float64)
     rbound = model.geom_rbound[geom]
-    if rbound > 0 and mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom], [rbound, 0, 0], pnt, vec,
-                                         GEOM_SPHERE, None) < 0:
-        return -1.0
+    if rbound > 0:  # mj_ray's bounding-sphere test (raysensor.intersect's within_rbound)
+        f = data.geom_xpos[geom] - pnt
+        along = f @ vec / np.linalg.norm(vec)
+        if f @ f - along * along > rbound * rbound or along < -rbound:
+            return -1.0
     t = int(model.geom_type[geom])
     if t == GEOM_MESH:
         return mujoco.mj_rayMesh(model, data, geom, pnt, vec, None)
@@ -112,9 +114,10 @@ class _Geometry:
     """Per-ray float64 geometry of one geom per ray (with its normal there, zeros on a miss), for the
     bounds."""
 
-    def __init__(self, model, data, o, u, gid, normal, length=None):
+    def __init__(self, model, data, o, u, gid, normal, length=None, vec=None):
         g = np.maximum(gid, 0)
         self.length = np.ones(len(u)) if length is None else length
+        self.vec = u * self.length[:, None] if vec is None else vec  # as given: mj_ray's edges depend on its bits
         self.model, self.data, self.gid = model, data, gid
         self.valid = gid >= 0
         gtype = model.geom_type[g]
@@ -162,10 +165,10 @@ class _Geometry:
             return out
         # mj_ray's b^2 - ac loses about |f|^2 / (r cos) in float64 (also in its other quadrics)
         ref = 4 * U64 * self.f**2 / np.maximum(r * cos, 2 * np.sqrt(U64) * self.f)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ref_other = np.where(np.isfinite(self.rho), 4 * U64 * self.f**2 / np.maximum(self.rho * self.cos, 1e-300),
-                                 0.0)
-        return out + np.where(self.sphere, ref, np.where(self.other, np.minimum(ref_other, 1e300), 0.0))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # rho is inf on flat faces
+            ref_other = np.where(np.isfinite(self.rho), 4 * U64 * self.f**2 / np.maximum(
+                self.rho * self.cos, 2 * np.sqrt(U64) * self.f), 0.0)
+        return out + np.where(self.sphere, ref, np.where(self.other, ref_other, 0.0))
 
     def on_surface(self, eps: float) -> np.ndarray:
         """Rays whose origin is within rounding of this sphere's or plane's surface: either root may be
@@ -173,11 +176,15 @@ class _Geometry:
         tol = 4 * (eps + U64) * self.S
         return (self.sphere & (np.abs(self.f - self.r) <= tol)) | (self.plane & (np.abs(self.nw) <= tol))
 
-    def probe(self, rays: np.ndarray, eps: float, t: np.ndarray, target: np.ndarray | None = None) -> np.ndarray:
-        """For the other types, at the given ray indices: does mj_ray's answer for this geom change
-        when the ray is moved by the band's width, across itself (4 directions) or along itself? With
-        ``target`` (distances), the question is whether a moved ray lands nearer to it than the
-        unmoved one: a jump in the surface (a non-convex mesh's silhouette, an origin on a surface)."""
+    def probe(self, rays: np.ndarray, eps: float, t: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """For the other types, at the given ray indices: is the other answer (distance ``target``,
+        < 0 for a miss) one that mj_ray gives this geom for a ray within the band's width of this one?
+        True if the origin lies on the surface (either root, or none, may be found), if a ray moved
+        across itself (8 directions, 3 distances) or along itself hits where this one misses or the other way
+        round, if a moved ray lands nearer to ``target`` than this one does (a jump in the surface: a
+        seam that mj_ray's own rounding opens, a non-convex mesh's silhouette), or if ``target`` lies
+        within the range of the moved rays' distances (an edge between two faces). Where this ray
+        misses and the other cast hits, rays aimed at points near that hit are tried too."""
         out = np.zeros(len(rays), bool)
         if not len(rays):
             return out
@@ -185,29 +192,44 @@ class _Geometry:
         for k, i in enumerate(rays):
             g = int(self.gid[i])
             o, u = self.o[i], self.u[i]
-            # the band's width, times sqrt(2): one of the four sideways moves then crosses any edge
-            # within the band
-            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + bound[i])
+            # the band's width across the ray: the rounding of the coordinates, and the distance bound
+            # as it moves the hit point across the ray (times cos: a grazing ray's long distance error
+            # is mostly along the surface); times sqrt(2), so that a sideways move crosses any edge
+            # within it. Triangle sets find their face in float32 whatever the precision (Warp's BVH).
+            e = max(eps, U32) if self.model.geom_type[g] in (GEOM_MESH, GEOM_HFIELD) else eps
+            across_bound = bound[i] * self.cos[i] if np.isfinite(bound[i]) else 0.0
+            width = np.sqrt(2) * (4 * (e + U64) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
             e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(u, e1)
-            vec = u * self.length[i]  # mj_ray's answer at an edge depends on vec's own rounding
+            # the diagonals too: an axis-aligned edge can lie along e1 or e2
+            across = (e1, e2, (e1 + e2) / np.sqrt(2), (e1 - e2) / np.sqrt(2))
+            vec = self.vec[i]
             base = mj_ray_geom(self.model, self.data, g, o, vec) * self.length[i]
-            moved = [mj_ray_geom(self.model, self.data, g, o + width * sgn * e, vec) * self.length[i]
-                     for e in (e1, e2, u) for sgn in (-1.0, 1.0)]
-            if 0 <= base <= width:  # the origin lies on the surface: either root, or none, may be found
+            if 0 <= base <= width:
                 out[k] = True
-            elif target is None:
-                out[k] = any((m >= 0) != (base >= 0) for m in moved)
-            else:
-                gap = abs(base - target[i]) if base >= 0 else np.inf
-                out[k] = any(m >= 0 and abs(m - target[i]) < gap / 2 for m in moved) or \
-                    any((m >= 0) != (base >= 0) for m in moved)
+                continue
+            # at a few distances up to the width: a sliver (a mesh's open edge) can lie within it
+            moved = [mj_ray_geom(self.model, self.data, g, o + width * step * e, vec) * self.length[i]
+                     for e in (*across, u) for step in (-1.0, -0.25, -1 / 16, 1 / 16, 0.25, 1.0)]
+            if target[i] >= 0 and base < 0:
+                # our hit has no counterpart here: aim rays at points within the width of our hit
+                # point (a corner or vertex can be too small for the moves above to meet it)
+                aim = o + target[i] * u + width * np.random.default_rng(i).uniform(-1, 1, (48, 3))
+                moved += [mj_ray_geom(self.model, self.data, g, o, (p - o) / np.linalg.norm(p - o) * self.length[i])
+                          for p in aim]
+            gap = abs(base - target[i]) if base >= 0 else np.inf
+            found = [m for m in (base, *moved) if m >= 0]
+            out[k] = any((m >= 0) != (base >= 0) for m in moved) or (target[i] >= 0 and (
+                any(abs(m - target[i]) < gap / 2 for m in found)  # a jump: some moved ray lands near ours
+                or min(found, default=np.inf) <= target[i] <= max(found, default=-np.inf)))  # within their range
         return out
 
-    def in_band(self, eps: float, rays: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
+    def in_band(self, eps: float, rays: np.ndarray | None = None, t: np.ndarray | None = None,
+                target: np.ndarray | None = None) -> np.ndarray:
         """Rays for which hit/miss of this geom is within rounding (see module docstring); the other
-        types are probed at ``rays`` (indices; distance ``t`` there, 0 on a miss) only."""
+        types are probed at ``rays`` (indices; distance ``t`` there, 0 on a miss; ``target`` the
+        other cast's distance, < 0 for a miss) only."""
         tol = 4 * (eps + U64) * self.S
         r = np.where(self.r > 0, self.r, 1.0)
         sph = np.abs(self.h - self.r) <= tol + 2 * U64 * self.f**2 / r
@@ -224,7 +246,7 @@ class _Geometry:
         band = self.on_surface(eps) | (self.sphere & sph) | (self.plane & pla)
         if rays is not None:
             rays = rays[self.other[rays]]
-            band[rays] = self.probe(rays, eps, t)
+            band[rays] = self.probe(rays, eps, t, target)
         return band
 
 
@@ -269,8 +291,9 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     g_ref = np.asarray(reference.geomid).reshape(-1)
     t_ours = np.asarray(hits.dist, dtype=np.float64).reshape(-1) * length
     t_ref = np.asarray(reference.dist, dtype=np.float64).reshape(-1) * length
-    geo_ours = _Geometry(model, data, o, u, g_ours, np.asarray(hits.normal).reshape(-1, 3), length)
-    geo_ref = _Geometry(model, data, o, u, g_ref, np.asarray(reference.normal).reshape(-1, 3), length)
+    vec = np.asarray(vec, dtype=np.float64).reshape(-1, 3)
+    geo_ours = _Geometry(model, data, o, u, g_ours, np.asarray(hits.normal).reshape(-1, 3), length, vec)
+    geo_ref = _Geometry(model, data, o, u, g_ref, np.asarray(reference.normal).reshape(-1, 3), length, vec)
 
     both = (g_ours >= 0) & (g_ref >= 0)
     dt = np.where(both, np.abs(t_ours - t_ref), 0.0)
@@ -283,9 +306,11 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     # the answers differ
     ours_nearer = (g_ours >= 0) & ((g_ref < 0) | (t_ours < t_ref))
     differ = ~same & ~near_tie
+    # (for those, the question is whether our answer is one mj_ray gives that geom within the band)
+    ours_t = np.where(g_ours >= 0, t_ours, -1.0)
     flip_ok = np.where(ours_nearer,
-                       geo_ours.in_band(eps, np.flatnonzero(differ & ours_nearer), np.maximum(t_ours, 0)),
-                       geo_ref.in_band(eps, np.flatnonzero(differ & ~ours_nearer), np.maximum(t_ref, 0)))
+                       geo_ours.in_band(eps, np.flatnonzero(differ & ours_nearer), np.maximum(t_ours, 0), ours_t),
+                       geo_ref.in_band(eps, np.flatnonzero(differ & ~ours_nearer), np.maximum(t_ref, 0), ours_t))
 
     status = np.full(len(u), AGREE, np.int8)
     far_off = same & (dt > bound)

@@ -60,21 +60,26 @@ def normal_ok(model, data, pnt, vec, hits, ref, kind, status, tol):
             continue
         if t in (MESH, HFIELD) and (kind[i] in EDGE_KINDS or kind[i] in (K["face_parallel"], K["hf_side"])):
             continue
-        q = _local(data, g, pnt[i] + ref.dist[i] * vec[i])
         n = hits.normal[i] @ data.geom_xmat[g].reshape(3, 3)
         s = model.geom_size[g]
         slack = 1e-5 * max(1.0, np.abs(pnt[i]).max(), np.abs(s).max(), ref.dist[i] * np.linalg.norm(vec[i]))
-        cands = []
-        if t == BOX:
-            cands = [np.eye(3)[a] * np.sign(q[a]) for a in range(3) if abs(abs(q[a]) - s[a]) <= slack]
-        elif t in (CYLINDER, CAPSULE):
-            rad = np.hypot(q[0], q[1])
-            if t == CYLINDER and abs(abs(q[2]) - s[1]) <= slack:
-                cands.append(np.array([0, 0, np.sign(q[2])]))
-            if abs(rad - s[0]) <= slack and rad > 0:
-                cands.append(np.array([q[0] / rad, q[1] / rad, 0]))
-        if len(cands) < 2 or not any(1 - n @ c <= tol for c in cands):
-            ok[i] = False
+        # at either hit point (ours may lie at an edge or rim that mj_ray's does not: a ray grazing a
+        # rim, or lying in a face's plane, meets the surface along a segment), the faces that meet
+        # there; at an edge, any of them will do
+        at_edge = False
+        for dist in (ref.dist[i], hits.dist[i]):
+            q = _local(data, g, pnt[i] + dist * vec[i])
+            cands = []
+            if t == BOX:
+                cands = [np.eye(3)[a] * np.sign(q[a]) for a in range(3) if abs(abs(q[a]) - s[a]) <= slack]
+            elif t in (CYLINDER, CAPSULE):
+                rad = np.hypot(q[0], q[1])
+                if t == CYLINDER and abs(abs(q[2]) - s[1]) <= slack:
+                    cands.append(np.array([0, 0, np.sign(q[2])]))
+                if abs(rad - s[0]) <= slack and rad > 0:
+                    cands.append(np.array([q[0] / rad, q[1] / rad, 0]))
+            at_edge |= len(cands) >= 2 and any(1 - n @ c <= tol for c in cands)
+        ok[i] = at_edge
     return ok
 
 
@@ -93,15 +98,6 @@ def check_rays(model, data, pnt, vec, kind, precision, f):
     return ref
 
 
-# Open (issue 9): these families still find a few disagreements per thousand rays that the tolerance
-# model does not explain, all at edges, seams and on-surface origins (capsule seams, cylinder rims,
-# mesh edges and vertices, height-field sides, rays from inside); they run and report, but do not fail
-# the suite until those are fixed or shown to be rounding.
-EDGE_CASES_OPEN = pytest.mark.xfail(reason="issue 9: disagreements at edges, seams and on-surface origins",
-                                    strict=False)
-
-
-@EDGE_CASES_OPEN
 @pytest.mark.parametrize("family,seed", SCENES)
 def test_every_type_every_filter_float32(family, seed):
     model, data = make_scene(family, seed)
@@ -114,7 +110,6 @@ def test_every_type_every_filter_float32(family, seed):
             assert len(np.unique(model.geom_type[ref.geomid[ref.geomid >= 0]])) >= 4
 
 
-@EDGE_CASES_OPEN
 @pytest.mark.parametrize("family,seed", SCENES[:3] + SCENES[-1:])
 def test_every_type_every_filter_float64(family, seed):
     model, data = make_scene(family, seed)
@@ -124,7 +119,6 @@ def test_every_type_every_filter_float64(family, seed):
         check_rays(model, data, pnt, vec, kind, "float64", f)
 
 
-@EDGE_CASES_OPEN
 @pytest.mark.parametrize("seed", range(2))
 @pytest.mark.parametrize("name", list(TYPES))
 def test_per_type(name, seed):
@@ -198,7 +192,6 @@ def test_flex_is_not_hit_by_mj_ray_and_not_warned():
         rs.Scene(model, strict=True)
 
 
-@EDGE_CASES_OPEN
 def test_stale_rbound_after_size_change():
     """mj_ray 4.0.1 pre-tests geom_rbound: a geom enlarged at run time is clipped to its old
     bounding sphere; raysensor must give the same answers."""
@@ -256,7 +249,6 @@ DEGENERATE = textwrap.dedent("""
 """)
 
 
-@EDGE_CASES_OPEN
 def test_degenerate_geoms_never_crash():
     """Zero sizes set at run time: raysensor gives mj_ray's answer or raises ValueError, and never
     crashes (run in a subprocess; mj_ray itself returns -1 or a point/flat hit, see the rules)."""
