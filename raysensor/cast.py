@@ -83,8 +83,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
     ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
     between two states: positions interpolated linearly, orientations by slerp; ``clipped=True``
-    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` (those that outgrew
-    their geom_rbound at run time)."""
+    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` and its box test to
+    those with ``geom_box_clip`` (geoms that outgrew their geom_rbound, meshes their geom_size, at
+    run time)."""
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
     vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
@@ -92,7 +93,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
     ray_geom = _dispatch(rays, types)
-    within_rbound = fn.within_rbound
+    within_rbound, within_size_box = fn.within_rbound, fn.within_size_box
     geom_normal = _dispatch(fn.normal, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
@@ -160,6 +161,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
         geom_size: wp.array(dtype=vec3),
         geom_cut: wp.array(dtype=scalar),  # >= 0: mj_ray's geom_rbound test applies (the geom outgrew it)
+        geom_box_clip: wp.array(dtype=wp.int32),  # 1: mj_ray's geom_size box test applies (a mesh outgrew it)
         nplane: int,
         geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
         geom_rot: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
@@ -299,14 +301,22 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     ntest += TILE
                 r = geom_rot[w, j]
                 cut = geom_cut[j]
+                box_clip = int(0)
+                if wp.static(clipped):
+                    box_clip = geom_box_clip[j]
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
                         p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
                                        tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
-                    if wp.static(clipped) and cut >= zero:
-                        t = wp.where(within_rbound(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut), t, inf)
+                    if wp.static(clipped):  # mj_ray's pre-tests, where a size changed at run time (see scene.py)
+                        if cut >= zero:
+                            t = wp.where(within_rbound(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut),
+                                         t, inf)
+                        if box_clip != 0:
+                            t = wp.where(within_size_box(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l],
+                                                         p, r, size), t, inf)
                     if wp.static(exclude_per_ray):
                         t = wp.where(skip_body[l] == body, inf, t)
                     # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)

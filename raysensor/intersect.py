@@ -72,6 +72,7 @@ class GeomFuncs(NamedTuple):
     normal: dict  # geom type -> normal function
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
     within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
+    within_size_box: wp.Function  # (o, u, length, pos, rot, size) -> bool: mj_ray's mesh box test
 
 
 @functools.cache
@@ -131,6 +132,15 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         along = wp.dot(f, u)
         perp = f - along * u
         return wp.dot(perp, perp) <= rbound * rbound and along >= -rbound
+
+    @wp.func
+    def within_size_box(o: vec3, u: vec3, length: scalar, pos: vec3, rot: mat33, size: vec3) -> bool:
+        """mj_ray's test of a mesh geom's box of half-sizes geom_size (its faces, without a seam). A
+        flat box (a size set to 0 at run time) holds no mesh: mj_ray then hits it only where a ray's
+        rounding lands exactly on the box, and raysensor not at all."""
+        lo, lu = to_local(o, u, pos, rot)
+        t, face = ray_box_local(lo, lu, length, size, zero)
+        return t < inf and size[0] > zero and size[1] > zero and size[2] > zero
 
     @wp.func
     def quadric_roots(f: vec3, d: vec3, r: scalar, length: scalar):
@@ -355,14 +365,10 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     @wp.func
     def mesh(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
              assets: Assets):
-        """The mesh's own triangles, two-sided; part: the face. As mj_ray, only where the ray meets the
-        box of half-sizes ``geom_size`` (which holds the mesh unless the size was changed at run time)."""
+        """The mesh's own triangles, two-sided; part: the face. (mj_ray also tests the box of
+        half-sizes ``geom_size`` first: the kernel does so with :func:`within_size_box` only where that
+        box no longer holds the mesh, a size changed at run time.)"""
         lo, lu = to_local(o, u, pos, rot)
-        t_box, face = ray_box_local(lo, lu, length, size, zero)  # mj_ray's test, without a seam
-        # a flat box (a size set to 0 at run time) holds no mesh: mj_ray then hits it only where a
-        # ray's rounding lands exactly on the box
-        if t_box == inf or size[0] <= zero or size[1] <= zero or size[2] <= zero:
-            return inf, int(-1)
         return ray_triangles(lo, lu, limit, data, assets)
 
     @wp.func
@@ -436,4 +442,4 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, within_rbound)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, within_rbound, within_size_box)

@@ -117,7 +117,8 @@ class Poses(NamedTuple):
     rot: wp.array  # (W, n) rows = local axes
     size: wp.array  # (n,) geom_size as the model has it now
     cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
-    clipped: bool  # some geom has cut >= 0
+    box_clip: wp.array  # (n,) 1 where mj_ray's geom_size box test can clip a mesh, else 0
+    clipped: bool  # some geom has cut >= 0 or box_clip
     order: wp.array  # (W, nbounded) table indices of the bounded geoms in tree order
     node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
     node_radius: wp.array  # (W, 2L)
@@ -315,6 +316,9 @@ class Scene(RebuildOnLoad):
         # needs the test (cut); a geom inside its rbound passes it wherever it is hit
         rb = self.model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
+        # and tests a mesh against the box of half-sizes geom_size, which holds it unless a size changed
+        meshes = types == GEOM_MESH
+        box_clip = meshes & (np.any(self._sets.extents(table.dataid) > size, axis=1) | np.any(size <= 0, axis=1))
         # culling bounds the geom's own extent: a clipped geom is hit where it sticks out of rbound too
         order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, own, finite)
         s = self._scalar
@@ -327,7 +331,8 @@ class Scene(RebuildOnLoad):
         frozen = self._frozen
         return Poses(
             table, len(worlds), batched, xpos, frozen("rot", np.swapaxes(xmat, -1, -2), wp.types.matrix((3, 3), s)),
-            frozen("size", size, wp.types.vector(3, s)), frozen("cut", cut, s), bool((cut >= 0).any()),
+            frozen("size", size, wp.types.vector(3, s)), frozen("cut", cut, s),
+            frozen("box_clip", box_clip.astype(np.int32), wp.int32), bool((cut >= 0).any() or box_clip.any()),
             frozen("order", order, wp.int32), node_pos, frozen("node_radius", node_radius, s), member_pos,
             frozen("member_radius", member_radius, s), xpos_end, quat, quat_end, self._sets.assets())
 
@@ -540,11 +545,11 @@ class Scene(RebuildOnLoad):
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
             moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
-        inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size, state.cut,
-                  table.nplane, geom_pos, state.rot, *moving[:3], state.order, recentred(state.member_pos),
-                  state.member_radius, recentred(state.node_pos), state.node_radius, state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride,
-                  arg(dirs, vec3), vec_wstride, arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray,
-                  image_width]
+        inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
+                  state.cut, state.box_clip, table.nplane, geom_pos, state.rot, *moving[:3], state.order,
+                  recentred(state.member_pos), state.member_radius, recentred(state.node_pos), state.node_radius,
+                  state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
+                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]
         ntile = tile_count(1, nray, image_width)
         launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads)
         if not on_cpu:

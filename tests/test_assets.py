@@ -91,3 +91,22 @@ def test_the_ray_warp_culls_at_a_vertex_hits():
     near = first_hit(assets._watertight_mesh(vert, face, device))
     assert near == pytest.approx(4.9343405, rel=1e-6)  # the face mj_ray hits at that vertex
     assert first_hit(plain) > near + 1  # Warp's own BVH: the far side (if this fails, Warp got robust)
+
+
+def test_mesh_clipped_by_a_shrunk_geom_size():
+    """mj_ray tests a mesh against the box of half-sizes geom_size first: shrunk at run time, it cuts
+    the mesh, and raysensor cuts it the same way (with the test compiled in only then)."""
+    model, data = _ico_model()
+    rng = np.random.default_rng(3)
+    pnt = data.geom_xpos[0] + rng.normal(size=(3000, 3)) * 4
+    vec = data.geom_xpos[0] + rng.normal(size=(3000, 3)) * 1.2 - pnt
+    scene = rs.Scene(model)
+    for scale in (1.0, 0.5):
+        model.geom_size[0] = model.mesh_vert[:model.mesh_vertnum[0]].max(axis=0) * scale
+        scene.update(data)
+        hits = scene.cast(pnt, vec)
+        ref = mj_ray_reference(model, data, pnt, vec)
+        cmp = compare(model, data, pnt, vec, hits, ref)
+        assert cmp.ok, cmp.summary()
+        assert scene._poses.clipped == (scale < 1)
+    assert (ref.geomid >= 0).mean() > 0.2
