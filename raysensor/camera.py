@@ -293,8 +293,7 @@ class DepthCamera(RebuildOnLoad):
         # one ray per pixel: their cosines in the output precision (for depth)
         self._cos_image = (self._cos.reshape(self.height, self.width).astype(PRECISIONS[precision][1])
                            if self._nsub == 1 else None)
-        if self.effects is not None:  # the pixel rays in the kernel's precision, converted once
-            self._effect_rays = self._rays.astype(PRECISIONS[precision][1])
+        self._cast_rays = self._rays.astype(PRECISIONS[precision][1])  # in the kernel's precision, converted once
         if self.motion is not None:  # a rolling shutter: the rows read top to bottom; each cast ray's row
             self._offsets = np.arange(self.height) / self.height * self.motion.readout_time
             self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
@@ -357,10 +356,9 @@ class DepthCamera(RebuildOnLoad):
                 hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast(
                     pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
             else:
-                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray,
-                                      lambda i, body, poses: self.scene.cast_frame(pos[i], rot[i], self._rays, bodyexclude=body,
-                                                                            poses=poses, image_width=self.width * self._nsub,
-                                                                            threads=threads))
+                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
+                                      self.scene.cast_frame(pos[i], rot[i], self._cast_rays, bodyexclude=body, poses=poses,
+                                                            image_width=self.width * self._nsub, threads=threads))
         B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
@@ -377,7 +375,7 @@ class DepthCamera(RebuildOnLoad):
                 pick, found = np.arange(B * P) * k2 + sub.ravel(), None
             else:
                 pick, found = self.effects.pick_returns(dist.reshape(B, -1), geomid.reshape(B, -1),
-                                                        normal.reshape(B, -1, 3), self._effect_rays, rot, threads)
+                                                        normal.reshape(B, -1, 3), self._cast_rays, rot, threads)
                 if self.effects.divergence.returns is not None:  # a trailing axis of returns
                     shape = (*shape, self.effects.divergence.returns)
                 pick = pick.ravel()
@@ -393,13 +391,13 @@ class DepthCamera(RebuildOnLoad):
                 np.take(world_dirs.reshape(-1, 3), pick, axis=0)
             dist, status, intensity = self.effects.apply(
                 dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
-                chosen.reshape(-1, 3).astype(self._effect_rays.dtype), P, np.eye(3)[None], 0, keys, count,
+                chosen.reshape(-1, 3).astype(self._cast_rays.dtype), P, np.eye(3)[None], 0, keys, count,
                 threads=threads)
         elif self.effects is not None:
             shared = k2 == 1  # one pixel ray each: the same in every world
             dist, status, intensity = self.effects.apply(
                 dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
-                self._effect_rays if shared else rays, 0 if shared else dist.size // B, rot, 1, keys, count,
+                self._cast_rays if shared else rays, 0 if shared else dist.size // B, rot, 1, keys, count,
                 threads=threads)
         image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
         cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)

@@ -184,8 +184,7 @@ class Lidar(RebuildOnLoad):
         # the cast's site-frame rays: the pattern's, or with BeamDivergence each beam's sub-rays (beam-major)
         self._rays = self.pattern.directions if div is None else cone_rays(self.pattern.directions, div)
         self._origins = self.pattern.origins if div is None else np.repeat(self.pattern.origins, div.subrays, axis=0)
-        if self.effects is not None:  # the directions in the kernel's precision, converted once
-            self._directions = self._rays.astype(PRECISIONS[precision][1])
+        self._directions = self._rays.astype(PRECISIONS[precision][1])  # in the kernel's precision, converted once
         self._shared_origin = not np.any(self.pattern.origins)
 
     @property
@@ -246,7 +245,7 @@ class Lidar(RebuildOnLoad):
         bodies, nray = self._bodies(worlds), len(self._rays)
         if self._shared_origin:  # rotated in the kernel
             dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                                  self.scene.cast_frame(pos[i], rot[i], self._rays, bodyexclude=body,
+                                                  self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body,
                                                                         poses=poses, threads=threads))
         else:
             rot_t = np.swapaxes(rot, -1, -2)
