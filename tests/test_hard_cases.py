@@ -1,4 +1,4 @@
-"""Hard cases stay stable: each family of raysensor.bench.hard_cases judged against float64 mj_ray with
+"""Hard cases stay stable: each family of raysensor.hard_cases judged against float64 mj_ray with
 the tolerance model (raysensor.check), in float32 and float64; property tests with hypothesis."""
 
 import sys
@@ -11,10 +11,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import raysensor as rs
-from raysensor import bench
+from raysensor import bench, hard_cases
 from raysensor.check import U32, U64, UNIT_ROUNDOFF, compare, distance_bound, mj_ray_reference, surface_residual
 
-CASES = {case.name: case for case in bench.hard_cases(n=1500, seed=1)}
+CASES = {case.name: case for case in hard_cases.hard_cases(n=1500, seed=1)}
 PLANET = "planet-sized ground sphere from 1 cm above"
 PROPERTY = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -160,7 +160,7 @@ def test_origins_exactly_on_the_surface_return_zero(precision, reference):
 def test_exact_ties_go_to_the_lowest_geom_id(precision, reference):
     name = "coincident and nearly coincident spheres"
     hits, ref = cast(CASES[name], precision), reference[name]
-    twins = np.arange(1, bench.COINCIDENT)  # identical to geom 0: never reported, by mj_ray or by us
+    twins = np.arange(1, hard_cases.COINCIDENT)  # identical to geom 0: never reported, by mj_ray or by us
     assert not np.isin(ref.geomid, twins).any() and not np.isin(hits.geomid, twins).any()
     assert (hits.geomid == 0).sum() > 50 and (ref.geomid == 0).sum() > 50
 
@@ -197,7 +197,7 @@ def test_rays_exactly_parallel_to_a_plane_miss_it(precision):
 @pytest.fixture(scope="module")
 def layout():
     """One float32 Scene over the mocap layout (kernel compiled once), and a reusable MjData."""
-    model, data = bench.offset_model()
+    model, data = hard_cases.offset_model()
     return model, data, rs.Scene(model)
 
 
@@ -208,7 +208,7 @@ def posed(model, data, shift):
 
 
 def rays(model, data, seed, n=48):
-    return bench.layout_rays(model, data, np.random.default_rng(seed), n)
+    return hard_cases.layout_rays(model, data, np.random.default_rng(seed), n)
 
 
 def cast_judged(model, data, scene, pnt, vec):
