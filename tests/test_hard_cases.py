@@ -16,6 +16,13 @@ from raysensor.check import U32, U64, UNIT_ROUNDOFF, compare, distance_bound, mj
 
 CASES = {case.name: case for case in hard_cases.hard_cases(n=1500, seed=1)}
 PLANET = "planet-sized ground sphere from 1 cm above"
+FLAT_ELLIPSOID = "flat ellipsoid (1 x 1 x 1e-3) edge-on and face-on"
+AT_FEATURES = {"box edges, corners and rays along faces", "cylinder rims, caps and axis-parallel rays",
+               "origins inside and on capsule, cylinder, box, ellipsoid, mesh",
+               "mesh shared edges and vertices (convex and star)", "height-field cell edges, sides and base"}
+NEW_TYPES = {"1 mm x 20 m capsule 200 m away, grazing", FLAT_ELLIPSOID, *AT_FEATURES}
+EVERY_NEAR, EVERY_FAR = ("every type, scene and sensor near the origin",
+                         "every type, scene and sensor 1e5 m from the origin")
 PROPERTY = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
@@ -56,15 +63,18 @@ def test_float64_within_the_model_and_1e9(name, reference):
     hits = cast(case, "float64")
     cmp = compare(case.model, case.data, case.pnt, case.vec, hits, ref, "float64")
     assert cmp.ok, cmp.summary()
-    assert (cmp.status == 0).mean() > 0.99, cmp.summary()
+    # rays aimed exactly at edges, corners, rims, vertices or surfaces fall on either side of them in
+    # float64 too (within the rounding bands): there fewer rays agree outright
+    assert (cmp.status == 0).mean() > (0.8 if name in AT_FEATURES else 0.99), cmp.summary()
     # 1e-9 relative wherever the problem allows it: where the model's float64 bound (with mj_ray's own
     # rounding) is below 1e-9 t. Not at exact tangency, at plane angles under ~4e-6 rad, nor anywhere
-    # on the planet, where mj_ray's float64 quadratic alone is off by more (test_planet_float64)
+    # on the planet or the flat ellipsoid, where mj_ray's float64 quadratic alone is off by more
+    # (test_planet_float64_against_exact, test_flat_ellipsoid_float64_against_exact)
     length = np.linalg.norm(case.vec, axis=1)
     t = np.maximum(ref.dist * length, 1e-3)
     agree = (cmp.status == 0) & (ref.geomid >= 0)
     conditioned = agree & (cmp.bound <= 1e-9 * t)
-    assert conditioned.sum() > 0.6 * agree.sum() or name == PLANET
+    assert conditioned.sum() > 0.6 * agree.sum() or name in (PLANET, FLAT_ELLIPSOID)
     rel = np.abs(hits.dist - ref.dist) * length / t
     assert np.all(rel[conditioned] < 1e-9)
 
@@ -102,6 +112,63 @@ def test_planet_float64_against_exact(reference):
     hit = exact >= 0
     for dist in (hits.dist, ref.dist):  # raysensor and mj_ray alike
         assert np.all(np.abs(dist - exact)[hit] <= allowed[hit])
+
+
+def exact_ellipsoid(o, v, c, xmat, size) -> float:
+    """mj_ray's ellipsoid (the ray in the geom frame, scaled to the unit sphere) in 60-digit decimal
+    arithmetic on the float64 inputs; -1 on a miss."""
+    R = [[Decimal(float(x)) for x in row] for row in np.reshape(xmat, (3, 3))]
+    o, v, c, s = ([Decimal(float(x)) for x in a] for a in (o, v, c, size))
+    f = [sum(R[k][i] * (o[k] - c[k]) for k in range(3)) / s[i] for i in range(3)]
+    d = [sum(R[k][i] * v[k] for k in range(3)) / s[i] for i in range(3)]
+    a, b = sum(x * x for x in d), sum(x * y for x, y in zip(f, d))
+    disc = b * b - a * (sum(x * x for x in f) - 1)
+    if disc < 0:
+        return -1.0
+    t0, t1 = (-b - disc.sqrt()) / a, (-b + disc.sqrt()) / a
+    return float(t0 if t0 >= 0 else t1 if t1 >= 0 else -1)
+
+
+def test_flat_ellipsoid_float64_against_exact(reference):
+    """Seen face-on, the 1e-3-flat ellipsoid scaled to the unit sphere puts the origin ~6000 radii
+    away: mj_ray's float64 quadratic is then off by ~1e-9 relative (hence the model's allowance for
+    mj_ray), raysensor's stable float64 one stays within 1e-11 of a 60-digit reference."""
+    case, ref = CASES[FLAT_ELLIPSOID], reference[FLAT_ELLIPSOID]
+    hits = cast(case, "float64")
+    c, xmat, size = case.data.geom_xpos[0], case.data.geom_xmat[0], case.model.geom_size[0]
+    with localcontext() as ctx:
+        ctx.prec = 60
+        exact = np.array([exact_ellipsoid(o, v, c, xmat, size) for o, v in zip(case.pnt, case.vec)])
+    both = (exact > 0) & (hits.geomid == 0) & (ref.geomid == 0)
+    face_on = np.arange(len(exact)) >= len(exact) // 2  # the family's second half
+    assert (both & face_on).sum() > 300
+    rel = np.abs(hits.dist - exact) / np.where(both, exact, 1)
+    assert np.all(rel[both] < 1e-11)
+    assert np.max((np.abs(ref.dist - exact) / np.where(both, exact, 1))[both & face_on]) > 1e-11  # mj_ray's is not
+
+
+def test_every_type_far_from_the_origin_as_near_it(reference):
+    """The recentring: the same layout and rays 1e5 m from the world origin give float32 errors of
+    the same size as at the origin (relative to the sensor, not to 1e5 m)."""
+    near, far = CASES[EVERY_NEAR], CASES[EVERY_FAR]
+    assert set(near.model.geom_type) == set(range(8))  # all eight types
+    np.testing.assert_allclose(near.vec, far.vec, rtol=0, atol=1e-9)  # the same rays, but for rounding
+    err = {}
+    for name, case in ((EVERY_NEAR, near), (EVERY_FAR, far)):
+        cmp = compare(case.model, case.data, case.pnt, case.vec, cast(case), reference[name], "float32")
+        assert cmp.ok, cmp.summary()
+        err[name] = cmp.error[cmp.status == 0]
+    np.testing.assert_array_equal(reference[EVERY_NEAR].geomid, reference[EVERY_FAR].geomid)
+    assert np.max(err[EVERY_FAR]) < 4 * max(np.max(err[EVERY_NEAR]), 1e-7)  # not ~1e5 u = 6e-3 m
+    assert np.max(err[EVERY_FAR]) < 1e-4
+
+
+@pytest.mark.parametrize("name", sorted(NEW_TYPES))
+def test_new_type_families_hit_their_types(name, reference):
+    """Each family of the other types is made of the types it names, and hits them often."""
+    case, ref = CASES[name], reference[name]
+    assert not np.isin(case.model.geom_type, [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_PLANE]).any()
+    assert (ref.geomid >= 0).mean() > 0.5
 
 
 @pytest.mark.parametrize("name", ["1 cm sphere 1 km away", "1 km sphere 10 km away, grazing",
