@@ -103,14 +103,19 @@ def _typical(path: str | None) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
 
 
 def _judge(model, data, pnt, vec, ref, kw: dict) -> tuple:
-    """(comparison, rays whose error counts, Scene) for one Scene choice."""
+    """(comparison, rays whose error counts, Scene, hits) for one Scene choice."""
     scene = Scene(model, **kw)
     scene.update(data)
     hits = scene.cast(pnt, vec)
     cmp = compare(model, data, pnt, vec, hits, ref, kw["precision"])
     # both hit the same geom; left out: origins on a surface within rounding, where either root is right
     same = (hits.geomid == ref.geomid) & (ref.geomid >= 0) & (cmp.status != IN_BAND)
-    return cmp, same, scene
+    return cmp, same, scene, hits
+
+
+def _type_name(t: int) -> str:
+    """'sphere', 'hfield', ... for a mjtGeom value."""
+    return mujoco.mjtGeom(t).name[len("mjGEOM_"):].lower()
 
 
 def _stats(err: np.ndarray | None) -> tuple[str, str]:
@@ -155,16 +160,26 @@ def accuracy(args: argparse.Namespace) -> int:
     pnt = pnt[0] if np.all(pnt == pnt[0]) else pnt  # a perspective camera: one shared origin
     ref = mj_ray_reference(model, data, pnt, vec)  # every pixel: ~2 us per ray here, no need to subsample
 
-    rows, per_family = [], {}
+    rows, per_family, per_type = [], {}, {}
     for choice, kw in CHOICES.items():
         hard_err, hard_wrong = [], 0
         for case, case_ref in zip(cases, hard_refs):
-            cmp, same, _ = _judge(case.model, case.data, case.pnt, case.vec, case_ref, kw)
+            cmp, same, _, hits = _judge(case.model, case.data, case.pnt, case.vec, case_ref, kw)
             rel = cmp.error[same] / cmp.scale[same]
             per_family[case.name, choice] = f"{cmp.failures.size} wrong, max err/S {_stats(rel)[0]}"
+            # per geom type: the type mj_ray hit (ours where mj_ray missed)
+            gid = np.where(case_ref.geomid >= 0, case_ref.geomid, hits.geomid)
+            kind = np.where(gid >= 0, case.model.geom_type[np.maximum(gid, 0)], -1)
+            wrong = np.zeros(len(kind), bool)
+            wrong[cmp.failures] = True
+            for t in np.unique(kind[kind >= 0]):
+                errs, nwrong, nrays = per_type.setdefault((int(t), choice), ([], [0], [0]))
+                errs.append(cmp.error[same & (kind == t)] / cmp.scale[same & (kind == t)])
+                nwrong[0] += int(wrong[kind == t].sum())
+                nrays[0] += int((case_ref.geomid >= 0)[kind == t].sum())  # rays mj_ray sees hit this type
             hard_err.append(rel)
             hard_wrong += cmp.failures.size
-        cmp, same, scene = _judge(model, data, pnt, vec, ref, kw)
+        cmp, same, scene, _ = _judge(model, data, pnt, vec, ref, kw)
         rows.append(Row(choice, cmp.error[same], cmp.failures.size, np.concatenate(hard_err), hard_wrong,
                         functools.partial(scene.cast, pnt, vec), len(vec)))
     rows += _supersample_rows(model, data, cam, width, height)
@@ -187,6 +202,13 @@ def accuracy(args: argparse.Namespace) -> int:
           "counts every sub-ray and times a whole render.\n")
     print(format_table(["hard-case family", *CHOICES], [[c.name, *(per_family[c.name, ch] for ch in CHOICES)]
                                                         for c in cases]))
+    print("\nPer geom type, over every hard-case ray whose hit (mj_ray's, or ours where mj_ray missed) is of "
+          "that type: rays (mj_ray's hits of that type), wrong answers, max err/S\n")
+    types = sorted({t for t, _ in per_type})
+    print(format_table(["geom type", "rays", *CHOICES], [
+        [_type_name(t), str(per_type[t, next(iter(CHOICES))][2][0]),
+         *(f"{per_type[t, ch][1][0]} wrong, max err/S {_stats(np.concatenate(per_type[t, ch][0]))[0]}" for ch in CHOICES)]
+        for t in types]))
     if args.out:
         _plot(rows, Path(args.out))
     return 0
