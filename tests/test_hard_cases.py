@@ -375,6 +375,8 @@ def test_bench_accuracy_quick_prints_every_row(capsys, monkeypatch, tmp_path):
     for choice in [*bench.CHOICES, *(f"DepthCamera supersample={k}" for k in (1, 2, 3))]:
         assert choice in rows, out
     assert all(name in rows for name in CASES)
+    for kind in ("plane", "hfield", "sphere", "capsule", "ellipsoid", "cylinder", "box", "mesh"):  # per-type table
+        assert rows[kind][1].strip().startswith("0 wrong"), out  # the default: no wrong hits on any type
     default, textbook = rows["float32 stable (default)"], rows["float32 textbook"]
     assert default[2].strip() == "0" and default[5].strip() == "0"  # no wrong hits in the default
     assert int(textbook[5]) > 0  # the textbook quadratic fails hard cases
