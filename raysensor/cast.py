@@ -164,6 +164,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         geom_box_clip: wp.array(dtype=wp.int32),  # 1: mj_ray's geom_size box test applies (a mesh outgrew it)
         nplane: int,
         geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
+        geom_gap: wp.array2d(dtype=scalar),  # (world, geom) spheres: |centre| - radius there (float64 on the host)
         geom_rot: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
         geom_pos_end: wp.array2d(dtype=vec3),  # with moving: the second state
         geom_quat: wp.array2d(dtype=quat),  # with moving: orientations at the first state
@@ -293,6 +294,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 gt = geom_type[j]
                 g = geom_id[j]
                 size = geom_size[j]
+                if wp.static(GEOM_SPHERE in types):
+                    if gt == GEOM_SPHERE:  # a sphere's unused size[1] carries its gap (intersect.ray_sphere)
+                        size = vec3(size[0], geom_gap[w, j], zero)
                 data = geom_dataid[j]
                 body = int(-2)
                 if wp.static(exclude_per_ray):

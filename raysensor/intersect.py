@@ -110,16 +110,30 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return wp.where(hit and t >= zero, t, inf)
 
     @wp.func
-    def ray_sphere(o: vec3, u: vec3, c: vec3, r: scalar) -> scalar:
-        """Origin o, unit direction u, centre c, radius r."""
+    def ray_sphere(o: vec3, u: vec3, c: vec3, r: scalar, gap: scalar) -> scalar:
+        """Origin o, unit direction u, centre c, radius r; gap = |c| - r, the distance from the cast's
+        reference point (the coordinates' origin) to the surface, computed in float64 on the host, or
+        NaN to compute |f|^2 - r^2 here. With it, |f|^2 - r^2 = |o|^2 - 2 o.c + gap (2 r + gap) keeps
+        the few centimetres between a sensor and a planet-sized sphere that |f|^2 - r^2 rounds away."""
         f = o - c
         b = wp.dot(f, u)
         perp = f - b * u  # from the vector, not |f|^2 - b^2: keeps precision when |f| >> r
-        disc = r * r - wp.dot(perp, perp)
+        # |f|^2 - r^2 from the gap where that rounds less: for rays from the reference point (every
+        # sensor's) exactly gap (2 r + gap); far from it, |o|^2 and 2 o.c would round more than |f|^2
+        oo = wp.dot(o, o)
+        oc = wp.dot(o, c)
+        ff = wp.dot(f, f)
+        exact = gap == gap and oo + scalar(2.0) * wp.abs(oc) < ff
+        c_term = wp.where(exact, oo - scalar(2.0) * oc + gap * (scalar(2.0) * r + gap), ff - r * r)
+        # the discriminant whose terms are smaller: r^2 - |perp|^2 for a small or far sphere, and, with
+        # the exact c_term, b^2 - c_term for a huge near one (a planet's r^2 and |perp|^2 both round by
+        # metres; b^2 and c_term stay small)
+        pp = wp.dot(perp, perp)
+        disc = wp.where(exact and b * b + wp.abs(c_term) < wp.max(r * r, pp), b * b - c_term, r * r - pp)
         s = wp.sqrt(wp.max(disc, zero))
         q = wp.where(b > zero, -b - s, s - b)  # stable root: no cancellation between b and s
         q_zero = q == zero  # origin at the tangent point: on the surface, distance 0
-        t1 = wp.where(q_zero, zero, (wp.dot(f, f) - r * r) / wp.where(q_zero, one, q))
+        t1 = wp.where(q_zero, zero, c_term / wp.where(q_zero, one, q))
         # no epsilon: a tangent ray (disc == 0) hits, as in mj_ray
         return nearest_root(disc >= zero, q, t1)
 
@@ -255,7 +269,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     @wp.func
     def sphere(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
                assets: Assets):
-        return ray_sphere(o, u, pos, size[0]), int(0)
+        """size: (radius, gap, 0): the kernel puts the sphere's gap (see ray_sphere) in geom_size's
+        unused second slot."""
+        return ray_sphere(o, u, pos, size[0], size[1]), int(0)
 
     @wp.func
     def sphere_textbook(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3,

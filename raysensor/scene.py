@@ -12,7 +12,7 @@ import warp as wp
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
-from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_TYPES, geom_funcs, geom_name
+from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 
 NGROUP = mujoco.mjNGROUP  # 6
 
@@ -150,7 +150,8 @@ class _Table:
         self.dataid[tri] = [scene._sets.slot(g) for g in self.ids[tri]]
         self.cull = self.nbounded > CULL_ABOVE
         dev = scene.device
-        self.geom_type = wp.array(types[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
+        self.geom_type_host = types[self.ids]
+        self.geom_type = wp.array(self.geom_type_host.astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
         index = np.zeros(max(model.ngeom, 1), np.int32)
         index[self.ids] = np.arange(len(self.ids))
@@ -541,12 +542,19 @@ class Scene(RebuildOnLoad):
                               clipped=state.clipped)
         bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
         geom_pos = recentred(state.xpos)
+        # each sphere's gap from the reference point to its surface (NaN for one that moves between
+        # the two states: then its centre is only known in the kernel)
+        still = (table.geom_type_host == GEOM_SPHERE)[None]
+        if ray_time is not None:
+            still = still & np.all(state.xpos_end == state.xpos, axis=-1)
+        gap = np.where(still, np.linalg.norm(state.xpos - ref[:, None], axis=-1) - self.model.geom_size[table.ids, 0],
+                       np.nan)
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
             moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
         inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
-                  state.cut, state.box_clip, table.nplane, geom_pos, state.rot, *moving[:3], state.order,
+                  state.cut, state.box_clip, table.nplane, geom_pos, arg(gap, s), state.rot, *moving[:3], state.order,
                   recentred(state.member_pos), state.member_radius, recentred(state.node_pos), state.node_radius,
                   state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
                   arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import raysensor as rs
 from raysensor import bench, hard_cases
-from raysensor.check import U32, U64, UNIT_ROUNDOFF, compare, distance_bound, mj_ray_reference, surface_residual
+from raysensor.check import AGREE, U32, U64, UNIT_ROUNDOFF, compare, distance_bound, mj_ray_reference, surface_residual
 
 CASES = {case.name: case for case in hard_cases.hard_cases(n=1500, seed=1)}
 PLANET = "planet-sized ground sphere from 1 cm above"
@@ -398,3 +398,20 @@ def test_bench_accuracy_refuses_a_bad_model(capsys, tmp_path):
     (tmp_path / "blind.xml").write_text('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
     assert main(["bench", "accuracy", "--quick", str(tmp_path / "blind.xml")]) == 2
     assert "has no camera" in capsys.readouterr().err
+
+
+def test_planet_from_one_sensor_in_float32():
+    """Each of the planet family's two sensors cast on its own (as a sensor casts, recentred on its
+    origin): float32 keeps the centimetre between the sensor and the 6.4e6 m sphere (the sphere's
+    gap to the surface comes from the host in float64), so no ray flips hit or miss. Cast together,
+    the rays of the sensor far from the first one still flip (see README, "Where float32 runs out")."""
+    case = hard_cases.planet(np.random.default_rng(0), 2000)
+    for origin in np.unique(case.pnt, axis=0):
+        sel = np.all(case.pnt == origin, axis=1)
+        scene = rs.Scene(case.model)
+        scene.update(case.data)
+        hits = scene.cast(origin, case.vec[sel])
+        ref = mj_ray_reference(case.model, case.data, origin, case.vec[sel])
+        assert np.array_equal(hits.geomid >= 0, ref.geomid >= 0)
+        cmp = compare(case.model, case.data, origin, case.vec[sel], hits, ref)
+        assert cmp.ok and (cmp.status == AGREE).all(), cmp.summary()
