@@ -75,7 +75,8 @@ def _dispatch(funcs: dict, types: tuple):
 
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
-               exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False) -> wp.Kernel:
+               exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
+               sphere_gap: bool = False) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
     every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
@@ -85,13 +86,16 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     between two states: positions interpolated linearly, orientations by slerp; ``clipped=True``
     applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` and its box test to
     those with ``geom_box_clip`` (geoms that outgrew their geom_rbound, meshes their geom_size, at
-    run time)."""
+    run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the host
+    (``geom_gap``), for scenes with a sphere huge next to its distance from the rays."""
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
     vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
     rays = dict(fn.ray)
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
+    elif sphere_gap:
+        rays[GEOM_SPHERE] = fn.sphere_gap
     ray_geom = _dispatch(rays, types)
     within_rbound, within_size_box = fn.within_rbound, fn.within_size_box
     geom_normal = _dispatch(fn.normal, types)
@@ -294,7 +298,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 gt = geom_type[j]
                 g = geom_id[j]
                 size = geom_size[j]
-                if wp.static(GEOM_SPHERE in types):
+                if wp.static(sphere_gap and GEOM_SPHERE in types):
                     if gt == GEOM_SPHERE:  # a sphere's unused size[1] carries its gap (intersect.ray_sphere)
                         size = vec3(size[0], geom_gap[w, j], zero)
                 data = geom_dataid[j]

@@ -71,6 +71,7 @@ class GeomFuncs(NamedTuple):
     ray: dict  # geom type -> intersection function
     normal: dict  # geom type -> normal function
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
+    sphere_gap: wp.Function  # the sphere with its gap from the host (huge spheres near the rays)
     within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
     within_size_box: wp.Function  # (o, u, length, pos, rot, size) -> bool: mj_ray's mesh box test
 
@@ -109,33 +110,40 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         t = wp.where(lo >= zero, lo, hi)
         return wp.where(hit and t >= zero, t, inf)
 
-    @wp.func
-    def ray_sphere(o: vec3, u: vec3, c: vec3, r: scalar, gap: scalar) -> scalar:
-        """Origin o, unit direction u, centre c, radius r; gap = |c| - r, the distance from the cast's
-        reference point (the coordinates' origin) to the surface, computed in float64 on the host, or
-        NaN to compute |f|^2 - r^2 here. With it, |f|^2 - r^2 = |o|^2 - 2 o.c + gap (2 r + gap) keeps
-        the few centimetres between a sensor and a planet-sized sphere that |f|^2 - r^2 rounds away."""
-        f = o - c
-        b = wp.dot(f, u)
-        perp = f - b * u  # from the vector, not |f|^2 - b^2: keeps precision when |f| >> r
-        # |f|^2 - r^2 from the gap where that rounds less: for rays from the reference point (every
-        # sensor's) exactly gap (2 r + gap); far from it, |o|^2 and 2 o.c would round more than |f|^2
-        oo = wp.dot(o, o)
-        oc = wp.dot(o, c)
-        ff = wp.dot(f, f)
-        exact = gap == gap and oo + scalar(2.0) * wp.abs(oc) < ff
-        c_term = wp.where(exact, oo - scalar(2.0) * oc + gap * (scalar(2.0) * r + gap), ff - r * r)
-        # the discriminant whose terms are smaller: r^2 - |perp|^2 for a small or far sphere, and, with
-        # the exact c_term, b^2 - c_term for a huge near one (a planet's r^2 and |perp|^2 both round by
-        # metres; b^2 and c_term stay small)
-        pp = wp.dot(perp, perp)
-        disc = wp.where(exact and b * b + wp.abs(c_term) < wp.max(r * r, pp), b * b - c_term, r * r - pp)
-        s = wp.sqrt(wp.max(disc, zero))
-        q = wp.where(b > zero, -b - s, s - b)  # stable root: no cancellation between b and s
-        q_zero = q == zero  # origin at the tangent point: on the surface, distance 0
-        t1 = wp.where(q_zero, zero, c_term / wp.where(q_zero, one, q))
-        # no epsilon: a tangent ray (disc == 0) hits, as in mj_ray
-        return nearest_root(disc >= zero, q, t1)
+    def make_ray_sphere(with_gap: bool):
+        @wp.func
+        def ray_sphere(o: vec3, u: vec3, c: vec3, r: scalar, gap: scalar) -> scalar:
+            """Origin o, unit direction u, centre c, radius r. ``with_gap`` (a kernel variant, for
+            scenes that need it): gap = |c| - r, the distance from the cast's reference point (the
+            coordinates' origin) to the surface, computed in float64 on the host, or NaN; then
+            |f|^2 - r^2 = |o|^2 - 2 o.c + gap (2 r + gap) keeps the centimetre between a sensor and a
+            planet-sized sphere that |f|^2 - r^2 rounds away."""
+            f = o - c
+            b = wp.dot(f, u)
+            perp = f - b * u  # from the vector, not |f|^2 - b^2: keeps precision when |f| >> r
+            pp = wp.dot(perp, perp)
+            disc = r * r - pp
+            c_term = wp.dot(f, f) - r * r
+            if wp.static(with_gap):
+                # from the gap where that rounds less: for rays from the reference point (every
+                # sensor's) exactly gap (2 r + gap); far from it |o|^2 and 2 o.c round more than |f|^2
+                oo = wp.dot(o, o)
+                oc = wp.dot(o, c)
+                exact = gap == gap and oo + scalar(2.0) * wp.abs(oc) < wp.dot(f, f)
+                c_term = wp.where(exact, oo - scalar(2.0) * oc + gap * (scalar(2.0) * r + gap), c_term)
+                # and the discriminant whose terms are smaller: b^2 - c for a huge near sphere (its
+                # r^2 and |perp|^2 both round by metres; b^2 and c stay small)
+                disc = wp.where(exact and b * b + wp.abs(c_term) < wp.max(r * r, pp), b * b - c_term, disc)
+            s = wp.sqrt(wp.max(disc, zero))
+            q = wp.where(b > zero, -b - s, s - b)  # stable root: no cancellation between b and s
+            q_zero = q == zero  # origin at the tangent point: on the surface, distance 0
+            t1 = wp.where(q_zero, zero, c_term / wp.where(q_zero, one, q))
+            # no epsilon: a tangent ray (disc == 0) hits, as in mj_ray
+            return nearest_root(disc >= zero, q, t1)
+        return ray_sphere
+
+    ray_sphere = make_ray_sphere(False)
+    ray_sphere_gap = make_ray_sphere(True)
 
 
     @wp.func
@@ -269,9 +277,14 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     @wp.func
     def sphere(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
                assets: Assets):
-        """size: (radius, gap, 0): the kernel puts the sphere's gap (see ray_sphere) in geom_size's
-        unused second slot."""
-        return ray_sphere(o, u, pos, size[0], size[1]), int(0)
+        return ray_sphere(o, u, pos, size[0], zero), int(0)
+
+    @wp.func
+    def sphere_gap(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
+                   assets: Assets):
+        """The sphere with its gap (see ray_sphere), which the kernel passes in geom_size's unused
+        second slot: size = (radius, gap, 0)."""
+        return ray_sphere_gap(o, u, pos, size[0], size[1]), int(0)
 
     @wp.func
     def sphere_textbook(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3,
@@ -458,4 +471,4 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, within_rbound, within_size_box)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound, within_size_box)

@@ -161,12 +161,13 @@ class _Table:
         self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (see ray_kernel)
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
-               clipped: bool = False) -> wp.Kernel:
-        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped)
+               clipped: bool = False, sphere_gap: bool = False) -> wp.Kernel:
+        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped, sphere_gap)
         kernel = self._kernels.get(key)
         if kernel is None:
             kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
-                                count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped)
+                                count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped,
+                                sphere_gap=sphere_gap)
             # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
             kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
             self._kernels[key] = kernel
@@ -518,6 +519,25 @@ class Scene(RebuildOnLoad):
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
+    def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> tuple[np.ndarray, bool]:
+        """Each sphere's gap from its world's reference point to its surface, in float64 (NaN for
+        other geoms, and for a sphere that moves between the two states: its centre is then known only
+        in the kernel), and whether the cast needs them: where float32's rounding of |f|^2 would cost
+        |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface)."""
+        table = state.table
+        still = (table.geom_type_host == GEOM_SPHERE)[None]
+        if moving:
+            still = still & np.all(state.xpos_end == state.xpos, axis=-1)
+        reach = np.linalg.norm(state.xpos - ref[:, None], axis=-1)
+        radius = self.model.geom_size[table.ids, 0]
+        gap = np.where(still, reach - radius, np.nan)
+        if self.method != "stable":  # the textbook quadratic is kept as it is, to show its cost
+            return gap, False
+        eps = 2.0**-24 if self.precision == "float32" else 2.0**-53
+        with np.errstate(invalid="ignore"):
+            needed = still & (4 * eps * reach**2 > 1e-3 * np.abs(gap * (2 * radius + gap)))
+        return gap, bool(np.any(needed))
+
     def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
                 ray_body, ray_time, nray, image_width, dist, geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
@@ -538,17 +558,11 @@ class Scene(RebuildOnLoad):
         bad = wp.zeros(1, dtype=wp.int32, device=dev)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad,
                 self._no_tests if self._tests is None else self._tests]
-        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
-                              clipped=state.clipped)
         bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
         geom_pos = recentred(state.xpos)
-        # each sphere's gap from the reference point to its surface (NaN for one that moves between
-        # the two states: then its centre is only known in the kernel)
-        still = (table.geom_type_host == GEOM_SPHERE)[None]
-        if ray_time is not None:
-            still = still & np.all(state.xpos_end == state.xpos, axis=-1)
-        gap = np.where(still, np.linalg.norm(state.xpos - ref[:, None], axis=-1) - self.model.geom_size[table.ids, 0],
-                       np.nan)
+        gap, sphere_gap = self._sphere_gaps(state, ref, ray_time is not None)
+        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
+                              clipped=state.clipped, sphere_gap=sphere_gap)
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
