@@ -611,17 +611,19 @@ def effects(args: argparse.Namespace) -> int:
     width, height = (64, 48) if args.quick else (640, 480)
     lidar, cam = Lidar(model, "lidar", pattern), DepthCamera(model, "cam", width, height)
     site, camid = lidar.site, cam.camid
+    # the bare casts' rays in the kernel's precision, as the sensors keep theirs (no conversion per call)
+    directions, pixels = pattern.directions.astype(np.float32), cam._rays.astype(np.float32)
     sensors = {  # name: (bare cast, the sensor with these effects, more variants)
         f"Lidar, {len(pattern)} rays": (
             lambda: (lidar.scene.update(data),
-                     lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)),
+                     lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], directions)),
             lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data),
             {"no effects, reading scan.range": lambda: lidar.scan(data).range,  # range is made on first access
              "MotionDistortion (10 Hz sweep)": functools.partial(
                  Lidar(model, "lidar", pattern, effects=[MotionDistortion(rotation_rate=10.0)]).scan, data, end=end)}),
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data),
-                     cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], cam._rays, image_width=width)),
+                     cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], pixels, image_width=width)),
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
             {"no effects, reading frame.depth": lambda: cam.render(data).depth,  # fields are made on access
              "MotionDistortion (rolling shutter)": functools.partial(DepthCamera(
