@@ -24,7 +24,7 @@ MuJoCo does not apply a sensor's ``noise`` (``sensor_noise``, a standard deviati
 ray, dir, origin and normal do not, misses keep -1; then ``cutoff`` clamps. The draws are keyed by
 (``seed``, world index, ray index, frame counter), as for the other sensors.
 
-Only sphere and plane geoms are cast against (see :class:`raysensor.Scene`).
+Every geom type mj_ray casts against is cast against (see :class:`raysensor.Scene`).
 """
 
 from __future__ import annotations
@@ -83,8 +83,7 @@ class Rangefinders(RebuildOnLoad):
     Calling it with an MjData (after ``mj_forward``) returns the concatenation, in sensor order, of the
     rangefinders' slices of ``data.sensordata``: a float array of length :attr:`size` (``(W, size)``
     for a sequence of W MjData). ``data.sensordata[rf.sensordata_index]`` is MuJoCo's counterpart;
-    ``rf.sensor_ids[k]``'s values are ``out[rf.adr[k]:rf.adr[k] + rf.dim[k]]``. Geoms other than
-    spheres and planes are not cast against (a Scene warning says so).
+    ``rf.sensor_ids[k]``'s values are ``out[rf.adr[k]:rf.adr[k] + rf.dim[k]]``.
 
     ``noise=True`` applies each sensor's declared ``noise`` (see the module doc); :attr:`frame` counts
     calls (it advances by one per call; set it to replay a frame) and keys the draws with ``seed``.
