@@ -23,7 +23,7 @@ import warp as wp
 from .camera import DepthCamera
 from .check import IN_BAND, compare, mj_ray_reference
 from .hard_cases import hard_cases
-from .models import capsule_robots_model, mesh_robots_model, spheres_model, terrain_model
+from .models import capsule_robots_model, mesh_robots_model, spheres_model, spheres_xml, terrain_model
 from .scene import Scene
 
 # ---------------------------------------------------------------- shared helpers
@@ -339,7 +339,11 @@ def speed(args: argparse.Namespace) -> int:
         pnt, vec = pixel_rays(model, data, "cam", width, height)
         pnt = pnt[0]  # a perspective camera: one origin
         peer, peer_geomid = multiray(model, data, pnt, vec)
-        times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer}, repeat)
+        rf_model = camera_rangefinder_model(n, width, height)
+        rf_data = mujoco.MjData(rf_model)
+        mujoco.mj_forward(rf_model, rf_data)
+        times = round_times({"raysensor": lambda: cam.render(data).depth, "mj_multiRay": peer,
+                             "rangefinder": lambda: mujoco.mj_sensorPos(rf_model, rf_data)}, repeat)
         open3d = _open3d(model, data, pnt, vec)
         if open3d is not None:  # in rounds of its own: its worker threads keep spinning after a cast
             times["Open3D"], have_open3d = round_times({"Open3D": open3d}, repeat)["Open3D"], True
@@ -347,10 +351,11 @@ def speed(args: argparse.Namespace) -> int:
         same = np.mean(cam.render(data).geomid.ravel() == peer_geomid)
         rows.append([str(n), _rates(len(vec), times["raysensor"]), _rates(len(vec), times["mj_multiRay"]),
                      f"{ratio:.1f}x", f"{geom_tests_per_ray(model, data, pnt, vec, width):.2f}", f"{same:.4%}",
+                     _rates(len(vec), times["rangefinder"]),
                      *([_rates(len(vec), times["Open3D"])] if open3d is not None else [])])
     print(format_table(["spheres", "DepthCamera.render", "mj_multiRay", "ratio (best)", "geom tests per ray",
-                        "same geom as mj_multiRay", *(["Open3D (tessellated)"] if open3d is not None else [])],
-                       rows))
+                        "same geom as mj_multiRay", "MuJoCo camera rangefinder (mj_sensorPos)",
+                        *(["Open3D (tessellated)"] if open3d is not None else [])], rows))
 
     model = spheres_model(100)
     data = mujoco.MjData(model)
@@ -398,9 +403,8 @@ PEER_RUN = 32  # rays per Warp thread in the peer: a run of consecutive pixels, 
 
 
 @wp.kernel
-def _warp_mesh_rays(mesh: wp.uint64, pnt: wp.vec3, vec: wp.array(dtype=wp.vec3), start: int, stride: int,
-                    dist: wp.array(dtype=wp.float32), face: wp.array(dtype=wp.int32),
-                    normal: wp.array(dtype=wp.vec3)):
+def _warp_mesh_rays(mesh: wp.uint64, pnt: wp.vec3, vec: wp.array(dtype=wp.vec3), dist: wp.array(dtype=wp.float32),
+                    face: wp.array(dtype=wp.int32), normal: wp.array(dtype=wp.vec3), start: int, stride: int):
     """The Warp peer: each thread casts a run of PEER_RUN rays, each the nearest hit of one BVH
     (distance, face, face normal; -1, -1, zeros on a miss)."""
     first = (wp.tid() * stride + start) * PEER_RUN
@@ -655,10 +659,105 @@ def _effects_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a tiny run: 16x256 lidar, 64x48 camera")
 
 
+# ---------------------------------------------------------------- fixed cost per call
+
+
+def rangefinder_model(nsensor: int = 8, nsphere: int = 13) -> mujoco.MjModel:
+    """:func:`~raysensor.models.spheres_model` with ``nsensor`` site rangefinders on the lidar's mount,
+    fanned out over a half circle, looking slightly down."""
+    spec = mujoco.MjSpec.from_string(spheres_xml(nsphere))
+    for k in range(nsensor):
+        yaw = np.pi * (k / max(nsensor - 1, 1) - 0.5)
+        zaxis = np.array([np.cos(yaw), np.sin(yaw), -0.1])  # the rangefinder looks along the site's +z
+        quat = np.empty(4)
+        mujoco.mju_quatZ2Vec(quat, zaxis / np.linalg.norm(zaxis))
+        spec.worldbody.add_site(name=f"rf{k}", pos=[0, 0, 1.5], quat=quat)
+        spec.add_sensor(name=f"range{k}", type=mujoco.mjtSensor.mjSENS_RANGEFINDER,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"rf{k}", intprm=[1, 0, 0])  # 1: distance
+    return spec.compile()
+
+
+def camera_rangefinder_model(nsphere: int, width: int, height: int) -> mujoco.MjModel:
+    """:func:`~raysensor.models.spheres_model` with MuJoCo's own rangefinder on its camera: one ray per
+    pixel of a ``width`` x ``height`` image (distances only), computed by ``mj_sensorPos``."""
+    spec = mujoco.MjSpec.from_string(spheres_xml(nsphere))
+    spec.camera("cam").resolution = [width, height]
+    spec.add_sensor(name="depth", type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_CAMERA,
+                    objname="cam", intprm=[1, 0, 0])  # 1: distance
+    return spec.compile()
+
+
+def _median_us(times: np.ndarray) -> str:
+    return f"{np.median(times) * 1e6:.2f}"
+
+
+def latency(args: argparse.Namespace) -> int:
+    """Fixed cost per call: small casts through the public API against MuJoCo computing the same rays
+    (medians of alternating calls on a floor and 13 spheres), then how a 640x480 camera scales from one
+    thread to two."""
+    from . import Lidar, Rangefinders, ray
+    from .patterns import spinning
+
+    repeat = 50 if args.quick else args.repeat
+    model = rangefinder_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = Scene(model)
+    scene.update(data)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "lidar")
+    pnt = data.site_xpos[site].copy()
+    one = np.array([[1.0, 0.1, -0.1]])
+    lidar = Lidar(model, "lidar", spinning(1, (0.0, 0.0), 360))
+    ring = lidar.pattern.directions @ data.site_xmat[site].reshape(3, 3).T
+    rangefinders = Rangefinders(model)
+    mj_one, _ = multiray(model, data, pnt, one)
+    mj_ring, _ = multiray(model, data, pnt, ring)
+    rows = [  # (what, raysensor call, MuJoCo's call, target: raysensor time / MuJoCo's time at most)
+        ("Scene.cast, 1 ray (pose update not included)", lambda: scene.cast(pnt, one), "mj_multiRay, 1 ray", mj_one, 5.0),
+        ("Lidar.scan, 360 rays (pose update included)", lambda: lidar.scan(data), "mj_multiRay, 360 rays", mj_ring, 0.5),
+        ("rs.ray, 1 ray", lambda: ray(model, data, pnt, one), "mj_multiRay, 1 ray", mj_one, None),
+        ("rs.ray, 360 rays", lambda: ray(model, data, pnt, ring), "mj_multiRay, 360 rays", mj_ring, 1.0),
+        ("Rangefinders, 8 sensors", lambda: rangefinders(data), "mj_sensorPos, 8 rangefinders",
+         lambda: mujoco.mj_sensorPos(model, data), 1.0),
+    ]
+    np.testing.assert_allclose(rangefinders(data), data.sensordata, rtol=1e-5)  # they compute the same thing
+    print(f"raysensor bench latency: float32, a floor and 13 spheres (bench.rangefinder_model); microseconds, "
+          f"median of {repeat} rounds, each round calling every function once in turn\n")
+    table = []
+    for what, ours, peer_name, peer, target in rows:
+        times = round_times({"ours": ours, "peer": peer}, repeat, warmup=5)
+        ratio = np.median(times["ours"]) / np.median(times["peer"])
+        table.append([what, _median_us(times["ours"]), peer_name, _median_us(times["peer"]), f"{ratio:.2f}x",
+                      "-" if target is None else f"<= {target:g}x: {'met' if ratio <= target else 'not met'}"])
+    print(format_table(["raysensor", "us", "MuJoCo", "us", "raysensor / MuJoCo", "target"], table))
+
+    counts = (10, 100) if args.quick else (10, 100, 1000)
+    width, height = (160, 120) if args.quick else (640, 480)
+    scenes = [(f"{n} spheres", spheres_model(n), "cam") for n in counts]
+    scenes.append(("capsule robots", capsule_robots_model(), "cam"))
+    print(f"\n{width}x{height} DepthCamera.render with threads=1 and threads=2: ms, best of {max(3, repeat // 10)} "
+          "alternating rounds (target: at least 1.8x)\n")
+    table = []
+    for name, m, camera in scenes:
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        cam = DepthCamera(m, camera, width, height)
+        times = best_times({k: functools.partial(cam.render, d, threads=k) for k in (1, 2)}, max(3, repeat // 10))
+        table.append([name, f"{times[1] * 1e3:.2f}", f"{times[2] * 1e3:.2f}", f"{times[1] / times[2]:.2f}x"])
+    print(format_table(["scene", "threads=1", "threads=2", "speed-up"], table))
+    return 0
+
+
+def _latency_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=300, help="rounds (default 300)")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 50 rounds, 160x120, 10 and 100 spheres")
+
+
 BENCHMARKS = {
     "accuracy": (accuracy, _accuracy_args, "every accuracy choice: error against mj_ray, wrong hits, speed"),
     "speed": (speed, _speed_args, "Mrays/s of the sensors against mj_multiRay on the same rays"),
     "effects": (effects, _effects_args, "cost of each sensor effect against the bare cast"),
+    "latency": (latency, _latency_args, "fixed cost per call of small casts against MuJoCo's, and two threads against one"),
 }
 
 

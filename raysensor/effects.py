@@ -381,18 +381,12 @@ TILE = 16  # rays per thread
 
 @functools.cache
 def params_struct(precision: str):
-    """The Warp struct of an effects launch's scalar arguments, in one precision."""
+    """The Warp struct of an effects launch's constant scalar arguments (the sensor's), in one precision."""
     scalar = PRECISIONS[precision][0]
 
     @wp.struct
     class Params:
-        total: int  # rays in the launch (worlds x nray)
-        nray: int
-        vec_wstride: int
-        rot_wstride: int
         seed: int
-        frame: int
-        ray_offset: int  # the key's ray index is ray_offset + ray
         attenuation: scalar
         s0: scalar
         s1: scalar
@@ -433,32 +427,38 @@ def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dr
         rot: wp.array(dtype=mat33),
         world: wp.array(dtype=wp.int32),  # the key's world index of each world of the batch
         refl: wp.array(dtype=scalar),  # per geom
-        start: int,  # this launch's tiles: start, start + stride, ... (see cast.launch_sliced)
-        stride: int,
+        total: int,  # rays in the launch (worlds x nray)
+        nray: int,
+        vec_wstride: int,
+        rot_wstride: int,
+        frame: int,
+        ray_offset: int,  # the key's ray index is ray_offset + ray
         geomid: wp.array(dtype=wp.int32),  # read, and set to -1 where the status is not HIT
         normal: wp.array(dtype=vec3),  # read, and zeroed where the status is not HIT
         out_range: wp.array(dtype=scalar),
         status: wp.array(dtype=wp.uint8),
         out_intensity: wp.array(dtype=scalar),
+        start: int,  # this launch's tiles: start, start + stride, ... (see cast.launch_sliced)
+        stride: int,
     ):
         k0 = (wp.tid() * stride + start) * wp.static(TILE)
         for l in range(wp.static(TILE)):
             k = k0 + l
-            if k < p.total:
-                w = k // p.nray
-                i = k - w * p.nray
+            if k < total:
+                w = k // nray
+                i = k - w * nray
                 d = dist[k]
                 s = hit
                 if geomid[k] < 0:
                     s = no_return
                 key = wp.uint32(0)
                 if wp.static(random):
-                    key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world[w])), p.frame)),
-                                       p.ray_offset + i)
+                    key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world[w])), frame)),
+                                       ray_offset + i)
                 value = zero
                 if wp.static(intensity):
                     if s == hit:
-                        u = rot[w * p.rot_wstride] * vec[w * p.vec_wstride + i]
+                        u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
                         value = refl[geomid[k]] * wp.abs(wp.dot(normal[k], u)) * wp.exp(-p.attenuation * d)
                         if wp.static(falloff):
                             value = value / (d * d)
@@ -610,18 +610,18 @@ class Effects:
         status = np.empty(R, np.uint8)
         inten = np.empty(R if self.intensity else 0, dt)
 
-        def arr(a, dtype, shape=None):  # zero-copy on the CPU where the dtype matches
-            a = np.ascontiguousarray(a, dtype=None if dtype in (wp.int32, wp.uint8) else dt)
-            return wp.array(a if shape is None else a.reshape(shape), dtype=dtype, device=dev, copy=not on_cpu)
+        def arr(a, dtype):  # the kernel reads and writes host memory on the CPU; a GPU gets a copy
+            return a if on_cpu else wp.array(a, dtype=dtype, device=dev)
 
-        outs = [arr(geomid, wp.int32, -1), arr(normal, vec3, (-1, 3)), arr(rng, s), arr(status, wp.uint8),
-                arr(inten, s)]
-        p = self._params
-        p.total, p.nray, p.vec_wstride, p.rot_wstride = R, nray, vec_wstride, rot_wstride
-        p.frame, p.ray_offset = int(frame) % 2**31, int(ray_offset)
-        inputs = [p, arr(dist, s, -1), arr(vec, vec3, (-1, 3)), arr(rot, wp.types.matrix((3, 3), s), (-1, 3, 3)),
-                  wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=dev), self._refl]
-        launch_sliced(self.kernel, -(-R // TILE), inputs, outs, dev, check_threads(threads))
+        outs = [arr(geomid.reshape(-1), wp.int32), arr(normal.reshape(-1, 3), vec3), arr(rng, s),
+                arr(status, wp.uint8), arr(inten, s)]
+        inputs = [self._params, dist.reshape(-1), vec.reshape(-1, 3), rot.reshape(-1, 3, 3),
+                  np.asarray(worlds, np.int32), self._refl, R, nray, vec_wstride, rot_wstride, int(frame) % 2**31,
+                  int(ray_offset)]
+        if not on_cpu:
+            inputs[1:5] = [wp.array(np.ascontiguousarray(a, dtype), dtype=t, device=dev) for a, dtype, t in
+                           zip(inputs[1:5], (dt, dt, dt, np.int32), (s, vec3, wp.types.matrix((3, 3), s), wp.int32))]
+        launch_sliced(self.kernel, -(-R // TILE), inputs, outs, dev, check_threads(threads), owner=self)
         if not on_cpu:
             for host, out in zip((geomid.reshape(-1), normal.reshape(-1, 3), rng, status, inten), outs):
                 host[...] = out.numpy()

@@ -109,22 +109,37 @@ def auto_bodies(model: mujoco.MjModel, worlds: list[mujoco.MjData], points: np.n
     """:func:`auto_body` for each world (``points`` (W, 3)): (W,) body ids. Geoms whose bounding
     sphere (``geom_rbound``) does not hold the point are ruled out for every world at once, so a
     sensor outside every geom (the usual case) costs no per-world test."""
-    centres = np.stack([d.geom_xpos[geoms] for d in worlds])  # (W, G, 3)
-    near = np.linalg.norm(centres - points[:, None], axis=-1) <= _reach(model, geoms)
+    centres = worlds[0].geom_xpos[geoms][None] if len(worlds) == 1 else np.stack([d.geom_xpos[geoms] for d in worlds])
+    offset = centres - points[:, None]  # (W, G, 3)
+    reach = _reach(model, geoms)
+    near = np.einsum("wgi,wgi->wg", offset, offset) <= reach * reach
     bodies = np.full(len(worlds), -1)
     for w in np.flatnonzero(near.any(axis=1)):
         bodies[w] = auto_body(model, worlds[w], points[w], geoms[near[w]])
     return bodies
 
 
+_REACH: dict[tuple, tuple] = {}  # (id(model), geoms) -> (model, geom_size, geom_rbound, reach), see _reach
+REACH_MAX = 16
+
+
 def _reach(model: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray:
     """A radius about each geom's centre that holds its solid: geom_rbound, or the bound of its size
-    as it is now where that is larger (a size changed at run time); inf where neither bounds it."""
+    as it is now where that is larger (a size changed at run time); inf where neither bounds it.
+    Kept for the last REACH_MAX (model, geoms) while the model's sizes stay as they were."""
+    key = (id(model), geoms.tobytes())
+    cached = _REACH.get(key)
+    if (cached is not None and cached[0] is model and np.array_equal(cached[1], model.geom_size)
+            and np.array_equal(cached[2], model.geom_rbound)):
+        return cached[3]
     reach = np.where(model.geom_rbound[geoms] > 0, model.geom_rbound[geoms], np.inf)
     kind, size = model.geom_type[geoms], model.geom_size[geoms]
     for t in (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX):
         of = kind == t
         reach[of] = np.maximum(reach[of], GEOM_TYPES[t].rbound(size[of], np.zeros(of.sum())))
+    if len(_REACH) >= REACH_MAX:
+        _REACH.pop(next(iter(_REACH)), None)
+    _REACH[key] = (model, model.geom_size.copy(), model.geom_rbound.copy(), reach)
     return reach
 
 

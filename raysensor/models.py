@@ -152,6 +152,11 @@ def demo_model() -> mujoco.MjModel:
 
 def spheres_model(nsphere: int, seed: int = 0) -> mujoco.MjModel:
     """A floor plane plus ``nsphere`` random spheres in front of a camera at the origin (benchmarks)."""
+    return mujoco.MjModel.from_xml_string(spheres_xml(nsphere, seed))
+
+
+def spheres_xml(nsphere: int, seed: int = 0) -> str:
+    """The MJCF of :func:`spheres_model`."""
     rng = np.random.default_rng(seed)
     pos = np.column_stack([rng.uniform(2, 12, nsphere), rng.uniform(-5, 5, nsphere), rng.uniform(0, 3, nsphere)])
     radius = rng.uniform(0.05, 0.5, nsphere)
@@ -160,7 +165,7 @@ def spheres_model(nsphere: int, seed: int = 0) -> mujoco.MjModel:
     xml = f"""<mujoco><worldbody><geom name="floor" type="plane" size="0 0 1"/>{geoms}
       <camera name="cam" pos="0 0 1.5" xyaxes="0 -1 0 0 0 1" fovy="60" resolution="640 480"/>
       <site name="lidar" pos="0 0 1.5"/></worldbody></mujoco>"""
-    return mujoco.MjModel.from_xml_string(xml)
+    return xml
 
 
 # Walker: a humanoid-like robot of 12 links (torso, head, two legs of thigh, shin and foot, two arms of

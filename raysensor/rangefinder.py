@@ -109,7 +109,7 @@ class Rangefinders(RebuildOnLoad):
             + [np.zeros(0, np.int64)]).astype(np.int64)
         self.fields = [_fields(int(model.sensor_intprm[s, 0])) for s in self.sensor_ids]
 
-        # per ray: frame-local origin and direction, and the body it excludes
+        # per ray: frame-local origin and direction, the body it excludes, and its sensor
         self._slices, origins, dirs, body = [], [], [], []
         start = 0
         for s in self.sensor_ids:
@@ -131,6 +131,26 @@ class Rangefinders(RebuildOnLoad):
         self._dirs = np.concatenate(dirs) if dirs else np.zeros((0, 3))
         # each ray skips its sensor's body: one Scene, one cast with a per-ray bodyexclude
         self._body = np.concatenate(body).astype(np.int32) if body else np.zeros(0, np.int32)
+        on_site = model.sensor_objtype[self.sensor_ids] == mujoco.mjtObj.mjOBJ_SITE
+        self._sites = model.sensor_objid[self.sensor_ids[on_site]]
+        self._cams = model.sensor_objid[self.sensor_ids[~on_site]]
+        # the frames are gathered sites first, then cameras: each sensor's place in that order, per ray
+        place = np.empty(len(self.sensor_ids), np.int64)
+        place[on_site], place[~on_site] = np.arange(on_site.sum()), on_site.sum() + np.arange((~on_site).sum())
+        self._ray_frame = np.repeat(place, [sl.stop - sl.start for sl in self._slices])
+        self._ray_camera = np.repeat(~on_site, [sl.stop - sl.start for sl in self._slices])
+        self._shifted = bool(np.any(self._origins))  # orthographic cameras: rays start off the frame's origin
+        # every sensor's values, flattened, as indices into the (ray, 14) table of all fields (see _table)
+        column = dict(zip(FIELDS, np.cumsum([0, *FIELD_DIM.values()])[:-1]))
+        self._needed = sorted({f for fields in self.fields for f in fields}, key=FIELDS.index)
+        take, cutoff = [], []
+        for s, sl, fields in zip(self.sensor_ids, self._slices, self.fields):
+            cols = np.concatenate([column[f] + np.arange(FIELD_DIM[f]) for f in fields])
+            take.append((np.arange(sl.start, sl.stop)[:, None] * 14 + cols).ravel())
+            cutoff.append(np.full(take[-1].size, model.sensor_cutoff[s]))
+        self._take = np.concatenate(take) if take else np.zeros(0, np.int64)
+        cutoff = np.concatenate(cutoff) if cutoff else np.zeros(0)
+        self._cutoff = np.where(cutoff > 0, cutoff, np.inf)  # clamps to [-cutoff, cutoff] where cutoff > 0
         self.scene = Scene(model, precision=precision, device=device)
         if not isinstance(noise, (bool, np.bool_)):
             raise TypeError(f"noise must be a bool, got {type(noise).__name__}")
@@ -141,11 +161,21 @@ class Rangefinders(RebuildOnLoad):
                        for sl, sd in zip(self._slices, sigma) if sd > 0]
         self.frame = 0
 
-    def _frames(self, data: mujoco.MjData, s: int) -> tuple[np.ndarray, np.ndarray]:
-        obj = int(self.model.sensor_objid[s])
-        if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE:
-            return data.site_xpos[obj], data.site_xmat[obj].reshape(3, 3)
-        return data.cam_xpos[obj], data.cam_xmat[obj].reshape(3, 3)
+    def _frames(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """Every sensor's frame in every world, sites then cameras: positions (W, F, 3), rotations (W, F, 3, 3)."""
+        pos = np.stack([np.concatenate([d.site_xpos[self._sites], d.cam_xpos[self._cams]]) for d in worlds])
+        mat = np.stack([np.concatenate([d.site_xmat[self._sites], d.cam_xmat[self._cams]]) for d in worlds])
+        return pos, mat.reshape(len(worlds), -1, 3, 3)
+
+    def _check_frames(self, pos: np.ndarray, mat: np.ndarray) -> None:
+        """A clear error naming the first sensor whose frame has no valid pose."""
+        if np.isfinite(pos).all() and np.isfinite(mat).all() and np.any(mat != 0, axis=(2, 3)).all():
+            return
+        kinds = [("site", mujoco.mjtObj.mjOBJ_SITE, o) for o in self._sites] + \
+                [("camera", mujoco.mjtObj.mjOBJ_CAMERA, o) for o in self._cams]
+        for f, (kind, objtype, obj) in enumerate(kinds):
+            check_pose(kind, mujoco.mj_id2name(self.model, objtype, int(obj)) or str(obj), pos[:, f],
+                       mat[:, f].reshape(-1, 9))
 
     def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None) -> np.ndarray:
         """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size).
@@ -157,56 +187,48 @@ class Rangefinders(RebuildOnLoad):
         W = len(worlds)
         keys = world_indices(world, W, batched)
         frame, self.frame = self.frame, self.frame + 1
-        out = np.empty((W, self.size), self._dtype)
         state = self.scene.posed(worlds)  # checks the data, reads the geom poses (this call's own)
         if not self.size:
+            out = np.empty((W, 0), self._dtype)
             return out if batched else out[0]
-        for s in self.sensor_ids:
-            obj = int(self.model.sensor_objid[s])
-            kind = "site" if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE else "camera"
-            poses = [self._frames(d, s) for d in worlds]
-            check_pose(kind, mujoco.mj_id2name(self.model, self.model.sensor_objtype[s], obj) or str(obj),
-                       np.stack([p for p, _ in poses]), np.stack([m for _, m in poses]))
+        pos, mat = self._frames(worlds)
+        self._check_frames(pos, mat)
         # world-frame rays of every rangefinder in every world
-        pnt = np.empty((W, self.nray, 3))
-        vec = np.empty((W, self.nray, 3))
-        for w, d in enumerate(worlds):
-            for s, sl in zip(self.sensor_ids, self._slices):
-                xpos, xmat = self._frames(d, s)
-                pnt[w, sl] = xpos + self._origins[sl] @ xmat.T
-                vec[w, sl] = self._dirs[sl] @ xmat.T
+        rot = mat[:, self._ray_frame]  # (W, R, 3, 3)
+        vec = np.einsum("wrij,rj->wri", rot, self._dirs)
+        pnt = pos[:, self._ray_frame]
+        if self._shifted:
+            pnt = pnt + np.einsum("wrij,rj->wri", rot, self._origins)
         dist, geomid, normal = self.scene.cast(pnt, vec, bodyexclude=self._body, poses=state)
-        hit = geomid >= 0
         for sl, effects in self._noise:  # noisy hits move along their ray
             n = sl.stop - sl.start
             noisy, status, _ = effects.apply(np.ascontiguousarray(dist[:, sl]), np.ascontiguousarray(geomid[:, sl]),
                                              np.ascontiguousarray(normal[:, sl]), vec[:, sl], n, np.eye(3)[None], 0,
                                              keys, frame, ray_offset=sl.start)
             dist[:, sl] = np.where(status == Status.HIT, noisy, dist[:, sl])
-        for w, d in enumerate(worlds):
-            for k, s in enumerate(self.sensor_ids):
-                sl = self._slices[k]
-                block = self._sensor(d, s, self.fields[k], pnt[w, sl], vec[w, sl], dist[w, sl], hit[w, sl],
-                                     normal[w, sl])
-                cutoff = self.model.sensor_cutoff[s]
-                if cutoff > 0:
-                    block = np.clip(block, -cutoff, cutoff)
-                out[w, self.adr[k]:self.adr[k] + self.dim[k]] = block
+        table = self._table(pos, rot, pnt, vec, dist.astype(np.float64), geomid >= 0, normal)
+        out = np.clip(table.reshape(W, -1)[:, self._take], -self._cutoff, self._cutoff).astype(self._dtype)
         return out if batched else out[0]
 
-    def _sensor(self, data, s, fields, pnt, vec, dist, hit, normal) -> np.ndarray:
-        """One sensor's values: per ray, the selected fields in order, flattened ray-major."""
-        dist = dist.astype(np.float64)
-        hit = hit[:, None]
-        point = np.where(hit, pnt + dist[:, None] * vec, 0.0)
-        if self.model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_CAMERA:
-            xpos, xmat = self._frames(data, s)
-            depth = np.where(hit[:, 0], -(point - xpos) @ xmat[:, 2], -1.0)
-        else:
-            depth = dist
-        values = {"dist": dist[:, None], "dir": np.where(hit, vec, 0.0), "origin": pnt, "point": point,
-                  "normal": normal, "depth": depth[:, None]}
-        return np.concatenate([values[f] for f in fields], axis=1).ravel()
+    def _table(self, pos, rot, pnt, vec, dist, hit, normal) -> np.ndarray:
+        """(W, R, 14) every field of every ray (dist, dir, origin, point, normal, depth; see the module
+        doc), the ones no sensor reads left zero."""
+        table = np.zeros((*dist.shape, 14))
+        table[..., 0] = dist
+        need = self._needed
+        if "dir" in need:
+            table[..., 1:4] = np.where(hit[..., None], vec, 0.0)
+        if "origin" in need:
+            table[..., 4:7] = pnt
+        if "point" in need or "depth" in need:
+            point = np.where(hit[..., None], pnt + dist[..., None] * vec, 0.0)
+            table[..., 7:10] = point
+        if "normal" in need:
+            table[..., 10:13] = normal
+        if "depth" in need:  # a camera's along its optical axis (-z), a site's the distance
+            axial = -np.einsum("wri,wri->wr", point - pos[:, self._ray_frame], rot[..., 2])
+            table[..., 13] = np.where(self._ray_camera, np.where(hit, axial, -1.0), dist)
+        return table
 
 
 def rangefinders(model: mujoco.MjModel, data: mujoco.MjData | Sequence[mujoco.MjData], *, noise: bool = False,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -114,20 +117,34 @@ class Poses(NamedTuple):
     nworld: int
     batched: bool
     xpos: np.ndarray  # (W, n, 3) float64 world-frame centres, table order
-    rot: wp.array  # (W, n) rows = local axes
+    rot: np.ndarray  # (W, n, 3, 3) rows = local axes, in the kernel's precision
     size: wp.array  # (n,) geom_size as the model has it now
     cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
     box_clip: wp.array  # (n,) 1 where mj_ray's geom_size box test can clip a mesh, else 0
     clipped: bool  # some geom has cut >= 0 or box_clip
-    order: wp.array  # (W, nbounded) table indices of the bounded geoms in tree order
+    order: np.ndarray  # (W, nbounded) int32 table indices of the bounded geoms in tree order
     node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
-    node_radius: wp.array  # (W, 2L)
+    node_radius: np.ndarray  # (W, 2L)
     member_pos: np.ndarray  # (W, nbounded, 3) float64 the bounded geoms' bounding spheres in tree order
-    member_radius: wp.array  # (W, nbounded)
+    member_radius: np.ndarray  # (W, nbounded)
     xpos_end: np.ndarray | None  # with two states: (W, n, 3)
-    quat: wp.array | None  # with two states: (W, n) orientations at each state
-    quat_end: wp.array | None
+    quat: np.ndarray | None  # with two states: (W, n, 4) orientations at each state (Warp's x, y, z, w)
+    quat_end: np.ndarray | None
     assets: object  # the kernel's triangle sets
+
+
+class _Shape(NamedTuple):
+    """What a cast needs of the model's geom sizes, for one table (see Scene._shape)."""
+
+    table: "_Table"
+    assets: object  # the kernel's triangle sets
+    geom_size: np.ndarray  # the model's, when this was made
+    geom_rbound: np.ndarray
+    own: np.ndarray  # (n,) each geom's bounding radius for its shape and size now
+    size: wp.array
+    cut: wp.array
+    box_clip: wp.array
+    clipped: bool
 
 
 class _Table:
@@ -151,6 +168,7 @@ class _Table:
         self.cull = self.nbounded > CULL_ABOVE
         dev = scene.device
         self.geom_type_host = types[self.ids]
+        self.spheres = np.flatnonzero(self.geom_type_host == GEOM_SPHERE)  # table indices
         self.geom_type = wp.array(self.geom_type_host.astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
         index = np.zeros(max(model.ngeom, 1), np.int32)
@@ -159,6 +177,14 @@ class _Table:
         self.geom_body = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_dataid = wp.array(self.dataid, dtype=wp.int32, device=dev)
         self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (see ray_kernel)
+
+    @functools.lru_cache(maxsize=4)
+    def flat_tree(self, nworld: int) -> tuple:
+        """The tree of a table that does not cull, in :meth:`Scene._tree`'s form: every bounded geom in
+        table order, no nodes."""
+        k0, nb = self.nplane, self.nbounded
+        return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))),
+                np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0), np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)))
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False) -> wp.Kernel:
@@ -213,7 +239,7 @@ class Scene(RebuildOnLoad):
         self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
         self._tree_cache = None  # (key, tree): the culling tree and the poses it was built for
         self._nonfinite_warned: set[int] = set()
-        self._arrays: dict[str, tuple[np.ndarray, wp.array]] = {}  # see _frozen
+        self._shape_cache: _Shape | None = None  # see _shape
         table = self._table()
         if table.skipped:
             what = ", ".join(f"{n} {t}" for t, n in table.skipped.items())
@@ -228,6 +254,7 @@ class Scene(RebuildOnLoad):
         self._no_body = wp.zeros(1, dtype=wp.int32, device=dev)
         self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(s), device=dev)
         self._no_time = wp.zeros(1, dtype=s, device=dev)
+        self._no_gap = wp.zeros((1, 1), dtype=s, device=dev)
         self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
         self._poses: Poses | None = None
 
@@ -291,64 +318,58 @@ class Scene(RebuildOnLoad):
         """
         worlds, batched = self._worlds(data, "data")
         table = self._table()
-        self._sets.refresh()
+        shape = self._shape(table)
         ids = table.ids
         xpos, xmat = _poses(worlds, ids)
-        xpos_end = xmat_end = None
+        finite = _finite(xpos, xmat)
+        xpos_end = quat = quat_end = None
         if end is not None:
             ends, end_batched = self._worlds(end, "end")
             if end_batched != batched or len(ends) != len(worlds):
                 raise ValueError(f"end must match data: {'a sequence of ' + str(len(worlds)) if batched else 'one'} "
                                  f"MjData, got {'a sequence of ' + str(len(ends)) if end_batched else 'one'}")
             xpos_end, xmat_end = _poses(ends, ids)
-        finite = np.isfinite(xpos).all(axis=2) & np.isfinite(xmat).all(axis=(2, 3))
-        if end is not None:
-            finite &= np.isfinite(xpos_end).all(axis=2) & np.isfinite(xmat_end).all(axis=(2, 3))
-        if not finite.all():
+            finite_end = _finite(xpos_end, xmat_end)
+            finite = finite_end if finite is None else finite if finite_end is None else finite & finite_end
+            quat, quat_end = _warp_quats(xmat), _warp_quats(xmat_end)
+        if finite is not None:
             self._warn_nonfinite(ids[~finite.all(axis=0)])
-        size = self.model.geom_size[ids]
+        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, shape.own, finite)
+        return Poses(table, len(worlds), batched, xpos, np.swapaxes(xmat, -1, -2).astype(self._np_dtype), shape.size,
+                     shape.cut, shape.box_clip, shape.clipped, order, node_pos, node_radius, member_pos, member_radius,
+                     xpos_end, quat, quat_end, shape.assets)
+
+    def _shape(self, table: "_Table") -> "_Shape":
+        """What the cast needs of the model's geom sizes and triangle sets, rebuilt when they change."""
+        self._sets.refresh()
+        model, assets, cached = self.model, self._sets.assets(), self._shape_cache
+        if (cached is not None and cached.table is table and cached.assets is assets
+                and np.array_equal(cached.geom_size, model.geom_size)
+                and np.array_equal(cached.geom_rbound, model.geom_rbound)):
+            return cached
+        ids = table.ids
+        size = model.geom_size[ids]
         own = np.zeros(len(ids))  # the bounding radius of each geom's shape as it is now
         set_radius = self._sets.radii(table.dataid)
-        types = self.model.geom_type[ids]
+        types = model.geom_type[ids]
         for t in table.types:
             of = np.flatnonzero(types == t)
             own[of] = GEOM_TYPES[t].rbound(size[of], set_radius[of])
         # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray's line misses (see
         # intersect.within_rbound): a geom grown at run time without its rbound is clipped by it, so it
         # needs the test (cut); a geom inside its rbound passes it wherever it is hit
-        rb = self.model.geom_rbound[ids]
+        rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         # and tests a mesh against the box of half-sizes geom_size, which holds it unless a size changed
         meshes = types == GEOM_MESH
         box_clip = meshes & (np.any(self._sets.extents(table.dataid) > size, axis=1) | np.any(size <= 0, axis=1))
-        # culling bounds the geom's own extent: a clipped geom is hit where it sticks out of rbound too
-        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, own, finite)
-        s = self._scalar
-        dev = self.device
-        quat = quat_end = None
-        if end is not None:
-            qtype = wp.types.quaternion(s)
-            quat = wp.array(_warp_quats(xmat).astype(self._np_dtype), dtype=qtype, device=dev)
-            quat_end = wp.array(_warp_quats(xmat_end).astype(self._np_dtype), dtype=qtype, device=dev)
-        frozen = self._frozen
-        return Poses(
-            table, len(worlds), batched, xpos, frozen("rot", np.swapaxes(xmat, -1, -2), wp.types.matrix((3, 3), s)),
-            frozen("size", size, wp.types.vector(3, s)), frozen("cut", cut, s),
-            frozen("box_clip", box_clip.astype(np.int32), wp.int32), bool((cut >= 0).any() or box_clip.any()),
-            frozen("order", order, wp.int32), node_pos, frozen("node_radius", node_radius, s), member_pos,
-            frozen("member_radius", member_radius, s), xpos_end, quat, quat_end, self._sets.assets())
-
-    def _frozen(self, name: str, values: np.ndarray, dtype) -> wp.array:
-        """A device array holding ``values``: the previous update's for ``name`` if they are unchanged
-        (a still scene, a model nobody edited), else a new one. Arrays are never written after they
-        are made, so states made by different threads can share them."""
-        values = np.asarray(values, dtype=np.int32 if dtype == wp.int32 else self._np_dtype)
-        cached = self._arrays.get(name)
-        if cached is not None and cached[0].shape == values.shape and np.array_equal(cached[0], values):
-            return cached[1]
-        arr = wp.array(values, dtype=dtype, device=self.device)
-        self._arrays[name] = values, arr
-        return arr
+        dev, s, dt = self.device, self._scalar, self._np_dtype
+        self._shape_cache = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
+                                   wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
+                                   wp.array(cut.astype(dt), dtype=s, device=dev),
+                                   wp.array(box_clip.astype(np.int32), dtype=wp.int32, device=dev),
+                                   bool((cut >= 0).any() or box_clip.any()))
+        return self._shape_cache
 
     def _warn_nonfinite(self, geoms: np.ndarray) -> None:
         new = [int(g) for g in geoms if int(g) not in self._nonfinite_warned]
@@ -364,20 +385,24 @@ class Scene(RebuildOnLoad):
         that order, centres (W, nb, 3) and radii (W, nb)); a trivial one without culling."""
         nw, nb, k0 = len(xpos), table.nbounded, table.nplane
         if not table.cull:
-            return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nw, nb))),
-                    np.zeros((nw, 2, 3)), np.full((nw, 2), -1.0), np.zeros((nw, 0, 3)), np.zeros((nw, 0)))
+            return table.flat_tree(nw)
         pos = xpos[:, k0:]
-        move = np.zeros_like(pos) if xpos_end is None else xpos_end[:, k0:] - pos
-        key = (table, np.stack([pos, move]), rbound[k0:], finite)
+        move = None if xpos_end is None else xpos_end[:, k0:] - pos
+        key = (table, rbound, pos, move, finite)  # rbound: _shape's array, the same object while sizes are
         cached = self._tree_cache
-        if cached is not None and cached[0][0] is key[0] and all(np.array_equal(a, b) for a, b in
-                                                                   zip(cached[0][1:], key[1:])):
+        if cached is not None and cached[0][0] is table and cached[0][1] is rbound and all(
+                (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+                for a, b in zip(cached[0][2:], key[2:])):
             return cached[1]
         # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
         # a geom with a non-finite pose is left out of the tree (radius -inf: an empty slot)
-        ok = finite[:, k0:]
-        radius = np.where(ok, rbound[k0:] + np.linalg.norm(move, axis=-1) / 2, -np.inf)
-        centre = np.where(ok[..., None], pos + move / 2, 0.0)
+        radius = np.broadcast_to(rbound[k0:], pos.shape[:2])
+        centre = pos
+        if move is not None:
+            radius, centre = radius + np.linalg.norm(move, axis=-1) / 2, pos + move / 2
+        if finite is not None:
+            ok = finite[:, k0:]
+            radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
         order, node_pos, node_radius = bounding_tree(centre, radius)
         tree = ((order + k0).astype(np.int32), node_pos, node_radius,
                 np.take_along_axis(centre, order[..., None], axis=1), np.take_along_axis(radius, order, axis=1))
@@ -505,7 +530,7 @@ class Scene(RebuildOnLoad):
         if nray == 0:
             return RayHits(np.empty(out_shape, self._np_dtype), np.empty(out_shape, np.int32),
                            np.empty((*out_shape, 3), self._np_dtype))
-        ref = np.broadcast_to(origins[:, 0], (W, 3)) if per_world else np.broadcast_to(origins[0, 0], (W, 3))
+        ref = origins[:, 0] if per_world else origins[:1, 0]  # (W, 3) or (1, 3): each world's reference point
         rel = (origins - origins[:, :1]).reshape(-1, 3)  # each world's origins about its first
         R = W * nray
         dt = self._np_dtype
@@ -519,65 +544,59 @@ class Scene(RebuildOnLoad):
                              "use precision='float64'")
         return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
 
-    def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> tuple[np.ndarray, bool]:
+    def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> np.ndarray | None:
         """Each sphere's gap from its world's reference point to its surface, in float64 (NaN for
         other geoms, and for a sphere that moves between the two states: its centre is then known only
-        in the kernel), and whether the cast needs them: where float32's rounding of |f|^2 would cost
-        |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface)."""
-        table = state.table
-        still = (table.geom_type_host == GEOM_SPHERE)[None]
-        if moving:
-            still = still & np.all(state.xpos_end == state.xpos, axis=-1)
-        reach = np.linalg.norm(state.xpos - ref[:, None], axis=-1)
-        radius = self.model.geom_size[table.ids, 0]
-        gap = np.where(still, reach - radius, np.nan)
-        if self.method != "stable":  # the textbook quadratic is kept as it is, to show its cost
-            return gap, False
+        in the kernel), where the cast needs them: where float32's rounding of |f|^2 would cost
+        |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface); else None."""
+        spheres = state.table.spheres
+        if not len(spheres) or self.method != "stable":  # the textbook quadratic is kept as it is, to show its cost
+            return None
+        centre = state.xpos[:, spheres]
+        still = np.all(state.xpos_end[:, spheres] == centre, axis=-1) if moving else True
+        offset = centre - ref[:, None]
+        reach2 = np.einsum("wki,wki->wk", offset, offset)
+        radius = self.model.geom_size[state.table.ids[spheres], 0]
         eps = 2.0**-24 if self.precision == "float32" else 2.0**-53
-        with np.errstate(invalid="ignore"):
-            needed = still & (4 * eps * reach**2 > 1e-3 * np.abs(gap * (2 * radius + gap)))
-        return gap, bool(np.any(needed))
+        if not np.any(still & (np.abs(reach2 - radius * radius) < (4e3 * eps) * reach2)):
+            return None
+        gap = np.sqrt(reach2) - radius
+        gaps = np.full(state.xpos.shape[:2], np.nan)
+        gaps[:, spheres] = np.where(still, gap, np.nan)
+        return gaps
 
     def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
                 ray_body, ray_time, nray, image_width, dist, geomid, normal, threads) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
-        dev, s, dt = self.device, self._scalar, self._np_dtype
-        vec3 = wp.types.vector(3, s)
+        dev, s = self.device, self._scalar
         on_cpu = dev.is_cpu
 
-        def out(a, dtype):
-            return wp.array(a, dtype=dtype, device=dev, copy=False) if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
-
-        def arg(a, dtype):
-            return wp.array(np.ascontiguousarray(a, dt), dtype=dtype, device=dev, copy=not on_cpu)
-
-        def recentred(xpos):  # world-frame centres about each world's reference point, then rounded
-            return arg(xpos - ref[:, None], vec3)
+        def out(a, dtype):  # the kernel writes host memory on the CPU; a GPU's output is copied back
+            return a if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
 
         table = state.table
-        bad = wp.zeros(1, dtype=wp.int32, device=dev)
-        outs = [out(dist, s), out(geomid, wp.int32), out(normal, vec3), bad,
+        bad = np.zeros(1, np.int32)
+        outs = [out(dist, s), out(geomid, wp.int32), out(normal, wp.types.vector(3, s)), out(bad, wp.int32),
                 self._no_tests if self._tests is None else self._tests]
-        bodies = self._no_body if ray_body is None else wp.array(ray_body, dtype=wp.int32, device=dev)
-        geom_pos = recentred(state.xpos)
-        gap, sphere_gap = self._sphere_gaps(state, ref, ray_time is not None)
+        geom_pos = state.xpos - ref[:, None]  # centres about each world's reference point, in float64
+        gap = self._sphere_gaps(state, ref, ray_time is not None)
         kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
-                              clipped=state.clipped, sphere_gap=sphere_gap)
+                              clipped=state.clipped, sphere_gap=gap is not None)
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
-            moving = [recentred(state.xpos_end), state.quat, state.quat_end, arg(ray_time, s)]
+            moving = [state.xpos_end - ref[:, None], state.quat, state.quat_end, ray_time]  # quats (W, n, 4)
         inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
-                  state.cut, state.box_clip, table.nplane, geom_pos, arg(gap, s), state.rot, *moving[:3], state.order,
-                  recentred(state.member_pos), state.member_radius, recentred(state.node_pos), state.node_radius,
-                  state.assets, moving[3], arg(origins, vec3), pnt_wstride, pnt_nstride, arg(dirs, vec3), vec_wstride,
-                  arg(rot, wp.types.matrix((3, 3), s)), rot_wstride, bodies, nray, image_width]
+                  state.cut, state.box_clip, table.nplane, geom_pos, self._no_gap if gap is None else gap, state.rot, *moving[:3], state.order,
+                  state.member_pos - ref[:, None], state.member_radius, state.node_pos - ref[:, None],
+                  state.node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
+                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, nray, image_width]
         ntile = tile_count(1, nray, image_width)
-        launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads)
+        launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads, owner=self)
         if not on_cpu:
-            for host, arr in zip((dist, geomid, normal), outs):
+            for host, arr in zip((dist, geomid, normal, bad), outs):
                 host[...] = arr.numpy()
-        return bool(bad.numpy()[0])
+        return bool(bad[0])
 
 
 _IDENTITY = np.eye(3)[None]
@@ -585,8 +604,17 @@ _IDENTITY = np.eye(3)[None]
 
 def _poses(worlds: list[mujoco.MjData], ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(geom_xpos (W, n, 3), geom_xmat (W, n, 3, 3)) of the geoms ``ids`` in each world."""
+    if len(worlds) == 1:
+        return worlds[0].geom_xpos[ids][None], worlds[0].geom_xmat[ids].reshape(1, -1, 3, 3)
     return (np.stack([d.geom_xpos[ids] for d in worlds]),
             np.stack([d.geom_xmat[ids] for d in worlds]).reshape(len(worlds), -1, 3, 3))
+
+
+def _finite(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray | None:
+    """(W, n) which geoms have a finite pose, or None if all have (the common case, told by two sums)."""
+    if np.isfinite(xpos.sum()) and np.isfinite(xmat.sum()):
+        return None
+    return np.isfinite(xpos).all(axis=2) & np.isfinite(xmat).all(axis=(2, 3))
 
 
 def _warp_quats(xmat: np.ndarray) -> np.ndarray:
@@ -609,13 +637,28 @@ def _check_directions(vec: np.ndarray) -> None:
                          f"(first at flat index {k}: {vec.reshape(-1, 3)[k].tolist()})")
 
 
+_RAY_SCENES: "OrderedDict[tuple, Scene]" = OrderedDict()  # see ray
+RAY_SCENES_MAX = 8
+_RAY_LOCK = threading.Lock()
+
+
 def ray(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
         bodyexclude: int = -1, *, precision: str = "float32", device: str = "cpu") -> RayHits:
     """Vectorised ``mj_ray``: cast rays ``pnt + x * vec`` against the model's geoms.
 
     ``pnt``: (3,) shared origin or (N, 3); ``vec``: (N, 3), any non-zero length. Distances are in
-    units of |vec|. Filters follow mj_ray. For repeated casts, build a :class:`Scene` once instead.
+    units of |vec|. Filters follow mj_ray. The :class:`Scene` for each (model, filters, precision,
+    device) is kept between calls (the last ``RAY_SCENES_MAX``; it reads the model as it is at each
+    call, as mj_ray does), and each call poses it for ``data`` afresh.
     """
-    scene = Scene(model, geomgroup, flg_static, bodyexclude, precision=precision, device=device)
-    scene.update(data)
-    return scene.cast(pnt, vec)
+    group = None if geomgroup is None else tuple(_check_geomgroup(geomgroup).tolist())
+    key = (id(model), group, flg_static, bodyexclude, precision, device)
+    with _RAY_LOCK:
+        scene = _RAY_SCENES.pop(key, None)
+    if scene is None or scene.model is not model:
+        scene = Scene(model, geomgroup, flg_static, bodyexclude, precision=precision, device=device)
+    with _RAY_LOCK:
+        _RAY_SCENES[key] = scene  # most recent last; a Scene holds its model, so the id stays its own
+        while len(_RAY_SCENES) > RAY_SCENES_MAX:
+            _RAY_SCENES.popitem(last=False)
+    return scene.cast(pnt, vec, poses=scene.posed(data))

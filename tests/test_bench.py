@@ -71,3 +71,23 @@ def test_bench_speed_bad_model_arguments(tmp_path, capsys):
     assert "cannot load model" in capsys.readouterr().err
     assert main(["bench", "speed", "--camera", "front"]) == 2
     assert "--camera needs --model" in capsys.readouterr().err
+
+
+def test_bench_latency_quick(capsys):
+    assert main(["bench", "latency", "--quick"]) == 0
+    out = capsys.readouterr().out
+    rows = re.findall(r"^\| ([A-Za-z][^|]*?) +\| ([\d.]+) +\| (m[^|]*?) +\| ([\d.]+) +\| ([\d.]+)x +\| ([^|]*?) +\|", out, re.M)
+    assert [r[0].split(",")[0] for r in rows] == ["Scene.cast", "Lidar.scan", "rs.ray", "rs.ray", "Rangefinders"]
+    for what, ours, peer, theirs, ratio, target in rows:
+        assert float(ours) > 0 and float(theirs) > 0, what
+        assert abs(float(ratio) - float(ours) / float(theirs)) < 0.05 * float(ratio) + 0.01, what
+        assert target == "-" or target.endswith(("met", "not met")), what
+    scaling = re.findall(r"^\| ([a-z0-9 ]+?) +\| ([\d.]+) +\| ([\d.]+) +\| ([\d.]+)x +\|", out, re.M)
+    assert [s[0] for s in scaling] == ["10 spheres", "100 spheres", "capsule robots"]
+
+
+def test_bench_speed_has_mujocos_camera_rangefinder(capsys):
+    from raysensor.bench import camera_rangefinder_model
+
+    model = camera_rangefinder_model(10, 32, 24)
+    assert model.sensor_dim[0] == 32 * 24  # one distance per pixel
