@@ -12,7 +12,7 @@ from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad, check_pose
 from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
-from .scene import Scene, object_id
+from .scene import Readings, Scene, object_id
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
 
@@ -355,6 +355,12 @@ class DepthCamera(RebuildOnLoad):
                 vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
                 hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast(
                     pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
+            elif self._nsub == 1 and self.effects is not None and self.effects.divergence is None:
+                # one ray a pixel: the effects applied in the cast kernel, as each ray is written
+                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
+                                      self.scene.cast_frame_readings(
+                                          pos[i], rot[i], self._cast_rays, self.effects, keys[i], count,
+                                          bodyexclude=body, poses=poses, image_width=self.width, threads=threads))
             else:
                 hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
                                       self.scene.cast_frame(pos[i], rot[i], self._cast_rays, bodyexclude=body, poses=poses,
@@ -362,7 +368,7 @@ class DepthCamera(RebuildOnLoad):
         B, P, k2 = len(worlds), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
-        dist, geomid = hits.dist.reshape(B, P, k2), hits.geomid.reshape(B, P, k2)
+        dist, geomid = hits[0].reshape(B, P, k2), hits.geomid.reshape(B, P, k2)  # RayHits.dist or Readings.range
         normal = hits.normal.reshape(B, P, k2, 3)
         if self.max_range is not None:
             far = dist > self.max_range
@@ -386,7 +392,10 @@ class DepthCamera(RebuildOnLoad):
             ray = pick % (P * k2)
             rays, starts = np.take(rays, ray, axis=0), None if starts is None else np.take(starts, ray, axis=0)
         status = intensity = None
-        if self.effects is not None and world_dirs is not None:  # world-frame directions: no rotation
+        if isinstance(hits, Readings):  # the effects were applied in the cast
+            status = hits.status.reshape(shape)
+            intensity = hits.intensity.reshape(shape) if self.effects.intensity else None
+        elif self.effects is not None and world_dirs is not None:  # world-frame directions: no rotation
             chosen = world_dirs.reshape(B, P, k2, 3)[:, :, 0] if k2 == 1 else \
                 np.take(world_dirs.reshape(-1, 3), pick, axis=0)
             dist, status, intensity = self.effects.apply(

@@ -78,7 +78,7 @@ def _dispatch(funcs: dict, types: tuple):
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
                exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
-               sphere_gap: bool = False) -> wp.Kernel:
+               sphere_gap: bool = False, effects: tuple | None = None) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
     every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
@@ -89,10 +89,20 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` and its box test to
     those with ``geom_box_clip`` (geoms that outgrew their geom_rbound, meshes their geom_size, at
     run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the host
-    (``geom_gap``), for scenes with a sphere huge next to its distance from the rays."""
+    (``geom_gap``), for scenes with a sphere huge next to its distance from the rays; ``effects`` (the
+    flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray effects to each ray as
+    it is written: ``dist`` then holds the range, ``status`` and ``intensity`` are written too, and
+    ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the effects kernel would
+    after the cast, without a second pass)."""
+    from .effects import Status, effects_func, params_struct  # effects import this module
+
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
     vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
+    Params = params_struct(precision)
+    apply_effects = effects_func(precision, *(effects or (False,) * 7))
+    fx_intensity = bool(effects and effects[5])
+    hit = wp.uint8(int(Status.HIT))
     rays = dict(fn.ray)
     if method == "textbook":
         rays[GEOM_SPHERE] = fn.sphere_textbook
@@ -190,6 +200,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         rot: wp.array(dtype=mat33),  # per-world rotation of vec into the world frame (a sensor's xmat)
         rot_wstride: int,
         ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
+        fx: Params,  # with effects: the sensor's parameters
+        fx_world: wp.array(dtype=wp.int32),  # ... the key's world index of each world
+        fx_refl: wp.array(dtype=scalar),  # ... per geom reflectivity (Intensity)
+        fx_frame: int,  # ... the key's frame counter
         nray: int,
         image_width: int,  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
         ntile: int,  # tiles per world: tile_count(1, nray, image_width)
@@ -198,6 +212,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         normal: wp.array(dtype=vec3),
         bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
         tests: wp.array(dtype=wp.int32),  # with count_tests: ray-geom tests per tile
+        status: wp.array(dtype=wp.uint8),  # with effects: each ray's status
+        intensity: wp.array(dtype=scalar),  # with effects that include Intensity
         start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
         stride: int,
     ):
@@ -354,7 +370,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
-            out = w * nray + lane_ray(tile, l, nray, image_width)
+            i = lane_ray(tile, l, nray, image_width)
+            out = w * nray + i
             j = table_index[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
@@ -366,8 +383,20 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 nrm = geom_normal(geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p, r,
                                 geom_size[j], best_part[l], geom_dataid[j], assets)
                 d = best[l] / length[l]
+            g = best_geom[l]
+            if wp.static(effects is not None):
+                u = vec3()
+                if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
+                    u = frame * vec[w * vec_wstride + i]
+                d, st, value = apply_effects(fx, d, g, nrm, u, fx_world[w], fx_frame, i, fx_refl)
+                status[out] = st
+                if st != hit:
+                    g = -1
+                    nrm = vec3()
+                if wp.static(fx_intensity):
+                    intensity[out] = value
             dist[out] = d
-            geomid[out] = best_geom[l]
+            geomid[out] = g
             normal[out] = nrm
 
     return cast

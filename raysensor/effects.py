@@ -407,17 +407,85 @@ def params_struct(precision: str):
 
 
 @functools.cache
-def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool,
-                   intensity_dropout: bool, intensity: bool, falloff: bool) -> wp.Kernel:
-    """The post-processing kernel for one combination of effects (a tile of ``TILE`` rays per thread);
-    the code of every effect that is off is not compiled in."""
+def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool, intensity_dropout: bool,
+                 intensity: bool, falloff: bool):
+    """One ray's effects, for one combination (the code of every effect that is off is not compiled
+    in): ``f(p, d, geom, normal, u, world, frame, ray, refl) -> (range, status, intensity)`` for the
+    cast's distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
+    direction ``u`` (read by Intensity only), and the key's world index, frame counter and ray index.
+    The one place of the effects' numerics: the effects kernel and the cast kernel both call it."""
     scalar = PRECISIONS[precision][0]
     vec3 = wp.types.vector(3, scalar)
-    mat33 = wp.types.matrix((3, 3), scalar)
     Params = params_struct(precision)
     zero, one = scalar(0.0), scalar(1.0)
     hit, no_return, beyond, near, dropped = (wp.uint8(int(s)) for s in Status)
     random = noise or dropout or intensity_dropout
+
+    @wp.func
+    def apply_one(p: Params, dist: scalar, geom: int, normal: vec3, u: vec3, world: int, frame: int, ray: int,
+                  refl: wp.array(dtype=scalar)):
+        d = dist
+        s = hit
+        if geom < 0:
+            s = no_return
+        key = wp.uint32(0)
+        if wp.static(random):
+            key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world)), frame)), ray)
+        value = zero
+        if wp.static(intensity):
+            if s == hit:
+                value = refl[geom] * wp.abs(wp.dot(normal, u)) * wp.exp(-p.attenuation * d)
+                if wp.static(falloff):
+                    value = value / (d * d)
+        if wp.static(dropout):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
+                if wp.randf(state) < p.p_drop:
+                    s = dropped
+        if wp.static(intensity_dropout):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
+                if wp.randf(state) < p.p_zero_intensity * wp.max(zero, one - value / p.intensity_limit):
+                    s = dropped
+        if wp.static(noise):
+            if s == hit:
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
+                d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
+        if wp.static(quantize):
+            d = p.resolution * wp.round(d / p.resolution)
+        if wp.static(limits):
+            if s == hit:
+                if d > p.max_range:
+                    s = beyond
+                elif d < p.min_range:
+                    s = near
+        r = d
+        if s == no_return:
+            r = p.fill_no_return
+        elif s == beyond:
+            r = p.fill_beyond
+        elif s == near:
+            r = p.fill_near
+        elif s == dropped:
+            r = p.fill_dropped
+        if s != hit:
+            value = zero
+        return r, s, value
+
+    return apply_one
+
+
+@functools.cache
+def effects_kernel(precision: str, *flags: bool) -> wp.Kernel:
+    """The post-processing kernel for one combination of effects (``flags`` as :func:`effects_func`'s;
+    a tile of ``TILE`` rays per thread), for casts whose effects are not applied in the cast kernel."""
+    scalar = PRECISIONS[precision][0]
+    vec3 = wp.types.vector(3, scalar)
+    mat33 = wp.types.matrix((3, 3), scalar)
+    Params = params_struct(precision)
+    apply_one = effects_func(precision, *flags)
+    intensity = flags[5]
+    hit = wp.uint8(int(Status.HIT))
 
     @wp.kernel(module="unique", enable_backward=False, module_options={"fuse_fp": False})  # as the cast: no FMA
     def apply(
@@ -447,58 +515,15 @@ def effects_kernel(precision: str, limits: bool, noise: bool, quantize: bool, dr
             if k < total:
                 w = k // nray
                 i = k - w * nray
-                d = dist[k]
-                s = hit
-                if geomid[k] < 0:
-                    s = no_return
-                key = wp.uint32(0)
-                if wp.static(random):
-                    key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world[w])), frame)),
-                                       ray_offset + i)
-                value = zero
+                u = vec3()
                 if wp.static(intensity):
-                    if s == hit:
-                        u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
-                        value = refl[geomid[k]] * wp.abs(wp.dot(normal[k], u)) * wp.exp(-p.attenuation * d)
-                        if wp.static(falloff):
-                            value = value / (d * d)
-                if wp.static(dropout):
-                    if s == hit:
-                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
-                        if wp.randf(state) < p.p_drop:
-                            s = dropped
-                if wp.static(intensity_dropout):
-                    if s == hit:
-                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
-                        if wp.randf(state) < p.p_zero_intensity * wp.max(zero, one - value / p.intensity_limit):
-                            s = dropped
-                if wp.static(noise):
-                    if s == hit:
-                        state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
-                        d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
-                if wp.static(quantize):
-                    d = p.resolution * wp.round(d / p.resolution)
-                if wp.static(limits):
-                    if s == hit:
-                        if d > p.max_range:
-                            s = beyond
-                        elif d < p.min_range:
-                            s = near
-                r = d
-                if s == no_return:
-                    r = p.fill_no_return
-                elif s == beyond:
-                    r = p.fill_beyond
-                elif s == near:
-                    r = p.fill_near
-                elif s == dropped:
-                    r = p.fill_dropped
+                    u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
+                r, s, value = apply_one(p, dist[k], geomid[k], normal[k], u, world[w], frame, ray_offset + i, refl)
                 out_range[k] = r
                 status[k] = s
                 if s != hit:
                     geomid[k] = -1
                     normal[k] = vec3()
-                    value = zero
                 if wp.static(intensity):
                     out_intensity[k] = value
 
@@ -544,8 +569,10 @@ class Effects:
         p.fill_no_return, p.fill_beyond = lim.no_return, lim.beyond_max
         p.fill_near, p.fill_dropped = lim.too_near, lim.dropped
         p.seed = self.seed
-        self.kernel = effects_kernel(precision, RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c,
-                                     IntensityDropout in c, inten is not None, bool(inten and inten.falloff))
+        # which effects are compiled in (effects_func's flags)
+        self.flags = (RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c, IntensityDropout in c,
+                      inten is not None, bool(inten and inten.falloff))
+        self.kernel = effects_kernel(precision, *self.flags)
         self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         div = self.divergence
         # the sub-rays' intensities, for the strongest return: the same Intensity, alone
@@ -555,6 +582,14 @@ class Effects:
     @property
     def intensity(self) -> bool:
         return Intensity in self.chosen
+
+    def kernel_inputs(self, worlds: np.ndarray, frame: int) -> tuple:
+        """The cast kernel's effect arguments (fx, fx_world, fx_refl, fx_frame) for a cast keyed by
+        ``worlds`` (each world's key index) and ``frame`` (see raysensor.cast.ray_kernel)."""
+        keys = np.asarray(worlds, np.int32)
+        if not self.device.is_cpu:
+            keys = wp.array(keys, dtype=wp.int32, device=self.device)
+        return self._params, keys, self._refl, int(frame) % 2**31
 
     @property
     def divergence(self) -> BeamDivergence | None:

@@ -178,8 +178,8 @@ def cast_excluding(scene: Scene, worlds: list[mujoco.MjData], ends: list[mujoco.
         idx = np.flatnonzero(bodies == body)
         poses = scene.posed([worlds[i] for i in idx], None if ends is None else [ends[i] for i in idx])
         hits = cast(idx, per_ray(body), poses)
-        if out is None:
-            out = RayHits(*(np.empty((len(worlds), *a.shape[1:]), a.dtype) for a in hits))
+        if out is None:  # RayHits, or Readings
+            out = type(hits)(*(np.empty((len(worlds), *a.shape[1:]), a.dtype) for a in hits))
         for whole, part in zip(out, hits):
             whole[idx] = part
     return out

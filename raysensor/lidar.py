@@ -243,6 +243,16 @@ class Lidar(RebuildOnLoad):
         elif self.alignment == "world":
             rot = np.broadcast_to(np.eye(3), rot.shape)
         bodies, nray = self._bodies(worlds), len(self._rays)
+        if self._shared_origin and self.effects is not None and self.effects.divergence is None:
+            # the effects applied in the cast kernel, as each ray is written
+            rng, geomid, normal, status, intensity = cast_excluding(
+                self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast_frame_readings(
+                    pos[i], rot[i], self._directions, self.effects, keys[i], frame, bodyexclude=body, poses=poses,
+                    threads=threads))
+            if not batched:
+                pos, rot = pos[0], rot[0]
+            return Scan(rng, geomid, normal, self.pattern, pos, rot, status,
+                        intensity if self.effects.intensity else None)
         if self._shared_origin:  # rotated in the kernel
             dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
                                                   self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body,

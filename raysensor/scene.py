@@ -15,6 +15,7 @@ import warp as wp
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
+from .effects import params_struct
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 
 NGROUP = mujoco.mjNGROUP  # 6
@@ -109,6 +110,19 @@ def _as_float_array(name: str, value) -> np.ndarray:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from err
 
 
+class Readings(NamedTuple):
+    """A cast with a sensor's effects applied in the kernel (:meth:`Scene.cast_frame_readings`),
+    shaped like :class:`RayHits`: range (metres along the ray; the effects' fill values where the
+    status is not a hit), geomid and normal (-1 and zeros there), status (uint8
+    :class:`raysensor.effects.Status`), intensity (a last axis of 0 without Intensity)."""
+
+    range: np.ndarray
+    geomid: np.ndarray
+    normal: np.ndarray
+    status: np.ndarray
+    intensity: np.ndarray
+
+
 class Poses(NamedTuple):
     """The geoms' state for casting, made by :meth:`Scene.posed` (or :meth:`Scene.update`) from one
     MjData or a batch; immutable, so that several threads can cast with their own."""
@@ -187,13 +201,13 @@ class _Table:
                 np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0), np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)))
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
-               clipped: bool = False, sphere_gap: bool = False) -> wp.Kernel:
-        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped, sphere_gap)
+               clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None) -> wp.Kernel:
+        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped, sphere_gap, effects)
         kernel = self._kernels.get(key)
         if kernel is None:
             kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
                                 count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped,
-                                sphere_gap=sphere_gap)
+                                sphere_gap=sphere_gap, effects=effects)
             # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
             kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
             self._kernels[key] = kernel
@@ -255,6 +269,10 @@ class Scene(RebuildOnLoad):
         self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(s), device=dev)
         self._no_time = wp.zeros(1, dtype=s, device=dev)
         self._no_gap = wp.zeros((1, 1), dtype=s, device=dev)
+        self._no_effects = (params_struct(self.precision)(), wp.zeros(1, dtype=wp.int32, device=dev),
+                            wp.zeros(1, dtype=s, device=dev), 0)  # the kernel's fx, fx_world, fx_refl, fx_frame
+        self._no_status = wp.empty(0, dtype=wp.uint8, device=dev)
+        self._no_intensity = wp.empty(0, dtype=s, device=dev)
         self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
         self._poses: Poses | None = None
 
@@ -464,6 +482,22 @@ class Scene(RebuildOnLoad):
         where that is faster (scenes large enough to cull, images under 320 rays wide) the kernel takes
         them in blocks of 8 x 4 pixels instead of runs of 32; the results are the same.
         """
+        return self._cast_frame(pos, xmat, vec, bodyexclude, time, image_width, threads, poses)
+
+    def cast_frame_readings(self, pos, xmat, vec, effects, worlds, frame: int, *, bodyexclude=None,
+                            image_width: int | None = None, threads: int | None = None,
+                            poses: Poses | None = None) -> "Readings":
+        """:meth:`cast_frame` with a sensor's per-ray effects (a prepared
+        :class:`raysensor.effects.Effects` without BeamDivergence) applied in the cast kernel as each
+        ray is written, keyed by ``worlds`` (each world's key index, (W,) ints) and ``frame``: the
+        readings :meth:`raysensor.effects.Effects.apply` makes of the same cast, without a second pass.
+        ``vec`` must be unit directions (the effects read distances along the unit ray)."""
+        if effects.divergence is not None:
+            raise ValueError("cast_frame_readings: BeamDivergence picks returns between the cast and the effects")
+        keys = np.asarray(worlds, np.int32).reshape(-1)
+        return self._cast_frame(pos, xmat, vec, bodyexclude, None, image_width, threads, poses, (effects, keys, frame))
+
+    def _cast_frame(self, pos, xmat, vec, bodyexclude, time, image_width, threads, poses, readings=None):
         state = self._state(poses)
         pos, vec = _as_float_array("pos", pos), _as_float_array("vec", vec)
         W = state.nworld
@@ -482,7 +516,8 @@ class Scene(RebuildOnLoad):
         # blocks help only where the kernel culls, and only in narrow images (see cast.BLOCKS_BELOW_WIDTH)
         blocks = int(image_width or 0) if state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
         return self._run(state, pos.reshape(-1, 1, 3), True, False, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N),
-                         threads, self._check_ray_bodies(bodyexclude, N), self._check_time(state, time, N), blocks)
+                         threads, self._check_ray_bodies(bodyexclude, N), self._check_time(state, time, N), blocks,
+                         readings)
 
     def _state(self, poses: Poses | None) -> Poses:
         state = self._poses if poses is None else poses
@@ -520,29 +555,42 @@ class Scene(RebuildOnLoad):
         return tau
 
     def _run(self, state: Poses, origins, per_world: bool, per_ray: bool, dirs, vec_wstride, rot, rot_wstride, nray,
-             out_shape, threads, ray_body=None, ray_time=None, image_width: int = 0) -> RayHits:
+             out_shape, threads, ray_body=None, ray_time=None, image_width: int = 0, readings=None
+             ) -> "RayHits | Readings":
         """Launch the kernel; outputs are fresh host arrays shaped ``out_shape``. ``origins`` (Wo, No, 3):
-        one per world (``per_world``) or one in all, one per ray (``per_ray``) or one per world."""
+        one per world (``per_world``) or one in all, one per ray (``per_ray``) or one per world.
+        ``readings``: (Effects, world keys, frame) to apply in the kernel (then Readings are returned)."""
         check_threads(threads)
         if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
             raise ValueError("pnt must be finite")
         W = state.nworld
+        fx = None if readings is None else readings[0]
+        if readings is not None and len(readings[1]) != W:
+            raise ValueError(f"worlds must hold one key index per world ({W}), got {len(readings[1])}")
         if nray == 0:
-            return RayHits(np.empty(out_shape, self._np_dtype), np.empty(out_shape, np.int32),
+            hits = RayHits(np.empty(out_shape, self._np_dtype), np.empty(out_shape, np.int32),
                            np.empty((*out_shape, 3), self._np_dtype))
+            return hits if fx is None else Readings(*hits, np.empty(out_shape, np.uint8),
+                                                    np.empty(out_shape if fx.intensity else (*out_shape[:-1], 0)))
         ref = origins[:, 0] if per_world else origins[:1, 0]  # (W, 3) or (1, 3): each world's reference point
         rel = (origins - origins[:, :1]).reshape(-1, 3)  # each world's origins about its first
         R = W * nray
         dt = self._np_dtype
         dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
+        status = None if fx is None else np.empty(R, np.uint8)
+        intensity = None if fx is None or not fx.intensity else np.empty(R, dt)
         if R and self._launch(state, ref, rel, origins.shape[1] if per_world else 0, 1 if per_ray else 0, dirs,
                               vec_wstride, rot, rot_wstride, ray_body, ray_time, nray, image_width, dist, geomid,
-                              normal, threads):
+                              normal, threads, readings, status, intensity):
             # the kernel flagged a bad ray: find it on the host for the message
             _check_directions(dirs)
             raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
-        return RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
+        hits = RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
+        if fx is None:
+            return hits
+        return Readings(*hits, status.reshape(out_shape), np.empty((*out_shape[:-1], 0), dt) if intensity is None
+                        else intensity.reshape(out_shape))
 
     def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> np.ndarray | None:
         """Each sphere's gap from its world's reference point to its surface, in float64 (NaN for
@@ -566,7 +614,8 @@ class Scene(RebuildOnLoad):
         return gaps
 
     def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
-                ray_body, ray_time, nray, image_width, dist, geomid, normal, threads) -> bool:
+                ray_body, ray_time, nray, image_width, dist, geomid, normal, threads, readings=None, status=None,
+                intensity=None) -> bool:
         """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
         dev, s = self.device, self._scalar
         on_cpu = dev.is_cpu
@@ -577,11 +626,15 @@ class Scene(RebuildOnLoad):
         table = state.table
         bad = np.zeros(1, np.int32)
         outs = [out(dist, s), out(geomid, wp.int32), out(normal, wp.types.vector(3, s)), out(bad, wp.int32),
-                self._no_tests if self._tests is None else self._tests]
+                self._no_tests if self._tests is None else self._tests,
+                self._no_status if status is None else out(status, wp.uint8),
+                self._no_intensity if intensity is None else out(intensity, s)]
+        fx = self._no_effects if readings is None else readings[0].kernel_inputs(readings[1], readings[2])
         geom_pos = state.xpos - ref[:, None]  # centres about each world's reference point, in float64
         gap = self._sphere_gaps(state, ref, ray_time is not None)
         kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
-                              clipped=state.clipped, sphere_gap=gap is not None)
+                              clipped=state.clipped, sphere_gap=gap is not None,
+                              effects=None if readings is None else readings[0].flags)
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
@@ -590,12 +643,13 @@ class Scene(RebuildOnLoad):
                   state.cut, state.box_clip, table.nplane, geom_pos, self._no_gap if gap is None else gap, state.rot, *moving[:3], state.order,
                   state.member_pos - ref[:, None], state.member_radius, state.node_pos - ref[:, None],
                   state.node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
-                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, nray, image_width]
+                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, *fx, nray, image_width]
         ntile = tile_count(1, nray, image_width)
         launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads, owner=self)
         if not on_cpu:
-            for host, arr in zip((dist, geomid, normal, bad), outs):
-                host[...] = arr.numpy()
+            for host, arr in zip((dist, geomid, normal, bad, None, status, intensity), outs):
+                if host is not None:
+                    host[...] = arr.numpy()
         return bool(bad[0])
 
 

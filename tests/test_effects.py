@@ -645,3 +645,38 @@ def test_divergence_bad_input_and_reproducibility(model, mode):
     alone = lidar.scan(datas[1], world=1, threads=1)
     np.testing.assert_array_equal(alone.range, batch.range[1])
     np.testing.assert_array_equal(alone.intensity, batch.intensity[1])
+
+
+FUSED = [[fx.RangeLimits(0.5, 8.0, beyond_max=np.nan)], [fx.RangeNoise(0.01, 0.002, 0.0005, 0.001)],
+         [fx.Dropout(0.3)], [fx.Intensity(attenuation=0.004, falloff=True)],
+         [fx.Intensity(), fx.IntensityDropout(0.4, 0.2), fx.Quantization(0.01), fx.RangeLimits(1, 7)]]
+
+
+@pytest.mark.parametrize("chosen", FUSED, ids=lambda e: "+".join(type(x).__name__ for x in e))
+def test_effects_in_the_cast_kernel_equal_the_effects_pass(model, chosen):
+    """Sensors apply their per-ray effects as the cast writes each ray: the readings must be bit for
+    bit those of the bare cast followed by Effects.apply (the pass BeamDivergence still needs)."""
+    worlds = [posed(model, x) for x in (0.0, 0.4, -0.3)]
+    lidar = rs.Lidar(model, "ahead", patterns.spinning(8, (-20, 20), 90), effects=chosen, seed=4)
+    cam = rs.DepthCamera(model, "eye", 40, 30, effects=chosen, seed=4)
+    effects = fx.prepare(model, chosen, seed=4)
+    for sensor, pos, rot, rays, width in (
+            (lidar, [d.site_xpos[lidar.site] for d in worlds], [d.site_xmat[lidar.site] for d in worlds],
+             lidar._directions, None),
+            (cam, [d.cam_xpos[cam.camid] for d in worlds], [d.cam_xmat[cam.camid] for d in worlds],
+             cam._cast_rays, 40)):
+        sensor.frame = 5
+        got = sensor.scan(worlds, world=[3, 1, 2]) if sensor is lidar else sensor.render(worlds, world=[3, 1, 2])
+        scene = sensor.scene
+        bare = scene.cast_frame(np.array(pos), np.array(rot), rays, poses=scene.posed(worlds), image_width=width)
+        rng, status, intensity = effects.apply(bare.dist, bare.geomid, bare.normal, rays, 0,
+                                               np.array(rot).reshape(-1, 3, 3), 1, np.array([3, 1, 2]), 5)
+        shape = got.status.shape
+        np.testing.assert_array_equal(got.status, status.reshape(shape))
+        assert np.array_equal(got.range if sensor is lidar else got._range, rng.reshape(shape), equal_nan=True)
+        np.testing.assert_array_equal(got.geomid, bare.geomid.reshape(shape))
+        np.testing.assert_array_equal(got.normal, bare.normal.reshape(*shape, 3))
+        assert (got.intensity is None) == (intensity is None)
+        if intensity is not None:
+            np.testing.assert_array_equal(got.intensity, intensity.reshape(shape))
+        assert np.any(status != Status.HIT) and np.any(status == Status.HIT)
