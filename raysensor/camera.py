@@ -10,8 +10,9 @@ import numpy as np
 
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
-from .guards import RebuildOnLoad, check_pose
+from .guards import RebuildOnLoad
 from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
+from .mount import Mount
 from .scene import Scene, object_id
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
@@ -169,8 +170,13 @@ def image_size(model: mujoco.MjModel, camid: int, width: int | None = None, heig
     """The image (width, height) in pixels, as :class:`DepthCamera` picks it: the camera's
     ``resolution``, or mujoco.Renderer's default 320 x 240 where the camera declares none (MuJoCo stores
     1 x 1 then); given one side only, the other keeps that aspect ratio (rounded, at least 1)."""
+    return resolution_size(model.cam_resolution[camid], width, height)
+
+
+def resolution_size(resolution, width: int | None = None, height: int | None = None) -> tuple[int, int]:
+    """:func:`image_size` for a camera of ``resolution`` (width, height), e.g. an ``MjSpec`` camera's."""
     width, height = _check_size("width", width), _check_size("height", height)
-    res = tuple(int(x) for x in model.cam_resolution[camid])
+    res = tuple(int(x) for x in resolution)
     base_w, base_h = DEFAULT_SIZE if res == (1, 1) else res
     if width is None and height is None:
         return base_w, base_h
@@ -226,6 +232,11 @@ class DepthCamera(RebuildOnLoad):
       With :class:`~raysensor.effects.BeamDivergence` (``supersample`` must be 1) each pixel casts the
       sub-rays of its cone and keeps the return the mode picks: range, depth and point of that sub-ray.
 
+    Mounting: the camera's own frame, or with ``body=`` (a name or id) that body's frame; ``pos``
+      (metres) and ``quat`` (w, x, y, z) offset the camera in that frame (see
+      :class:`raysensor.mount.Mount`). The intrinsics and resolution stay the camera's; "the camera's
+      pose" below is the mounted frame.
+
     A camera pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load; it renders
     only MjData made from its own model (``data.model is camera.model``).
     """
@@ -236,15 +247,18 @@ class DepthCamera(RebuildOnLoad):
                  height: int | None = None, *, geomgroup=None, flg_static: bool = True,
                  bodyexclude: int | str = "auto", max_range: float | None = None,
                  no_hit: float = np.inf, supersample: int = 1, effects: Sequence = (), seed: int = 0,
-                 precision: str = "float32", device: str = "cpu") -> None:
+                 precision: str = "float32", device: str = "cpu", body: str | int | None = None, pos=None,
+                 quat=None) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
+        self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, body=body, pos=pos, quat=quat,
+                                 geomgroup=geomgroup,
                                  flg_static=flg_static, bodyexclude=bodyexclude, max_range=max_range, no_hit=no_hit,
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
                                  device=device)
         self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
         self.name = model.camera(self.camid).name or str(self.camid)
+        self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None else Mount(model, "body", body, pos, quat)
         self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         self.width, self.height = image_size(model, self.camid, width, height)
         self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
@@ -300,11 +314,11 @@ class DepthCamera(RebuildOnLoad):
 
     def excluded_body(self, data: mujoco.MjData) -> int:
         """The body whose geoms this camera's rays skip when rendering ``data`` (-1: none): with
-        ``bodyexclude="auto"`` the body of the geoms containing ``data.cam_xpos`` (see the class doc)."""
+        ``bodyexclude="auto"`` the body of the geoms containing the camera's position (see the class doc)."""
         if self._auto_geoms is None:
             return self.bodyexclude
         self._check_worlds([data])
-        return auto_body(self.model, data, data.cam_xpos[self.camid], self._auto_geoms)
+        return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
 
     def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
         """MjData of this camera's model, with a camera pose that mj_forward filled."""
@@ -312,8 +326,7 @@ class DepthCamera(RebuildOnLoad):
             raise ValueError("data must hold at least one MjData")
         for d in worlds:
             self.scene._check_data(d)
-        check_pose("camera", self.name, np.stack([d.cam_xpos[self.camid] for d in worlds]),
-                   np.stack([d.cam_xmat[self.camid] for d in worlds]))
+        self.mount.check(worlds)
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
@@ -332,13 +345,13 @@ class DepthCamera(RebuildOnLoad):
         keys = world_indices(world, len(worlds), batched)
         self._check_worlds(worlds)
         bodies = None if self._auto_geoms is None else \
-            auto_bodies(self.model, worlds, np.stack([d.cam_xpos[self.camid] for d in worlds]), self._auto_geoms)
+            auto_bodies(self.model, worlds, self.mount.poses(worlds)[0], self._auto_geoms)
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
         nray = len(self._rays)
         if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
-            fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.cam_xpos[self.camid],
-                                                    lambda d: d.cam_xmat[self.camid])  # per row
+            fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
+                                                    lambda d: self.mount.pose(d)[1])  # per row
             ends = [end] if isinstance(end, mujoco.MjData) else list(end)
             self._check_worlds(ends)
             rows = (self.height, -1, 3)  # the cast rays by row: each row a group
@@ -348,8 +361,7 @@ class DepthCamera(RebuildOnLoad):
                 pnt[i], world_dirs[i], bodyexclude=body, poses=poses, time=fraction[self._row_of_ray], threads=threads))
             times = np.repeat(times, self.width, axis=1)
         else:
-            pos = np.stack([w.cam_xpos[self.camid] for w in worlds])               # (B, 3)
-            rot = np.stack([w.cam_xmat[self.camid].reshape(3, 3) for w in worlds])  # (B, 3, 3)
+            pos, rot = self.mount.poses(worlds)  # (B, 3), (B, 3, 3)
             if self.orthographic:  # parallel rays from the image plane: one origin per ray
                 pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
                 vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)

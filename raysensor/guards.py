@@ -47,9 +47,9 @@ def check_pose(what: str, name: str, xpos: np.ndarray, xmat: np.ndarray) -> None
     if bad.any():
         w = int(np.flatnonzero(bad)[0])
         where = f" in world {w}" if len(bad) > 1 else ""
-        prefix = "cam" if what == "camera" else what
-        raise ValueError(f"{what} {name!r} has no valid pose{where} ({prefix}_xpos = {xpos[w].tolist()}, "
-                         f"{prefix}_xmat = {xmat[w].tolist()}): call mujoco.mj_forward(model, data) or "
+        prefix = {"camera": "cam_", "body": ""}.get(what, what + "_")  # MjData's fields: cam_xpos, xpos, site_xpos
+        raise ValueError(f"{what} {name!r} has no valid pose{where} ({prefix}xpos = {xpos[w].tolist()}, "
+                         f"{prefix}xmat = {xmat[w].tolist()}): call mujoco.mj_forward(model, data) or "
                          "mujoco.mj_kinematics(model, data) after setting the state, and check that it is finite")
 
 

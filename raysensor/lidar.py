@@ -11,9 +11,10 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
-from .guards import RebuildOnLoad, check_pose
+from .guards import RebuildOnLoad
 from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
-from .scene import Scene, object_id
+from .mount import Mount
+from .scene import Scene
 
 
 ALIGNMENTS = ("site", "yaw", "world")
@@ -115,6 +116,10 @@ class Lidar(RebuildOnLoad):
     """A scan pattern on a site: rays leave the site (or the pattern's per-ray origins, in the site
     frame) along the pattern's site-frame directions, rotated by ``site_xmat`` each scan.
 
+    Mounting: ``site`` (a name or id), or instead ``body=`` or ``camera=`` (the body's frame, or the
+    camera's); ``pos`` (metres) and ``quat`` (w, x, y, z) offset the lidar in that frame, as MJCF places
+    a child site (see :class:`raysensor.mount.Mount`). "The site" below is this frame.
+
     ``geomgroup``, ``flg_static``: the :class:`Scene`'s filters (mj_ray's rules; default: every group,
     static geoms included). ``bodyexclude="auto"`` skips, on each scan, the body of the geoms that
     contain the site (found with :func:`raysensor.inside.geoms_containing` at ``site_xpos``; none when
@@ -141,13 +146,15 @@ class Lidar(RebuildOnLoad):
 
     _pickled_state = ("frame",)
 
-    def __init__(self, model: mujoco.MjModel, site, pattern, *, geomgroup=None, flg_static: bool = True,
+    def __init__(self, model: mujoco.MjModel, site: str | int | None = None, pattern=None, *, body: str | int | None = None,
+                 camera: str | int | None = None, pos=None, quat=None, geomgroup=None, flg_static: bool = True,
                  bodyexclude="auto", min_range: float | None = None, max_range: float | None = None,
                  alignment: str = "site", effects: Sequence = (), seed: int = 0, precision: str = "float32",
                  device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        self._init_kwargs = dict(model=model, site=site, pattern=pattern, geomgroup=geomgroup, flg_static=flg_static,
+        self._init_kwargs = dict(model=model, site=site, pattern=pattern, body=body, camera=camera, pos=pos, quat=quat,
+                                 geomgroup=geomgroup, flg_static=flg_static,
                                  bodyexclude=bodyexclude, min_range=min_range, max_range=max_range,
                                  alignment=alignment, effects=effects, seed=seed, precision=precision,
                                  device=device)
@@ -155,13 +162,20 @@ class Lidar(RebuildOnLoad):
         if alignment not in ALIGNMENTS:
             raise ValueError(f"alignment must be one of {list(ALIGNMENTS)}, got {alignment!r}")
         self.alignment = alignment
-        self.site = object_id(model, mujoco.mjtObj.mjOBJ_SITE, site, "site")
+        mounts = {k: v for k, v in (("site", site), ("body", body), ("camera", camera)) if v is not None}
+        if len(mounts) != 1:
+            raise ValueError(f"a Lidar mounts on one of site, body= or camera=, got {sorted(mounts) or 'none'}")
+        (kind, obj), = mounts.items()
+        self.mount = Mount(model, kind, obj, pos, quat)
+        self.site = self.mount.id if kind == "site" else None
+        if pattern is None:
+            raise TypeError("Lidar needs a pattern: a raysensor.patterns.Pattern or an (N, 3) array of directions")
         self.pattern = as_pattern(pattern)
         self.min_range = _range_limit("min_range", min_range)
         self.max_range = _range_limit("max_range", max_range)
         if self.min_range is not None and self.max_range is not None and self.min_range > self.max_range:
             raise ValueError(f"min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
-        self.name = model.site(self.site).name or str(self.site)
+        self.name = self.mount.name
         self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
         self.scene = Scene(model, geomgroup, flg_static, -1 if bodyexclude == "auto" else bodyexclude,
                            precision=precision, device=device)
@@ -193,26 +207,25 @@ class Lidar(RebuildOnLoad):
 
     def excluded_body(self, data: mujoco.MjData) -> int:
         """The body whose geoms this lidar's rays skip when scanning ``data`` (-1: none): with
-        ``bodyexclude="auto"`` the body of the geoms containing ``data.site_xpos`` (see the class doc)."""
+        ``bodyexclude="auto"`` the body of the geoms containing the lidar's position (see the class doc)."""
         if self._auto_geoms is None:
             return self.bodyexclude
         self._check_worlds([data])
-        return auto_body(self.model, data, data.site_xpos[self.site], self._auto_geoms)
+        return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
 
     def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
-        """MjData of this lidar's model, with a site pose that mj_forward filled."""
+        """MjData of this lidar's model, with a mount pose that mj_forward filled."""
         if not worlds:
             raise ValueError("data must hold at least one MjData")
         for d in worlds:
             self.scene._check_data(d)
-        check_pose("site", self.name, np.stack([d.site_xpos[self.site] for d in worlds]),
-                   np.stack([d.site_xmat[self.site] for d in worlds]))
+        self.mount.check(worlds)
 
     def _bodies(self, worlds: list[mujoco.MjData]) -> np.ndarray | None:
         """Each world's body that "auto" skips, or None without "auto"."""
         if self._auto_geoms is None:
             return None
-        return auto_bodies(self.model, worlds, np.stack([d.site_xpos[self.site] for d in worlds]), self._auto_geoms)
+        return auto_bodies(self.model, worlds, self.mount.poses(worlds)[0], self._auto_geoms)
 
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
              threads: int | None = None) -> Scan:
@@ -234,8 +247,7 @@ class Lidar(RebuildOnLoad):
             return self._scan_moving(worlds, batched, end, world, threads)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
-        pos = np.stack([d.site_xpos[self.site] for d in worlds])  # (W, 3)
-        rot = np.stack([d.site_xmat[self.site].reshape(3, 3) for d in worlds])  # (W, 3, 3) site -> world
+        pos, rot = self.mount.poses(worlds)  # (W, 3), (W, 3, 3) site -> world
         if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
             yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
             c, s, zero, one = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), np.ones_like(yaw)
@@ -283,8 +295,8 @@ class Lidar(RebuildOnLoad):
     def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads) -> Scan:
         """The scan with MotionDistortion: each ray from the site's pose at its time, against the
         geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`)."""
-        fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: d.site_xpos[self.site],
-                                                lambda d: d.site_xmat[self.site])
+        fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
+                                                lambda d: self.mount.pose(d)[1])
         ray = self._offset_of_ray
         fraction, pos, rot, times = fraction[ray], pos[:, ray], rot[:, ray], times[:, ray]  # per ray
         ends = [end] if isinstance(end, mujoco.MjData) else list(end)

@@ -67,7 +67,8 @@ def _check_bodyexclude(model: mujoco.MjModel, bodyexclude) -> int:
 
 def object_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, value, what: str) -> int:
     """The id of a camera, site, ... given by name or id; ValueError/TypeError naming the bad value."""
-    count = {mujoco.mjtObj.mjOBJ_CAMERA: model.ncam, mujoco.mjtObj.mjOBJ_SITE: model.nsite}[objtype]
+    count = {mujoco.mjtObj.mjOBJ_CAMERA: model.ncam, mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+             mujoco.mjtObj.mjOBJ_BODY: model.nbody}[objtype]
     if isinstance(value, str):
         found = mujoco.mj_name2id(model, objtype, value)
         if found < 0:

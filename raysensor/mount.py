@@ -1,0 +1,77 @@
+"""Where a sensor sits: a site, camera or body of the model, with an optional offset in its frame."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from .guards import check_pose
+from .scene import object_id
+
+# kind -> (object type, MjData position field, MjData orientation field)
+KINDS = {"site": (mujoco.mjtObj.mjOBJ_SITE, "site_xpos", "site_xmat"),
+         "camera": (mujoco.mjtObj.mjOBJ_CAMERA, "cam_xpos", "cam_xmat"),
+         "body": (mujoco.mjtObj.mjOBJ_BODY, "xpos", "xmat")}
+
+
+def _vector(name: str, value, size: int) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be {size} numbers, got {value!r}") from None
+    if v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+    return v
+
+
+class Mount:
+    """A sensor's frame: the frame of a site, camera or body (the body frame, ``xpos``/``xmat``, as
+    MJCF places a body's children; not its inertial frame), moved by ``pos`` (metres) and turned by
+    ``quat`` (MuJoCo's w, x, y, z; normalised here) given in that frame, as MJCF places a child site.
+
+    ``pose(data)`` is ``(xpos + xmat @ pos, xmat @ R(quat))``; without an offset, the object's own
+    pose, read as is.
+    """
+
+    def __init__(self, model: mujoco.MjModel, kind: str, obj: str | int, pos=None, quat=None) -> None:
+        if kind not in KINDS:
+            raise ValueError(f"a sensor mounts on one of {list(KINDS)}, got {kind!r}")
+        objtype, self._xpos, self._xmat = KINDS[kind]
+        self.kind = kind
+        self.id = object_id(model, objtype, obj, kind)
+        self.name = mujoco.mj_id2name(model, objtype, self.id) or str(self.id)
+        self.pos = None if pos is None else _vector("pos", pos, 3)
+        self.rot = None
+        if quat is not None:
+            q = _vector("quat", quat, 4)
+            norm = np.sqrt(q @ q)
+            if not norm > 1e-12:
+                raise ValueError(f"quat must be a non-zero quaternion (w, x, y, z), got {quat!r}")
+            self.rot = np.empty(9)
+            mujoco.mju_quat2Mat(self.rot, q / norm)
+            self.rot = self.rot.reshape(3, 3)
+
+    def __repr__(self) -> str:
+        offset = "" if self.pos is None and self.rot is None else " with an offset"
+        return f"{self.kind} {self.name!r}{offset}"
+
+    def check(self, worlds: Sequence[mujoco.MjData]) -> None:
+        """Refuse worlds where the object's pose is not finite (see :func:`raysensor.guards.check_pose`)."""
+        check_pose(self.kind, self.name, np.stack([getattr(d, self._xpos)[self.id] for d in worlds]),
+                   np.stack([getattr(d, self._xmat)[self.id] for d in worlds]))
+
+    def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's world-frame position (3,) and orientation (3, 3) (columns: the sensor's axes)."""
+        xpos, xmat = getattr(data, self._xpos)[self.id], getattr(data, self._xmat)[self.id].reshape(3, 3)
+        if self.pos is not None:
+            xpos = xpos + xmat @ self.pos
+        if self.rot is not None:
+            xmat = xmat @ self.rot
+        return xpos, xmat
+
+    def poses(self, worlds: Sequence[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`pose` of each world: (W, 3), (W, 3, 3)."""
+        poses = [self.pose(d) for d in worlds]
+        return np.stack([p for p, _ in poses]), np.stack([m for _, m in poses])
