@@ -3,8 +3,9 @@
 from . import effects, io, patterns
 from .camera import DepthCamera, DepthFrame
 from .lidar import Lidar, Scan
+from .mjcf import AttachedSensors, add_depth_camera, add_lidar, attach
 from .rangefinder import Rangefinders, rangefinders
 from .scene import RayHits, Scene, ray
 
-__all__ = ["DepthCamera", "DepthFrame", "Lidar", "Rangefinders", "RayHits", "Scan", "Scene", "effects", "io",
-           "patterns", "rangefinders", "ray"]
+__all__ = ["AttachedSensors", "DepthCamera", "DepthFrame", "Lidar", "Rangefinders", "RayHits", "Scan", "Scene",
+           "add_depth_camera", "add_lidar", "attach", "effects", "io", "patterns", "rangefinders", "ray"]
