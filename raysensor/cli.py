@@ -1,4 +1,4 @@
-"""Command line: ``raysensor demo | render | scan | check | bench``."""
+"""Command line: ``raysensor demo | render | scan | check | sensors | bench``."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from . import bench, patterns
+from . import bench, mjcf, patterns
 from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
@@ -21,6 +21,7 @@ from .io import save_depth_npy, save_depth_png, save_depth_preview, save_ply, sa
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
+from .mount import KINDS as MOUNT_KINDS
 from .scene import RayHits, Scene, _check_geomgroup, object_id
 
 MAX_PIXELS = 1 << 26  # render's image size limit (8192 x 8192): its arrays take ~100 bytes per pixel
@@ -103,12 +104,18 @@ def render(args: argparse.Namespace) -> int:
     320 x 240 (mujoco.Renderer's default) where it declares none; one side given keeps the aspect ratio."""
     model, data = _load(args.model)
     try:
-        camera = int(args.camera) if args.camera.isdigit() else args.camera
-        cam_id = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
-        width, height = image_size(model, cam_id, args.width, args.height)
-        if width * height > MAX_PIXELS:
-            raise ValueError(f"{width} x {height} is {width * height} pixels; render takes at most {MAX_PIXELS}")
-        cam = DepthCamera(model, camera, width, height, **_filters(args))
+        if args.sensor is not None:
+            _only_sensor(args, camera="--camera", width="-W", height="-H", geomgroup="--geomgroup", no_static="--no-static")
+            cam = _declared(model, args.sensor, "depth", "render")
+        else:
+            if args.camera is None:
+                raise ValueError("give --camera NAME, or --sensor NAME for a depth sensor the model declares")
+            camera = int(args.camera) if args.camera.isdigit() else args.camera
+            cam_id = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
+            width, height = image_size(model, cam_id, args.width, args.height)
+            if width * height > MAX_PIXELS:
+                raise ValueError(f"{width} x {height} is {width * height} pixels; render takes at most {MAX_PIXELS}")
+            cam = DepthCamera(model, camera, width, height, **_filters(args))
         if not (np.isfinite(args.unit) and args.unit > 0):
             raise ValueError(f"--unit must be a positive number of length units, got {args.unit}")
     except (ValueError, TypeError) as err:
@@ -125,12 +132,30 @@ def render(args: argparse.Namespace) -> int:
     hit = np.isfinite(frame.depth)
     span = f"depth {frame.depth[hit].min():.3f} to {frame.depth[hit].max():.3f}" if hit.any() else "nothing hit"
     declared = tuple(model.cam_resolution[cam.camid]) != (1, 1)
-    size = "" if args.width or args.height else \
+    size = f" (declared sensor {args.sensor!r})" if args.sensor else "" if args.width or args.height else \
         " (the camera's resolution)" if declared else " (mujoco.Renderer's default: the camera declares no resolution)"
     kind = "float32, lossless" if lossless else f"16-bit, 1 count = {args.unit:g} length units, 0 = no data"
-    print(f"raysensor render: camera {args.camera!r} {cam.width} x {cam.height}{size}, {hit.mean():.1%} of pixels "
+    print(f"raysensor render: camera {cam.name!r} {cam.width} x {cam.height}{size}, {hit.mean():.1%} of pixels "
           f"hit, {span}; wrote {args.output} ({kind}) and {preview}")
     return 0
+
+
+def _declared(model: mujoco.MjModel, name: str, kind: str, command: str) -> Lidar | DepthCamera:
+    """The sensor ``model`` declares as ``name`` (see :mod:`raysensor.mjcf`), which must be a ``kind``; its
+    frame counter is the step of t = 0, as :func:`raysensor.attach` keys it."""
+    declared = mjcf.declarations(model)
+    if name not in declared:
+        raise ValueError(f"the model has no declared sensor {name!r}; it declares {list(declared)}")
+    if declared[name].kind != kind:
+        raise ValueError(f"{name!r} is a {declared[name].kind}; {command} takes a {kind} sensor")
+    return declared[name].make(model)
+
+
+def _only_sensor(args: argparse.Namespace, **options: str) -> None:
+    """--sensor takes its configuration from the model: refuse the options (dest="--flag") that would set it."""
+    given = [flag for dest, flag in options.items() if getattr(args, dest) not in (None, False)]
+    if given:
+        raise ValueError(f"--sensor takes its configuration from the model; drop {', '.join(given)}")
 
 
 def _filters(args: argparse.Namespace) -> dict:
@@ -186,22 +211,59 @@ def scan(args: argparse.Namespace) -> int:
     the world frame; ``--intensity`` turns on the Intensity effect and writes its column."""
     model, data = _load(args.model)
     try:
-        lidar = Lidar(model, args.site, PATTERNS[args.pattern](), effects=[Intensity()] if args.intensity else (),
-                      **_filters(args))
+        if args.sensor is not None:
+            _only_sensor(args, site="--site", pattern="--pattern", intensity="--intensity", geomgroup="--geomgroup",
+                         no_static="--no-static")
+            lidar = _declared(model, args.sensor, "lidar", "scan")
+            what = f"declared sensor {args.sensor!r} ({lidar.nray} rays) on {lidar.mount!r}"
+        else:
+            if args.site is None:
+                raise ValueError("give --site NAME, or --sensor NAME for a lidar the model declares")
+            pattern = args.pattern or "vlp16"
+            lidar = Lidar(model, args.site, PATTERNS[pattern](), effects=[Intensity()] if args.intensity else (),
+                          **_filters(args))
+            what = f"{pattern} ({lidar.nray} rays) from site {args.site!r}"
     except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
     result = lidar.scan(data)
     hit = result.hit
     points = result.points_world if args.frame == "world" else result.points
     columns = {"range": result.range[hit].astype(np.float32)}
-    if args.intensity:
+    if result.intensity is not None:
         columns["intensity"] = result.intensity[hit].astype(np.float32)
     with _writing(args.output):
         save_ply(args.output, points[hit], **columns, ring=result.ring[hit].astype(np.uint16),
                  geomid=result.geomid[hit].astype(np.int32))
-    print(f"raysensor scan: {args.pattern} ({lidar.nray} rays) from site {args.site!r}: {int(hit.sum())} returns "
-          f"({hit.mean():.1%}), nearest {np.min(result.range[hit], initial=np.inf):.3f}; wrote {args.output} "
-          f"({args.frame} frame{', with intensity' if args.intensity else ''})")
+    print(f"raysensor scan: {what}: {int(hit.sum())} returns ({hit.mean():.1%}), nearest "
+          f"{np.min(result.range[hit], initial=np.inf):.3f}; wrote {args.output} "
+          f"({args.frame} frame{', with intensity' if result.intensity is not None else ''})")
+    return 0
+
+
+def sensors(args: argparse.Namespace) -> int:
+    """``raysensor sensors MODEL``: the raysensor sensors the model declares (see :mod:`raysensor.mjcf`),
+    each checked as :func:`raysensor.attach` checks it; a bad declaration is an error (exit 2)."""
+    model, _ = _load(args.model)
+    try:
+        declared = mjcf.declarations(model)
+    except ValueError as err:
+        raise _UserError(str(err)) from None
+    if not declared:
+        print(f"raysensor sensors: {args.model} declares no raysensor sensors (a <user> sensor and a "
+              f"<text name='{mjcf.PREFIX}NAME'> each)")
+        return 0
+    rows = [["name", "kind", "on", "rays" if any(d.kind == "lidar" for d in declared.values()) else "pixels", "dim",
+             "outputs", "effects"]]
+    for d in declared.values():
+        where, obj = d.mount
+        offset = " + offset" if "pos" in d.options or "quat" in d.options else ""
+        name = mujoco.mj_id2name(model, MOUNT_KINDS[where][0], obj) or str(obj)
+        rows.append([d.name, d.kind, f"{where} {name!r}{offset}", str(d.nray * d.returns), str(d.dim), ",".join(d.outputs),
+                     ", ".join(map(repr, d.effects)) or "-"])
+    width = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+    print(f"raysensor sensors: {args.model} declares {len(declared)}")
+    for r in rows:
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, width)).rstrip())
     return 0
 
 
@@ -281,7 +343,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("render", help="render a depth image from a model's camera: a 16-bit PNG or a float32 .npy, "
                                       "and a preview PNG")
     p.add_argument("model", help="MJCF model file")
-    p.add_argument("--camera", required=True, help="camera name (or id)")
+    p.add_argument("--camera", default=None, help="camera name (or id)")
+    p.add_argument("--sensor", default=None, help="a depth sensor the model declares (instead of --camera and the "
+                                                  "size and filter options)")
     p.add_argument("-W", "--width", type=int, default=None,
                    help="image width (default: the camera's resolution, or 320 x 240 where it declares none; one "
                         "side alone keeps the aspect ratio)")
@@ -293,8 +357,10 @@ def main(argv: list[str] | None = None) -> int:
     _add_filters(p)
     p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY point cloud")
     p.add_argument("model", help="MJCF model file")
-    p.add_argument("--site", required=True, help="site name the lidar sits on")
-    p.add_argument("--pattern", default="vlp16", choices=sorted(PATTERNS), help="scan pattern preset")
+    p.add_argument("--site", default=None, help="site name the lidar sits on")
+    p.add_argument("--sensor", default=None, help="a lidar the model declares (instead of --site, --pattern, "
+                                                  "--intensity and the filters)")
+    p.add_argument("--pattern", default=None, choices=sorted(PATTERNS), help="scan pattern preset (default vlp16)")
     p.add_argument("--frame", default="site", choices=["site", "world"], help="frame of the points (default site)")
     p.add_argument("--intensity", action="store_true", help="turn on the Intensity effect and write its column")
     p.add_argument("-o", "--output", default="scan.ply", help="PLY file to write (default scan.ply)")
@@ -304,10 +370,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rays", type=int, default=10000, help="random rays (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     _add_filters(p)
+    p = sub.add_parser("sensors", help="list the raysensor sensors a model declares, checking each")
+    p.add_argument("model", help="MJCF model file")
     bench.add_parser(sub)
     args = parser.parse_args(argv)
     _init_warp()
-    commands = {"demo": demo, "render": render, "scan": scan, "check": check_model, "bench": _bench}
+    commands = {"demo": demo, "render": render, "scan": scan, "check": check_model, "sensors": sensors, "bench": _bench}
     with warnings.catch_warnings():
         warnings.simplefilter("default")
 

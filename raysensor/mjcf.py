@@ -187,6 +187,19 @@ def effect_params(effect: type) -> dict[str, tuple[Parser, object]]:
     return params
 
 
+
+def key_table() -> str:
+    """The text's keys and effects as two Markdown tables (the README's)."""
+    rows = ["| key | for | default | meaning |", "|---|---|---|---|"]
+    rows += [f"| `{k}` | {' '.join(key.kinds)} | {key.default} | {key.meaning} |" for k, key in KEYS.items()]
+    rows += ["", "| effect | class | parameters in order (default) |", "|---|---|---|"]
+    for name, cls in EFFECTS.items():
+        params = ", ".join(p if d is dataclasses.MISSING else f"{p} ({_format(d) if d != {} else '{}'})"
+                           for p, (_, d) in effect_params(cls).items())
+        rows.append(f"| `{name}` | `{cls.__name__}` | {params} |")
+    return "\n".join(rows)
+
+
 # ---------------------------------------------------------------- declarations
 
 
