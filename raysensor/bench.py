@@ -655,10 +655,72 @@ def _effects_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a tiny run: 16x256 lidar, 64x48 camera")
 
 
+# ---------------------------------------------------------------- declared sensors in mj_step
+
+
+def sensors(args: argparse.Namespace) -> int:
+    """Cost per step of sensors declared in the model (:func:`raysensor.attach`): ``mj_step`` with them
+    attached against ``mj_step`` of an identical model without them plus the same sensors called by hand
+    (writing the same sensordata), and ``mj_step`` alone; the demo scene's robot drives, so every step
+    casts against a new pose."""
+    from . import effects as fx
+    from . import mjcf
+    from .models import DEMO_XML
+
+    repeat, steps = (3, 5) if args.quick else (args.repeat, 20)
+    samples, (width, height) = (360, (64, 48)) if args.quick else (1800, (160, 120))
+    rows = []
+    for variant, effects in (("no effects", []), ("RangeNoise + Dropout", [fx.RangeNoise(0.01), fx.Dropout(0.02)])):
+        spec = mujoco.MjSpec.from_string(DEMO_XML)
+        mjcf.add_lidar(spec, "lidar", body="robot", pos=(0, 0, 0.3), pattern="vlp16", horizontal_samples=samples,
+                       effects=effects)
+        mjcf.add_depth_camera(spec, "depth", camera="depth", width=width, height=height, effects=effects)
+        attached_model, hand_model = spec.compile(), spec.compile()
+        declared = mjcf.declarations(hand_model)
+        by_hand = {name: d.make(hand_model) for name, d in declared.items()}
+        worlds = {}
+        for name, m in (("attached", attached_model), ("hand", hand_model)):
+            worlds[name] = mujoco.MjData(m)
+            worlds[name].qvel[0] = 0.5  # the robot's slide joint
+
+        def stepped(kind: str, fill: bool = False) -> Callable[[], None]:
+            m, d = (attached_model if kind == "attached" else hand_model), worlds[kind]
+
+            def run() -> None:
+                for _ in range(steps):
+                    mujoco.mj_step(m, d)
+                    if fill:  # what the callback does, by hand after the step (the poses are the same)
+                        for name, decl in declared.items():
+                            sensor = by_hand[name]
+                            sensor.frame = mjcf.step_of(m, d)
+                            result = sensor.scan(d) if decl.kind == "lidar" else sensor.render(d)
+                            d.sensordata[decl.adr:decl.adr + decl.dim] = mjcf.values(decl, result)
+            return run
+
+        with mjcf.attach(attached_model):
+            times = best_times({"mj_step alone": stepped("hand"), "mj_step + the sensors by hand": stepped("hand", True),
+                                "mj_step, sensors attached": stepped("attached")}, repeat)
+        by_hand_time = times["mj_step + the sensors by hand"]
+        for name, t in times.items():
+            rows.append([variant, name, f"{t / steps * 1e3:.3f}",
+                         f"{(t - by_hand_time) / steps * 1e6:+.0f} us ({(t / by_hand_time - 1) * 100:+.1f}%)"])
+    print(f"raysensor bench sensors: the demo scene with a declared VLP-16 lidar (16 x {samples} rays, on the robot "
+          f"body) and a {width} x {height} depth camera; {steps} mj_step per timing, best of {repeat} interleaved "
+          "rounds\n")
+    print(format_table(["sensors", "per step", "ms", "vs by hand"], rows))
+    return 0
+
+
+def _sensors_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=15, help="rounds (default 15)")
+    parser.add_argument("--quick", action="store_true", help="a tiny run: 16x360 lidar, 64x48 camera, 5 steps")
+
+
 BENCHMARKS = {
     "accuracy": (accuracy, _accuracy_args, "every accuracy choice: error against mj_ray, wrong hits, speed"),
     "speed": (speed, _speed_args, "Mrays/s of the sensors against mj_multiRay on the same rays"),
     "effects": (effects, _effects_args, "cost of each sensor effect against the bare cast"),
+    "sensors": (sensors, _sensors_args, "cost per step of sensors declared in the model against calling them by hand"),
 }
 
 
