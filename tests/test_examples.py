@@ -10,7 +10,8 @@ EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
 
 
 def test_there_are_examples():
-    assert {"mobile_base_lidar.py", "regression_vs_mj_ray.py", "dm_control_style_depth.py"} <= {p.name for p in EXAMPLES}
+    assert {"mobile_base_lidar.py", "regression_vs_mj_ray.py", "dm_control_style_depth.py",
+            "sensors_in_the_model.py"} <= {p.name for p in EXAMPLES}
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
@@ -70,3 +71,21 @@ def test_demo_pictures_show_a_robots_geom_types():
     kinds = set(model.geom_type[np.unique(geomid[geomid >= 0])])
     G = mujoco.mjtGeom
     assert {G.mjGEOM_CAPSULE, G.mjGEOM_BOX, G.mjGEOM_MESH, G.mjGEOM_CYLINDER} <= kinds
+
+
+def test_sensors_in_the_model_example_writes_its_images(tmp_path):
+    """The declared-sensors example: mj_step fills both sensors (returns and depths every report) and it
+    writes the range image and the depth PNGs at their sizes."""
+    import re
+
+    path = Path(__file__).parent.parent / "examples" / "sensors_in_the_model.py"
+    done = subprocess.run([sys.executable, str(path), str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert "lidar 11520 rays on body 'base' with an offset" in done.stdout
+    reports = re.findall(r"lidar (\d+)% returns, nearest ([\d.]+) m; depth camera nearest ([\d.]+) m", done.stdout)
+    assert len(reports) == 3 and all(20 < int(r) < 100 and float(a) > 0 and float(b) > 0 for r, a, b in reports)
+    for name, (width, height) in {"range_image.png": (720, 16), "depth.png": (80, 60),
+                                  "depth_preview.png": (80, 60)}.items():
+        png = (tmp_path / "out" / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == (width, height)
