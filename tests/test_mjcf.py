@@ -508,3 +508,40 @@ def test_rollout_calls_the_attached_sensors():
     np.testing.assert_array_equal(sensordata[0, 0, :5760], by_hand(model, data, lidar, 0))
     np.testing.assert_array_equal(sensordata[0, 0, 5760:], by_hand(model, data, depth, 0))
     assert not np.array_equal(sensordata[0, 1], sensordata[0, 0])  # the second step moved on
+
+
+def test_readme_key_table_is_the_modules():
+    from pathlib import Path
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    assert mjcf.key_table() in readme
+
+
+def test_cli_sensors_lists_the_declarations(tmp_path, capsys):
+    path = tmp_path / "robot.xml"
+    path.write_text(WORLD.format(sensors=ISSUE_SENSORS, texts=ISSUE_TEXTS))
+    assert cli.main(["sensors", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"front_lidar +lidar +site 'lidar' +5760 +5760 +range +Dropout\(probability=0.02\), "
+                     r"RangeNoise\(s0=0.01", out), out
+    assert re.search(r"head_depth +depth +camera 'head' +3072 +3072 +depth +-", out), out
+    bad = tmp_path / "bad.xml"
+    bad.write_text(WORLD.format(sensors=user("l", 7), texts=text("l", "lidar")))
+    assert cli.main(["sensors", str(bad)]) == 2
+    assert "error: raysensor sensor 'l': dim is 7" in capsys.readouterr().err
+
+
+def test_cli_scan_and_render_take_a_declared_sensor(tmp_path, capsys):
+    path = tmp_path / "robot.xml"
+    path.write_text(WORLD.format(sensors=ISSUE_SENSORS, texts=ISSUE_TEXTS))
+    assert cli.main(["scan", str(path), "--sensor", "front_lidar", "-o", str(tmp_path / "s.ply")]) == 0
+    assert "declared sensor 'front_lidar'" in capsys.readouterr().out
+    assert (tmp_path / "s.ply").read_bytes().startswith(b"ply")
+    assert cli.main(["render", str(path), "--sensor", "head_depth", "-o", str(tmp_path / "d.png")]) == 0
+    assert "64 x 48" in capsys.readouterr().out
+    assert cli.main(["render", str(path), "--sensor", "front_lidar"]) == 2
+    assert "'front_lidar' is a lidar; render takes a depth sensor" in capsys.readouterr().err
+    assert cli.main(["scan", str(path), "--sensor", "nope"]) == 2
+    assert "no declared sensor 'nope'" in capsys.readouterr().err
+    assert cli.main(["scan", str(path), "--sensor", "front_lidar", "--site", "lidar"]) == 2
+    assert cli.main(["scan", str(path)]) == 2
