@@ -63,8 +63,8 @@ def main(out: str = ".", steps: int = 300) -> None:
             if step % 100 == 0:
                 ranges = data.sensor("lidar").data
                 depth = data.sensor("depth").data
-                print(f"t={data.time:4.2f}s: lidar {np.mean(ranges > 0):.0%} returns, nearest {ranges[ranges > 0].min():.2f} m; "
-                      f"depth camera nearest {depth[depth > 0].min():.2f} m")
+                print(f"t={data.time:4.2f}s: lidar {np.mean(ranges > 0):.0%} returns, nearest "
+                      f"{ranges[ranges > 0].min():.2f} m; depth camera nearest {depth[depth > 0].min():.2f} m")
         scan = data.sensor("lidar").data.reshape(16, 720)  # ring-major: a range image, ring 0 (lowest) first
         depth = data.sensor("depth").data.reshape(60, 80)
     os.makedirs(out, exist_ok=True)

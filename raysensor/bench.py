@@ -698,7 +698,8 @@ def sensors(args: argparse.Namespace) -> int:
             return run
 
         with mjcf.attach(attached_model):
-            times = best_times({"mj_step alone": stepped("hand"), "mj_step + the sensors by hand": stepped("hand", True),
+            times = best_times({"mj_step alone": stepped("hand"),
+                                "mj_step + the sensors by hand": stepped("hand", True),
                                 "mj_step, sensors attached": stepped("attached")}, repeat)
         by_hand_time = times["mj_step + the sensors by hand"]
         for name, t in times.items():

@@ -258,7 +258,8 @@ class DepthCamera(RebuildOnLoad):
                                  device=device)
         self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
         self.name = model.camera(self.camid).name or str(self.camid)
-        self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None else Mount(model, "body", body, pos, quat)
+        self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None else \
+            Mount(model, "body", body, pos, quat)
         self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         self.width, self.height = image_size(model, self.camid, width, height)
         self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)

@@ -105,7 +105,8 @@ def render(args: argparse.Namespace) -> int:
     model, data = _load(args.model)
     try:
         if args.sensor is not None:
-            _only_sensor(args, camera="--camera", width="-W", height="-H", geomgroup="--geomgroup", no_static="--no-static")
+            _only_sensor(args, camera="--camera", width="-W", height="-H", geomgroup="--geomgroup",
+                         no_static="--no-static")
             cam = _declared(model, args.sensor, "depth", "render")
         else:
             if args.camera is None:
@@ -258,8 +259,8 @@ def sensors(args: argparse.Namespace) -> int:
         where, obj = d.mount
         offset = " + offset" if "pos" in d.options or "quat" in d.options else ""
         name = mujoco.mj_id2name(model, MOUNT_KINDS[where][0], obj) or str(obj)
-        rows.append([d.name, d.kind, f"{where} {name!r}{offset}", str(d.nray * d.returns), str(d.dim), ",".join(d.outputs),
-                     ", ".join(map(repr, d.effects)) or "-"])
+        rows.append([d.name, d.kind, f"{where} {name!r}{offset}", str(d.nray * d.returns), str(d.dim),
+                     ",".join(d.outputs), ", ".join(map(repr, d.effects)) or "-"])
     width = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
     print(f"raysensor sensors: {args.model} declares {len(declared)}")
     for r in rows:

@@ -146,8 +146,9 @@ class Lidar(RebuildOnLoad):
 
     _pickled_state = ("frame",)
 
-    def __init__(self, model: mujoco.MjModel, site: str | int | None = None, pattern=None, *, body: str | int | None = None,
-                 camera: str | int | None = None, pos=None, quat=None, geomgroup=None, flg_static: bool = True,
+    def __init__(self, model: mujoco.MjModel, site: str | int | None = None, pattern=None, *,
+                 body: str | int | None = None, camera: str | int | None = None, pos=None, quat=None,
+                 geomgroup=None, flg_static: bool = True,
                  bodyexclude="auto", min_range: float | None = None, max_range: float | None = None,
                  alignment: str = "site", effects: Sequence = (), seed: int = 0, precision: str = "float32",
                  device: str = "cpu") -> None:

@@ -393,8 +393,8 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     per_ray = sum(OUTPUT_DIMS[o] for o in outputs)
     dim = nray * returns * per_ray
     if model.sensor_dim[s] != dim:
-        _fail(name, f"dim is {int(model.sensor_dim[s])}; it must be {dim} = {nray} {'rays' if kind == 'lidar' else 'pixels'}"
-                    + (f" x {returns} returns" if returns > 1 else "") + f" x {per_ray} ({', '.join(outputs)})")
+        rays = f"{nray} {'rays' if kind == 'lidar' else 'pixels'}" + (f" x {returns} returns" if returns > 1 else "")
+        _fail(name, f"dim is {int(model.sensor_dim[s])}; it must be {dim} = {rays} x {per_ray} ({', '.join(outputs)})")
     return Declaration(name, s, kind, text, (MOUNTS[objtype], obj), options, effects, outputs, int(model.sensor_adr[s]),
                        dim, int(model.sensor_needstage[s]), nray, returns)
 

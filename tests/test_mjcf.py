@@ -3,7 +3,6 @@ Python and called by hand; declared effects and noise; several models; detach an
 before; compiling while attached; bad declarations; the MjSpec writers; mounting on a body."""
 
 import copy
-import ctypes
 import re
 
 import mujoco
@@ -97,7 +96,8 @@ def test_issue_example_mj_step_fills_sensordata_as_the_python_sensors():
     with rs.attach(model) as sensors:
         assert list(sensors) == ["front_lidar", "head_depth"]
         assert isinstance(sensors["front_lidar"], rs.Lidar) and isinstance(sensors["head_depth"], rs.DepthCamera)
-        assert sensors["front_lidar"].nray == 5760 and (sensors["head_depth"].width, sensors["head_depth"].height) == (64, 48)
+        camera = sensors["head_depth"]
+        assert sensors["front_lidar"].nray == 5760 and (camera.width, camera.height) == (64, 48)
         for step in range(5):
             before = copy.copy(data)  # the state mj_step's sensors see
             mujoco.mj_step(model, data)
@@ -264,7 +264,8 @@ def test_a_sensor_that_fails_in_the_callback_reads_nan_and_warns(monkeypatch):
 
 
 def test_cutoff_is_mujocos_applied_after_the_callback():
-    model = world(user("short", 360, extra='cutoff="1.5"'), text("short", "lidar pattern=spinning channels=4 horizontal_samples=90"))
+    model = world(user("short", 360, extra='cutoff="1.5"'),
+                  text("short", "lidar pattern=spinning channels=4 horizontal_samples=90"))
     data = mujoco.MjData(model)
     with rs.attach(model):
         mujoco.mj_forward(model, data)
@@ -424,6 +425,7 @@ def test_mount_arguments_are_checked():
 
 
 LIDAR = 'objtype="site" objname="lidar"'
+V160 = "lidar pattern=vlp16 horizontal_samples=10"  # 160 rays: dim 160, so that the error shown is the other one
 BAD = [  # (user sensors, texts, the error's words)
     (user("l", 5000), text("l", "lidar pattern=spinning channels=16 horizontal_samples=360"),
      "'l': dim is 5000; it must be 5760 = 5760 rays x 1 (range)"),
@@ -440,20 +442,23 @@ BAD = [  # (user sensors, texts, the error's words)
     (user("d", 48, LIDAR), text("d", "depth width=8 height=6"), "'d': a depth mounts on objtype 'camera', not 'site'"),
     (user("l", 160), text("m", "lidar"), "'m': the text 'raysensor:m' has no <user name='m'> sensor (the model's user "
      "sensors: ['l'])"),
-    ('<rangefinder name="r" site="lidar"/>', text("r", "lidar"), "'r': must be a <user> sensor, not mjSENS_RANGEFINDER"),
+    ('<rangefinder name="r" site="lidar"/>', text("r", "lidar"),
+     "'r': must be a <user> sensor, not mjSENS_RANGEFINDER"),
     (user("l", 160), text("l", "radar"), "'l': the text must start with the sensor's kind, one of ['lidar', 'depth']"),
     (user("l", 160), text("l", "lidar channels=x"), "'l': channels='x': expected an integer"),
     (user("l", 160), text("l", "lidar vertical_fov=1,2,3"), "vertical_fov='1,2,3': expected 2 comma-separated numbers"),
     (user("l", 160), text("l", "lidar pattern=vlp32"), "pattern='vlp32': expected one of vlp16, hdl32e, os1"),
     (user("l", 160), text("l", "lidar pattern=vlp16 channels=4"), "'l': channels does not apply to pattern=vlp16 "
      "(its keys: horizontal_samples)"),
-    (user("l", 160), text("l", "lidar dropout.p=0.1"), "'l': dropout has no parameter 'p'; its parameters: probability"),
+    (user("l", 160), text("l", "lidar dropout.p=0.1"),
+     "'l': dropout has no parameter 'p'; its parameters: probability"),
     (user("l", 160), text("l", "lidar dropout=2"), "'l': Dropout.probability must be <= 1.0, got 2.0"),
-    (user("l", 160), text("l", "lidar dropout"), "'l': dropout: Dropout.__init__() missing 1 required positional argument: 'probability'"),
+    (user("l", 160), text("l", "lidar dropout"),
+     "'l': dropout: Dropout.__init__() missing 1 required positional argument: 'probability'"),
     (user("l", 160), text("l", "lidar intensity_dropout=0.1,0.2,0.3"), "takes at most 2 values"),
     (user("l", 160), text("l", "lidar intensity.reflectivity=floor"), "expected geom:value pairs"),
     (user("l", 160), text("l", "lidar intensity=floor:1"), "give reflectivity by name"),
-    (user("l", 160), text("l", "lidar pattern=vlp16 horizontal_samples=10 intensity_dropout=0.1,0.2"), "IntensityDropout needs the Intensity effect"),
+    (user("l", 160), text("l", f"{V160} intensity_dropout=0.1,0.2"), "IntensityDropout needs the Intensity effect"),
     (user("l", 160), text("l", "lidar motion_distortion.rotation_rate=10"), "motion_distortion needs the state at the "
      "end of the sweep"),
     (user("l", 160, extra='noise="0.1"'), text("l", "lidar range_noise=0.1"), "range noise is declared twice"),
@@ -463,8 +468,8 @@ BAD = [  # (user sensors, texts, the error's words)
     (user("l", 160), text("l", "lidar outputs=range,range"), "expected comma-separated outputs, each once"),
     (user("l", 160), text("l", "lidar pattern=vlp16 pattern=vlp16"), "pattern is given twice"),
     (user("l", 160), text("l", "lidar seed"), "seed needs a value"),
-    (user("l", 160), text("l", "lidar pattern=vlp16 horizontal_samples=10 bodyexclude=nope"), "bodyexclude=nope: the model has no such body"),
-    (user("l", 160), text("l", "lidar pattern=vlp16 horizontal_samples=10 quat=0,0,0,0"), "'l': quat must be a non-zero quaternion"),
+    (user("l", 160), text("l", f"{V160} bodyexclude=nope"), "bodyexclude=nope: the model has no such body"),
+    (user("l", 160), text("l", f"{V160} quat=0,0,0,0"), "'l': quat must be a non-zero quaternion"),
 ]
 
 
