@@ -251,11 +251,10 @@ class DepthCamera(RebuildOnLoad):
                  quat=None) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, body=body, pos=pos, quat=quat,
-                                 geomgroup=geomgroup,
+        self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
                                  flg_static=flg_static, bodyexclude=bodyexclude, max_range=max_range, no_hit=no_hit,
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
-                                 device=device)
+                                 device=device, body=body, pos=pos, quat=quat)
         self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
         self.name = model.camera(self.camid).name or str(self.camid)
         self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None else \
