@@ -91,3 +91,12 @@ def test_bench_speed_has_mujocos_camera_rangefinder(capsys):
 
     model = camera_rangefinder_model(10, 32, 24)
     assert model.sensor_dim[0] == 32 * 24  # one distance per pixel
+def test_bench_sensors_quick(capsys):
+    """bench sensors prints mj_step alone, with the sensors by hand and attached, for both variants (no timing
+    is judged: the machine is shared)."""
+    assert main(["bench", "sensors", "--quick", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = re.findall(r"^\| (no effects|RangeNoise \+ Dropout) +\| (mj_step[^|]*?) +\| ([\d.]+) +\| ([+-]\d+) us", out, re.M)
+    assert [(v, n) for v, n, *_ in rows] == [(v, n) for v in ("no effects", "RangeNoise + Dropout") for n in (
+        "mj_step alone", "mj_step + the sensors by hand", "mj_step, sensors attached")]
+    assert all(float(ms) > 0 for *_, ms, _ in rows)
