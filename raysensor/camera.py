@@ -320,13 +320,14 @@ class DepthCamera(RebuildOnLoad):
         self._check_worlds([data])
         return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
 
-    def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
-        """MjData of this camera's model, with a camera pose that mj_forward filled."""
+    def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """MjData of this camera's model, with a camera pose that mj_forward filled: the mount's
+        poses, (B, 3) and (B, 3, 3)."""
         if not worlds:
             raise ValueError("data must hold at least one MjData")
         for d in worlds:
             self.scene._check_data(d)
-        self.mount.check(worlds)
+        return self.mount.poses(worlds)
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
@@ -343,9 +344,8 @@ class DepthCamera(RebuildOnLoad):
         if self.motion is None and end is not None:
             raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
         keys = world_indices(world, len(worlds), batched)
-        self._check_worlds(worlds)
-        bodies = None if self._auto_geoms is None else \
-            auto_bodies(self.model, worlds, self.mount.poses(worlds)[0], self._auto_geoms)
+        pos, rot = self._check_worlds(worlds)  # (B, 3), (B, 3, 3)
+        bodies = None if self._auto_geoms is None else auto_bodies(self.model, worlds, pos, self._auto_geoms)
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
         nray = len(self._rays)
@@ -361,7 +361,6 @@ class DepthCamera(RebuildOnLoad):
                 pnt[i], world_dirs[i], bodyexclude=body, poses=poses, time=fraction[self._row_of_ray], threads=threads))
             times = np.repeat(times, self.width, axis=1)
         else:
-            pos, rot = self.mount.poses(worlds)  # (B, 3), (B, 3, 3)
             if self.orthographic:  # parallel rays from the image plane: one origin per ray
                 pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
                 vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)

@@ -214,19 +214,20 @@ class Lidar(RebuildOnLoad):
         self._check_worlds([data])
         return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
 
-    def _check_worlds(self, worlds: list[mujoco.MjData]) -> None:
-        """MjData of this lidar's model, with a mount pose that mj_forward filled."""
+    def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """MjData of this lidar's model, with a mount pose that mj_forward filled: the mount's poses,
+        (W, 3) and (W, 3, 3)."""
         if not worlds:
             raise ValueError("data must hold at least one MjData")
         for d in worlds:
             self.scene._check_data(d)
-        self.mount.check(worlds)
+        return self.mount.poses(worlds)
 
-    def _bodies(self, worlds: list[mujoco.MjData]) -> np.ndarray | None:
-        """Each world's body that "auto" skips, or None without "auto"."""
+    def _bodies(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> np.ndarray | None:
+        """Each world's body that "auto" skips for the lidar at ``pos`` (W, 3), or None without "auto"."""
         if self._auto_geoms is None:
             return None
-        return auto_bodies(self.model, worlds, self.mount.poses(worlds)[0], self._auto_geoms)
+        return auto_bodies(self.model, worlds, pos, self._auto_geoms)
 
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
              threads: int | None = None) -> Scan:
@@ -243,19 +244,19 @@ class Lidar(RebuildOnLoad):
         if self.motion is None and end is not None:
             raise ValueError("end is for a Lidar with MotionDistortion among its effects")
         worlds = list(data) if batched else [data]
-        self._check_worlds(worlds)
+        pos, rot = self._check_worlds(worlds)  # (W, 3), (W, 3, 3) site -> world
         if self.motion is not None:
             return self._scan_moving(worlds, batched, end, world, threads)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
-        pos, rot = self.mount.poses(worlds)  # (W, 3), (W, 3, 3) site -> world
+        bodies = self._bodies(worlds, pos)
         if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
             yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
             c, s, zero, one = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), np.ones_like(yaw)
             rot = np.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(-1, 3, 3)
         elif self.alignment == "world":
             rot = np.broadcast_to(np.eye(3), rot.shape)
-        bodies, nray = self._bodies(worlds), len(self._rays)
+        nray = len(self._rays)
         if self._shared_origin and self.effects is not None and self.effects.divergence is None:
             # the effects applied in the cast kernel, as each ray is written
             rng, geomid, normal, status, intensity = cast_excluding(
@@ -317,7 +318,8 @@ class Lidar(RebuildOnLoad):
         pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
                                                        self.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
-        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, self._bodies(worlds), self.nray,
+        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched,
+                                              self._bodies(worlds, self.mount.poses(worlds)[0]), self.nray,
                                               lambda i, body, poses: self.scene.cast(pnt[i], vec[i], bodyexclude=body,
                                                                               poses=poses, time=fraction, threads=threads))
         status = intensity = None

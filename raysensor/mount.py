@@ -57,11 +57,6 @@ class Mount:
         offset = "" if self.pos is None and self.rot is None else " with an offset"
         return f"{self.kind} {self.name!r}{offset}"
 
-    def check(self, worlds: Sequence[mujoco.MjData]) -> None:
-        """Refuse worlds where the object's pose is not finite (see :func:`raysensor.guards.check_pose`)."""
-        check_pose(self.kind, self.name, np.stack([getattr(d, self._xpos)[self.id] for d in worlds]),
-                   np.stack([getattr(d, self._xmat)[self.id] for d in worlds]))
-
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The sensor's world-frame position (3,) and orientation (3, 3) (columns: the sensor's axes)."""
         xpos, xmat = getattr(data, self._xpos)[self.id], getattr(data, self._xmat)[self.id].reshape(3, 3)
@@ -72,6 +67,17 @@ class Mount:
         return xpos, xmat
 
     def poses(self, worlds: Sequence[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`pose` of each world: (W, 3), (W, 3, 3)."""
-        poses = [self.pose(d) for d in worlds]
-        return np.stack([p for p, _ in poses]), np.stack([m for _, m in poses])
+        """:meth:`pose` of each world, (W, 3) and (W, 3, 3), refusing worlds where the object's pose
+        is not finite (see :func:`raysensor.guards.check_pose`)."""
+        if len(worlds) == 1:
+            xpos = getattr(worlds[0], self._xpos)[self.id][None]
+            xmat = getattr(worlds[0], self._xmat)[self.id].reshape(1, 3, 3)
+        else:
+            xpos = np.stack([getattr(d, self._xpos)[self.id] for d in worlds])
+            xmat = np.stack([getattr(d, self._xmat)[self.id] for d in worlds]).reshape(-1, 3, 3)
+        check_pose(self.kind, self.name, xpos, xmat)
+        if self.pos is not None:
+            xpos = xpos + xmat @ self.pos
+        if self.rot is not None:
+            xmat = xmat @ self.rot
+        return xpos, xmat
