@@ -601,7 +601,7 @@ def effect_variants() -> dict[str, list]:
 def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
-    from .effects import BeamDivergence, MotionDistortion
+    from .effects import MotionDistortion
     from .lidar import Lidar
     from .patterns import spinning
 
@@ -633,24 +633,19 @@ def effects(args: argparse.Namespace) -> int:
              "MotionDistortion (rolling shutter)": functools.partial(DepthCamera(
                  model, "cam", width, height, effects=[MotionDistortion(readout_time=0.03)]).render, data, end=end)}),
     }
-    # beam divergence casts S rays a beam and allocates S times the arrays: timed in rounds of their
-    # own, each against the bare cast again, so that they do not slow the other variants down
-    variants = effect_variants()
-    divergent = {name for name, e in variants.items() if any(isinstance(x, BeamDivergence) for x in e)}
+    # each variant is timed in rounds of its own against the bare cast (the two calls in turn), as a
+    # sensor runs in a loop: many kernels taking turns would measure their caches going cold instead
     rows = []
     for sensor, (bare, make, more) in sensors.items():
-        rows.append([sensor, "", "", ""])
-        per_ray = {n: make(e) for n, e in variants.items() if n not in divergent}
-        for group in ({"no effects": make([]), **more, **per_ray},
-                      {n: make(e) for n, e in variants.items() if n in divergent}):
-            times = best_times({"bare cast": bare, **group}, repeat)
-            base = times.pop("bare cast")
-            rows += [["", name, f"{t * 1e3:.2f}", f"{(t / base - 1) * 100:+.1f}%"]
-                     for name, t in {"bare cast": base, **times}.items()]
-    print(f"raysensor bench effects: float32, spheres_model(30) (a floor and 30 spheres); best of {repeat} "
-          "rounds, each round running every variant once in turn; bare cast = Scene.update + Scene.cast_frame; "
-          "the BeamDivergence rows are timed in rounds of their own against the bare cast again\n")
-    print(format_table(["sensor", "variant", "ms", "cost vs bare cast"], rows))
+        rows.append([sensor, "", "", "", ""])
+        for name, fn in {"no effects": make([]), **more, **{n: make(e) for n, e in effect_variants().items()}}.items():
+            times = best_times({"bare cast": bare, name: fn}, repeat)
+            base, t = times["bare cast"], times[name]
+            rows.append(["", name, f"{t * 1e3:.3f}", f"{base * 1e3:.3f}", f"{(t / base - 1) * 100:+.1f}%"])
+    print(f"raysensor bench effects: float32, spheres_model(30) (a floor and 30 spheres); each variant against "
+          f"the bare cast (Scene.update + Scene.cast_frame) in {repeat} rounds of their own, the two called in "
+          "turn; best times\n")
+    print(format_table(["sensor", "variant", "ms", "bare cast, ms", "cost vs bare cast"], rows))
     return 0
 
 

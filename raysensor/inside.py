@@ -169,7 +169,7 @@ def cast_excluding(scene: Scene, worlds: list[mujoco.MjData], ends: list[mujoco.
     def per_ray(body):
         return None if body is None or body < 0 else np.full(nray, body, np.int32)
 
-    groups = [None] if bodies is None else np.unique(bodies)
+    groups = [None] if bodies is None else bodies if len(bodies) == 1 else np.unique(bodies)
     if len(groups) == 1:
         poses = scene.posed(worlds if batched else worlds[0], None if ends is None else ends if batched else ends[0])
         return cast(slice(None) if batched else 0, per_ray(groups[0]), poses)
