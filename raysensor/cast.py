@@ -94,7 +94,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     it is written: ``dist`` then holds the range, ``status`` and ``intensity`` are written too, and
     ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the effects kernel would
     after the cast, without a second pass)."""
-    from .effects import Status, effects_func, params_struct  # effects import this module
+    from .effects import Status, draw_key, effects_func, params_struct  # effects import this module
 
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
@@ -367,6 +367,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         if wp.static(count_tests):
             tests[tile_id] = ntest
 
+        world_key = int(0)
+        if wp.static(effects is not None):
+            world_key = draw_key(fx.seed, fx_world[w], fx_frame)
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
@@ -388,7 +391,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 u = vec3()
                 if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
                     u = frame * vec[w * vec_wstride + i]
-                d, st, value = apply_effects(fx, d, g, nrm, u, fx_world[w], fx_frame, i, fx_refl)
+                d, st, value = apply_effects(fx, d, g, nrm, u, world_key, i, fx_refl)
                 status[out] = st
                 if st != hit:
                     g = -1

@@ -410,9 +410,10 @@ def params_struct(precision: str):
 def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool, intensity_dropout: bool,
                  intensity: bool, falloff: bool):
     """One ray's effects, for one combination (the code of every effect that is off is not compiled
-    in): ``f(p, d, geom, normal, u, world, frame, ray, refl) -> (range, status, intensity)`` for the
-    cast's distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
-    direction ``u`` (read by Intensity only), and the key's world index, frame counter and ray index.
+    in): ``f(p, d, geom, normal, u, key, ray, refl) -> (range, status, intensity)`` for the cast's
+    distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
+    direction ``u`` (read by Intensity only), the world's key (:func:`draw_key` of the seed, the key's
+    world index and frame counter: the same for all of a world's rays) and the ray's index.
     The one place of the effects' numerics: the effects kernel and the cast kernel both call it."""
     scalar = PRECISIONS[precision][0]
     vec3 = wp.types.vector(3, scalar)
@@ -422,7 +423,7 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
     random = noise or dropout or intensity_dropout
 
     @wp.func
-    def apply_one(p: Params, dist: scalar, geom: int, normal: vec3, u: vec3, world: int, frame: int, ray: int,
+    def apply_one(p: Params, dist: scalar, geom: int, normal: vec3, u: vec3, world_key: int, ray: int,
                   refl: wp.array(dtype=scalar)):
         d = dist
         s = hit
@@ -430,7 +431,7 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
             s = no_return
         key = wp.uint32(0)
         if wp.static(random):
-            key = wp.rand_init(wp.int32(wp.rand_init(wp.int32(wp.rand_init(p.seed, world)), frame)), ray)
+            key = wp.rand_init(world_key, ray)
         value = zero
         if wp.static(intensity):
             if s == hit:
@@ -473,6 +474,12 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
         return r, s, value
 
     return apply_one
+
+
+@wp.func
+def draw_key(seed: int, world: int, frame: int) -> int:
+    """The random draws' key of a world's rays in one frame (each ray's draws then hash in its index)."""
+    return wp.int32(wp.rand_init(wp.int32(wp.rand_init(seed, world)), frame))
 
 
 @functools.cache
@@ -518,7 +525,8 @@ def effects_kernel(precision: str, *flags: bool) -> wp.Kernel:
                 u = vec3()
                 if wp.static(intensity):
                     u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
-                r, s, value = apply_one(p, dist[k], geomid[k], normal[k], u, world[w], frame, ray_offset + i, refl)
+                r, s, value = apply_one(p, dist[k], geomid[k], normal[k], u, draw_key(p.seed, world[w], frame),
+                                        ray_offset + i, refl)
                 out_range[k] = r
                 status[k] = s
                 if s != hit:
