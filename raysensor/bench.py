@@ -605,7 +605,7 @@ def effects(args: argparse.Namespace) -> int:
     from .lidar import Lidar
     from .patterns import spinning
 
-    repeat = 3 if args.quick else args.repeat
+    repeat = args.repeat if args.repeat is not None else 3 if args.quick else 15
     model = spheres_model(30)
     data, end = mujoco.MjData(model), mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -650,7 +650,7 @@ def effects(args: argparse.Namespace) -> int:
 
 
 def _effects_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--repeat", type=int, default=15, help="rounds (default 15)")
+    parser.add_argument("--repeat", type=int, default=None, help="rounds (default 15; 3 with --quick)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 16x256 lidar, 64x48 camera")
 
 

@@ -395,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    if getattr(args, "repeat", 1) < 1:
+    if getattr(args, "repeat", None) is not None and args.repeat < 1:
         raise _UserError(f"--repeat must be >= 1, got {args.repeat}")
     return bench.run(args)
 
