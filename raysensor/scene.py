@@ -402,7 +402,7 @@ class Scene(RebuildOnLoad):
         """The bounded geoms' culling tree (cached while they stand still): (order (W, nb) of table
         indices, node centres (W, 2L, 3), node radii (W, 2L), and the geoms' own bounding spheres in
         that order, centres (W, nb, 3) and radii (W, nb)); a trivial one without culling."""
-        nw, nb, k0 = len(xpos), table.nbounded, table.nplane
+        nw, k0 = len(xpos), table.nplane
         if not table.cull:
             return table.flat_tree(nw)
         pos = xpos[:, k0:]
