@@ -78,7 +78,7 @@ def _dispatch(funcs: dict, types: tuple):
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
                exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
-               sphere_gap: bool = False, effects: tuple | None = None) -> wp.Kernel:
+               sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False) -> wp.Kernel:
     """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
     every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
@@ -93,7 +93,12 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray effects to each ray as
     it is written: ``dist`` then holds the range, ``status`` and ``intensity`` are written too, and
     ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the effects kernel would
-    after the cast, without a second pass)."""
+    after the cast, without a second pass); ``segmented=True`` casts worlds that each have rays of their
+    own (a model's sensors cast in one launch, each a world of its own recentred geometry): world w's
+    tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``ray_body`` and the
+    outputs), and its image width is ``seg_width[w]``."""
+    if segmented and effects is not None:
+        raise ValueError("ray_kernel: segmented casts apply no effects (each sensor applies its own after)")
     from .effects import Status, draw_key, effects_func, params_struct  # effects import this module
 
     scalar = PRECISIONS[precision][0]
@@ -204,6 +209,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         fx_world: wp.array(dtype=wp.int32),  # ... the key's world index of each world
         fx_refl: wp.array(dtype=scalar),  # ... per geom reflectivity (Intensity)
         fx_frame: int,  # ... the key's frame counter
+        seg_tile: wp.array(dtype=wp.int32),  # with segmented: each world's first tile, and the total last
+        seg_ray: wp.array(dtype=wp.int32),  # ... its first ray, and the total last
+        seg_width: wp.array(dtype=wp.int32),  # ... its image width (0: runs)
         nray: int,
         image_width: int,  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
         ntile: int,  # tiles per world: tile_count(1, nray, image_width)
@@ -218,8 +226,24 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         stride: int,
     ):
         tile_id = wp.tid() * stride + start
-        w = tile_id // ntile
-        tile = tile_id - w * ntile  # within the world
+        if wp.static(segmented):
+            w = int(0)
+            while seg_tile[w + 1] <= tile_id:
+                w += 1
+            tile = tile_id - seg_tile[w]  # within the world
+            first_ray = seg_ray[w]  # the world's first ray in vec, ray_body and the outputs
+            world_nray = seg_ray[w + 1] - first_ray
+            width = seg_width[w]
+            first_vec = first_ray
+            first_body = first_ray
+        else:
+            w = tile_id // ntile
+            tile = tile_id - w * ntile  # within the world
+            first_ray = w * nray
+            world_nray = nray
+            width = image_width
+            first_vec = w * vec_wstride
+            first_body = int(0)  # shared by the worlds
         ox = lanes()
         oy = lanes()
         oz = lanes()
@@ -237,9 +261,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         length_min = inf
         frame = rot[w * rot_wstride]
         for l in range(TILE):
-            i = lane_ray(tile, l, nray, image_width)
+            i = lane_ray(tile, l, world_nray, width)
             o = pnt[w * pnt_wstride + i * pnt_nstride]
-            v = frame * vec[w * vec_wstride + i]
+            v = frame * vec[first_vec + i]
             n = wp.length(v)
             u = v / n
             ox[l] = o[0]
@@ -254,7 +278,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             best[l] = inf
             best_geom[l] = -1
             if wp.static(exclude_per_ray):
-                skip_body[l] = ray_body[i]
+                skip_body[l] = ray_body[first_body + i]
             if wp.static(moving):
                 tau[l] = ray_time[i]
             axis += u
@@ -373,8 +397,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
-            i = lane_ray(tile, l, nray, image_width)
-            out = w * nray + i
+            i = lane_ray(tile, l, world_nray, width)
+            out = first_ray + i
             j = table_index[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
@@ -390,7 +414,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             if wp.static(effects is not None):
                 u = vec3()
                 if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
-                    u = frame * vec[w * vec_wstride + i]
+                    u = frame * vec[first_vec + i]
                 d, st, value = apply_effects(fx, d, g, nrm, u, world_key, i, fx_refl)
                 status[out] = st
                 if st != hit:

@@ -202,13 +202,14 @@ class _Table:
                 np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0), np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)))
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
-               clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None) -> wp.Kernel:
-        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped, sphere_gap, effects)
+               clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
+               segmented: bool = False) -> wp.Kernel:
+        key = (self.cull, scene._tests is not None, exclude_per_ray, moving, clipped, sphere_gap, effects, segmented)
         kernel = self._kernels.get(key)
         if kernel is None:
             kernel = ray_kernel(scene.precision, self.types or (GEOM_PLANE,), scene.method, cull=self.cull,
                                 count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped,
-                                sphere_gap=sphere_gap, effects=effects)
+                                sphere_gap=sphere_gap, effects=effects, segmented=segmented)
             # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
             kernel.module.load(scene.device, 1 if scene.device.is_cpu else None)
             self._kernels[key] = kernel
@@ -273,6 +274,7 @@ class Scene(RebuildOnLoad):
         self._no_effects = (params_struct(self.precision)(), wp.zeros(1, dtype=wp.int32, device=dev),
                             wp.zeros(1, dtype=s, device=dev), 0)  # the kernel's fx, fx_world, fx_refl, fx_frame
         self._no_status = wp.empty(0, dtype=wp.uint8, device=dev)
+        self._no_segments = (wp.zeros(1, dtype=wp.int32, device=dev),) * 3  # the kernel's seg_tile, seg_ray, seg_width
         self._no_intensity = wp.empty(0, dtype=s, device=dev)
         self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
         self._poses: Poses | None = None
@@ -498,6 +500,57 @@ class Scene(RebuildOnLoad):
         keys = np.asarray(worlds, np.int32).reshape(-1)
         return self._cast_frame(pos, xmat, vec, bodyexclude, None, image_width, threads, poses, (effects, keys, frame))
 
+    def cast_frames(self, frames: Sequence[tuple], *, threads: int | None = None,
+                    poses: Poses | None = None) -> list[RayHits]:
+        """Several frames' casts in one world, in one launch (a model's sensors, each step): ``frames``
+        holds, per frame, ``(pos, xmat, vec, bodyexclude, image_width)`` as :meth:`cast_frame` takes
+        them, with ``bodyexclude`` one body id (-1: none) for all of the frame's rays. Each frame is
+        cast about its own origin, so each result is bit for bit its own :meth:`cast_frame`'s."""
+        state = self._state(poses)
+        if state.batched or state.quat is not None:
+            raise ValueError("cast_frames: the state must be one MjData's, without a second state (end)")
+        if not frames:
+            return []
+        dt = self._np_dtype
+        pos, rot, dirs, bodies, widths = [], [], [], [], []
+        for k, frame in enumerate(frames):
+            if len(frame) != 5:
+                raise ValueError(f"frames[{k}] must be (pos, xmat, vec, bodyexclude, image_width), got {len(frame)} items")
+            p, m, v, body, width = frame
+            p, m, v = _as_float_array("pos", p), _as_float_array("xmat", m), _as_float_array("vec", v)
+            if p.shape != (3,) or m.shape not in ((9,), (3, 3)) or v.ndim != 2 or v.shape[1] != 3:
+                raise ValueError(f"frames[{k}]: pos must be (3,), xmat (9,) or (3, 3) and vec (N, 3), got "
+                                 f"{p.shape}, {m.shape} and {v.shape}")
+            if width is not None and (isinstance(width, bool) or not isinstance(width, (int, np.integer))
+                                      or width <= 0 or len(v) % width):
+                raise ValueError(f"frames[{k}]: image_width must be None or a positive int dividing the {len(v)} "
+                                 f"rays, got {width!r}")
+            pos.append(p)
+            rot.append(m.reshape(3, 3))
+            dirs.append(v)
+            bodies.append(-1 if body is None else _check_bodyexclude(self.model, body))
+            # blocks where cast_frame would take them (see there)
+            widths.append(int(width or 0) if state.table.cull and (width or 0) < BLOCKS_BELOW_WIDTH else 0)
+        counts = np.array([len(v) for v in dirs])
+        seg_ray = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        seg_tile = np.concatenate([[0], np.cumsum([tile_count(1, n, w) if n else 0 for n, w in zip(counts, widths)])
+                                   ]).astype(np.int32)
+        R = int(seg_ray[-1])
+        ref = np.stack(pos)
+        if not np.all(np.isfinite(ref)):
+            raise ValueError("pos must be finite")
+        dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
+        ray_body = None if max(bodies) < 0 else np.repeat(np.array(bodies, np.int32), counts)
+        flat = np.concatenate(dirs)
+        check_threads(threads)
+        if R and self._launch(state, ref, np.zeros((len(ref), 3)), 1, 0, flat, 0, np.stack(rot), 1, ray_body, None,
+                              0, 0, dist, geomid, normal, threads,
+                              segments=(seg_tile, seg_ray, np.array(widths, np.int32))):
+            _check_directions(flat)
+            raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
+                             "use precision='float64'")
+        return [RayHits(dist[a:b], geomid[a:b], normal[a:b]) for a, b in zip(seg_ray[:-1], seg_ray[1:])]
+
     def _cast_frame(self, pos, xmat, vec, bodyexclude, time, image_width, threads, poses, readings=None):
         state = self._state(poses)
         pos, vec = _as_float_array("pos", pos), _as_float_array("vec", vec)
@@ -596,8 +649,9 @@ class Scene(RebuildOnLoad):
     def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> np.ndarray | None:
         """Each sphere's gap from its world's reference point to its surface, in float64 (NaN for
         other geoms, and for a sphere that moves between the two states: its centre is then known only
-        in the kernel), where the cast needs them: where float32's rounding of |f|^2 would cost
-        |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface); else None."""
+        in the kernel), in the worlds that need them: where float32's rounding of |f|^2 would cost
+        |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface); NaN rows for the
+        other worlds (cast as they would be alone), or None if no world needs them."""
         spheres = state.table.spheres
         if not len(spheres) or self.method != "stable":  # the textbook quadratic is kept as it is, to show its cost
             return None
@@ -607,17 +661,20 @@ class Scene(RebuildOnLoad):
         reach2 = np.einsum("wki,wki->wk", offset, offset)
         radius = self.model.geom_size[state.table.ids[spheres], 0]
         eps = 2.0**-24 if self.precision == "float32" else 2.0**-53
-        if not np.any(still & (np.abs(reach2 - radius * radius) < (4e3 * eps) * reach2)):
+        needed = np.any(still & (np.abs(reach2 - radius * radius) < (4e3 * eps) * reach2), axis=1)  # per world
+        if not needed.any():
             return None
         gap = np.sqrt(reach2) - radius
-        gaps = np.full(state.xpos.shape[:2], np.nan)
-        gaps[:, spheres] = np.where(still, gap, np.nan)
+        gaps = np.full((len(reach2), state.xpos.shape[1]), np.nan)  # NaN: a world cast as without gaps
+        gaps[:, spheres] = np.where(still & needed[:, None], gap, np.nan)
         return gaps
 
     def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
                 ray_body, ray_time, nray, image_width, dist, geomid, normal, threads, readings=None, status=None,
-                intensity=None) -> bool:
-        """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``."""
+                intensity=None, segments=None) -> bool:
+        """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``.
+        ``segments``: (seg_tile, seg_ray, seg_width) of a segmented cast of one world's state (see
+        :meth:`cast_frames`): the state's geometry is cast once per segment, about its ``ref``."""
         dev, s = self.device, self._scalar
         on_cpu = dev.is_cpu
 
@@ -635,18 +692,25 @@ class Scene(RebuildOnLoad):
         gap = self._sphere_gaps(state, ref, ray_time is not None)
         kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
                               clipped=state.clipped, sphere_gap=gap is not None,
-                              effects=None if readings is None else readings[0].flags)
+                              effects=None if readings is None else readings[0].flags, segmented=segments is not None)
+        rot_geom, order, member_radius, node_radius = state.rot, state.order, state.member_radius, state.node_radius
+        if segments is not None:  # the one world's geometry for each segment
+            S = len(ref)
+            rot_geom, order, member_radius, node_radius = (np.broadcast_to(a, (S, *a.shape[1:])) for a in
+                                                           (rot_geom, order, member_radius, node_radius))
         if ray_time is None:
             moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
         else:
             moving = [state.xpos_end - ref[:, None], state.quat, state.quat_end, ray_time]  # quats (W, n, 4)
         inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
-                  state.cut, state.box_clip, table.nplane, geom_pos, self._no_gap if gap is None else gap, state.rot, *moving[:3], state.order,
-                  state.member_pos - ref[:, None], state.member_radius, state.node_pos - ref[:, None],
-                  state.node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
-                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, *fx, nray, image_width]
+                  state.cut, state.box_clip, table.nplane, geom_pos, self._no_gap if gap is None else gap, rot_geom,
+                  *moving[:3], order, state.member_pos - ref[:, None], member_radius, state.node_pos - ref[:, None],
+                  node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
+                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, *fx,
+                  *(self._no_segments if segments is None else segments), nray, image_width]
         ntile = tile_count(1, nray, image_width)
-        launch_sliced(kernel, state.nworld * ntile, [*inputs, ntile], outs, dev, threads, owner=self)
+        total = state.nworld * ntile if segments is None else int(segments[0][-1])
+        launch_sliced(kernel, total, [*inputs, ntile], outs, dev, threads, owner=self)
         if not on_cpu:
             for host, arr in zip((dist, geomid, normal, bad, None, status, intensity), outs):
                 if host is not None:
