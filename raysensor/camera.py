@@ -376,7 +376,29 @@ class DepthCamera(RebuildOnLoad):
                 hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
                                       self.scene.cast_frame(pos[i], rot[i], self._cast_rays, bodyexclude=body, poses=poses,
                                                             image_width=self.width * self._nsub, threads=threads))
-        B, P, k2 = len(worlds), self.height * self.width, self._nsub
+        return self._finish(hits, pos, rot, keys, count, batched, threads, world_dirs, times)
+
+    def frame_cast(self, data: mujoco.MjData, world: int = 0):
+        """This camera's part of a cast of several sensors of one MjData in one launch
+        (:meth:`Scene.cast_frames`): ``(frame, finish)``, where ``frame`` is the cast's frame tuple and
+        ``finish(hits)`` makes the :class:`DepthFrame` from its hits (as :meth:`render` would, the
+        frame counter advanced here); None where this camera casts on its own (MotionDistortion, or an
+        orthographic projection)."""
+        if self.motion is not None or self.orthographic:
+            return None
+        keys = world_indices(world, 1, False)
+        pos, rot = self._check_worlds([data])
+        body = -1 if self._auto_geoms is None else int(auto_bodies(self.model, [data], pos, self._auto_geoms)[0])
+        count, self.frame = self.frame, self.frame + 1
+        return ((pos[0], rot[0], self._cast_rays, body, self.width * self._nsub),
+                lambda hits: self._finish(hits, pos, rot, keys, count, False, None))
+
+    def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, count: int, batched: bool,
+                threads: int | None, world_dirs: np.ndarray | None = None, times: np.ndarray | None = None
+                ) -> DepthFrame:
+        """The DepthFrame of a cast's hits of B worlds (RayHits, or Readings with the effects applied):
+        sub-rays picked, and the effects applied where the cast did not."""
+        B, P, k2 = len(pos), self.height * self.width, self._nsub
         # the cast's fresh output arrays become the frame's (edited in place); misses already read
         # geomid -1 and normal 0
         dist, geomid = hits[0].reshape(B, P, k2), hits.geomid.reshape(B, P, k2)  # RayHits.dist or Readings.range

@@ -250,12 +250,7 @@ class Lidar(RebuildOnLoad):
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
         bodies = self._bodies(worlds, pos)
-        if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
-            yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
-            c, s, zero, one = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), np.ones_like(yaw)
-            rot = np.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(-1, 3, 3)
-        elif self.alignment == "world":
-            rot = np.broadcast_to(np.eye(3), rot.shape)
+        rot = self._aligned(rot)
         nray = len(self._rays)
         if self._shared_origin and self.effects is not None and self.effects.divergence is None:
             # the effects applied in the cast kernel, as each ray is written
@@ -268,14 +263,47 @@ class Lidar(RebuildOnLoad):
             return Scan(rng, geomid, normal, self.pattern, pos, rot, status,
                         intensity if self.effects.intensity else None)
         if self._shared_origin:  # rotated in the kernel
-            dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                                  self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body,
-                                                                        poses=poses, threads=threads))
+            hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
+                                  self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body, poses=poses,
+                                                        threads=threads))
         else:
             rot_t = np.swapaxes(rot, -1, -2)
             pnt, vec = pos[..., None, :] + self._origins @ rot_t, self._rays @ rot_t
-            dist, geomid, normal = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                                  self.scene.cast(pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
+            hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
+                                  self.scene.cast(pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
+        return self._finish(hits, pos, rot, keys, frame, batched, threads)
+
+    def _aligned(self, rot: np.ndarray) -> np.ndarray:
+        """The pattern's frames (W, 3, 3) for the mount's orientations ``rot`` (see ``alignment``)."""
+        if self.alignment == "yaw":  # the rotation about world z that takes +x to the site's x axis
+            yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
+            c, s, zero, one = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), np.ones_like(yaw)
+            return np.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(-1, 3, 3)
+        if self.alignment == "world":
+            return np.broadcast_to(np.eye(3), rot.shape)
+        return rot
+
+    def frame_cast(self, data: mujoco.MjData, world: int = 0):
+        """This lidar's part of a cast of several sensors of one MjData in one launch
+        (:meth:`Scene.cast_frames`): ``(frame, finish)``, where ``frame`` is the cast's frame tuple and
+        ``finish(hits)`` makes the :class:`Scan` from its hits (as :meth:`scan` would, the frame
+        counter advanced here); None where this lidar casts on its own (MotionDistortion, or a
+        pattern with origins of its own)."""
+        if self.motion is not None or not self._shared_origin:
+            return None
+        pos, rot = self._check_worlds([data])
+        keys = world_indices(world, 1, False)
+        frame, self.frame = self.frame, self.frame + 1
+        bodies = self._bodies([data], pos)
+        rot = self._aligned(rot)
+        body = -1 if bodies is None else int(bodies[0])
+        return ((pos[0], rot[0], self._directions, body, None),
+                lambda hits: self._finish(hits, pos, rot, keys, frame, False, None))
+
+    def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
+                threads: int | None) -> Scan:
+        """The Scan of a cast's hits (not yet through this lidar's effects or range limits)."""
+        dist, geomid, normal = hits
         if not batched:
             pos, rot = pos[0], rot[0]
         if self.effects is not None:

@@ -557,9 +557,11 @@ class AttachedSensors(Mapping):
         self.model = model
         self.declarations = declared
         self._sensors = {name: d.make(model, device) for name, d in declared.items()}
-        self._stages: dict[int, list[tuple[Declaration, Lidar | DepthCamera]]] = {}
+        # per stage, the sensors by the Scene they cast with (same filters: one launch for them all)
+        self._stages: dict[int, dict[tuple, list[tuple[Declaration, Lidar | DepthCamera]]]] = {}
         for name, d in declared.items():
-            self._stages.setdefault(d.stage, []).append((d, self._sensors[name]))
+            sensor = self._sensors[name]
+            self._stages.setdefault(d.stage, {}).setdefault(_scene_key(sensor.scene), []).append((d, sensor))
         self._worlds: dict[int, tuple[weakref.ref, int]] = {}
         self._lock = threading.Lock()
         self.errors: dict[str, str] = {}
@@ -592,24 +594,53 @@ class AttachedSensors(Mapping):
         self._worlds[data._address] = (weakref.ref(data), int(index))
 
     def _fill(self, data: mujoco.MjData, stage: int) -> None:
-        """The callback's work for one stage: cast this stage's sensors and write their values."""
-        entries = self._stages.get(stage)
-        if not entries:
+        """The callback's work for one stage: cast this stage's sensors and write their values. Sensors
+        that cast with the same filters are cast in one launch (:meth:`raysensor.Scene.cast_frames`),
+        each about its own origin, so each reads what it would alone; a sensor with MotionDistortion
+        or per-ray origins casts on its own."""
+        groups = self._stages.get(stage)
+        if not groups:
             return
         entry = self._worlds.get(data._address)
         world = entry[1] if entry is not None and entry[0]() is data else 0
         with self._lock:  # the sensors' frame counters are set per call
             step = step_of(self.model, data)
-            for d, sensor in entries:
+            for entries in groups.values():
+                parts = []  # (declaration, (frame, finish)) of the sensors cast together
+                for d, sensor in entries:
+                    try:
+                        sensor.frame = step
+                        part = sensor.frame_cast(data, world)
+                        if part is None:
+                            sensor.frame = step
+                            result = sensor.scan(data, world=world) if d.kind == "lidar" else \
+                                sensor.render(data, world=world)
+                            data.sensordata[d.adr:d.adr + d.dim] = values(d, result)
+                        else:
+                            parts.append((d, part))
+                    except Exception as err:  # noqa: BLE001 - the callback cannot raise: NaN and a warning
+                        self._failed(d, data, err)
+                if not parts:
+                    continue
+                scene = entries[0][1].scene
                 try:
-                    sensor.frame = step
-                    result = sensor.scan(data, world=world) if d.kind == "lidar" else sensor.render(data, world=world)
-                    data.sensordata[d.adr:d.adr + d.dim] = values(d, result)
-                except Exception as err:  # noqa: BLE001 - the callback cannot raise: NaN and a warning
-                    data.sensordata[d.adr:d.adr + d.dim] = np.nan
-                    if d.name not in self.errors:
-                        _warn(f"raysensor sensor {d.name!r} failed at t={data.time:g}: {err}; its sensordata reads NaN")
-                    self.errors[d.name] = str(err)
+                    hits = scene.cast_frames([frame for _, (frame, _) in parts], poses=scene.posed(data))
+                except Exception as err:  # noqa: BLE001
+                    for d, _ in parts:
+                        self._failed(d, data, err)
+                    continue
+                for (d, (_, finish)), h in zip(parts, hits):
+                    try:
+                        data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
+                    except Exception as err:  # noqa: BLE001
+                        self._failed(d, data, err)
+
+    def _failed(self, d: Declaration, data: mujoco.MjData, err: Exception) -> None:
+        """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors."""
+        data.sensordata[d.adr:d.adr + d.dim] = np.nan
+        if d.name not in self.errors:
+            _warn(f"raysensor sensor {d.name!r} failed at t={data.time:g}: {err}; its sensordata reads NaN")
+        self.errors[d.name] = str(err)
 
     def detach(self) -> None:
         """Stop filling this model's sensors; the last detach restores the callback set before attach."""
@@ -620,6 +651,13 @@ class AttachedSensors(Mapping):
 
     def __exit__(self, *exc) -> None:
         self.detach()
+
+
+def _scene_key(scene) -> tuple:
+    """What makes two sensors' Scenes cast alike: their filters, precision, device and method."""
+    kw = scene._init_kwargs
+    group = None if kw["geomgroup"] is None else tuple(np.asarray(kw["geomgroup"]).tolist())
+    return (group, kw["flg_static"], kw["bodyexclude"], kw["precision"], kw["device"], kw["method"])
 
 
 def attach(model: mujoco.MjModel, *, device: str = "cpu") -> AttachedSensors:

@@ -251,12 +251,15 @@ def test_a_sensor_that_fails_in_the_callback_reads_nan_and_warns(monkeypatch):
     model = world()
     data = mujoco.MjData(model)
     with rs.attach(model) as sensors:
-        monkeypatch.setattr(sensors["front_lidar"], "scan", lambda *a, **k: 1 / 0)
+        for method in ("scan", "frame_cast"):  # alone, or in the model's one launch
+            monkeypatch.setattr(sensors["front_lidar"], method, lambda *a, **k: 1 / 0)
         with pytest.warns(RuntimeWarning, match="'front_lidar' failed.*division by zero"):
             mujoco.mj_step(model, data)
         assert np.all(np.isnan(data.sensor("front_lidar").data)) and np.any(data.sensor("head_depth").data > 0)
         assert "division by zero" in sensors.errors["front_lidar"]
-        monkeypatch.setattr(sensors["front_lidar"], "scan", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
+        for method in ("scan", "frame_cast"):
+            monkeypatch.setattr(sensors["front_lidar"], method,
+                                lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
         with pytest.raises(KeyboardInterrupt):  # raised again once mj_step returns
             mujoco.mj_step(model, data)
             for _ in range(1000):
@@ -550,3 +553,25 @@ def test_cli_scan_and_render_take_a_declared_sensor(tmp_path, capsys):
     assert "no declared sensor 'nope'" in capsys.readouterr().err
     assert cli.main(["scan", str(path), "--sensor", "front_lidar", "--site", "lidar"]) == 2
     assert cli.main(["scan", str(path)]) == 2
+
+
+def test_a_models_sensors_are_cast_in_one_launch_per_stage(monkeypatch):
+    from raysensor import scene as scene_module
+
+    model = world(ISSUE_SENSORS + user("side", 720),
+                  ISSUE_TEXTS + text("side", "lidar pattern=spinning channels=2 horizontal_samples=360 "
+                                             "quat=0.7071,0.7071,0,0"))
+    data = moving(model)
+    casts = []
+    real = scene_module.launch_sliced
+    monkeypatch.setattr(scene_module, "launch_sliced", lambda *a, **k: (casts.append(a[0]), real(*a, **k))[1])
+    with rs.attach(model) as attached:
+        alone = {name: d.make(model) for name, d in attached.declarations.items()}  # each cast by itself
+        for step in range(3):
+            before = copy.copy(data)  # the state mj_step's sensors see
+            casts.clear()
+            mujoco.mj_step(model, data)
+            assert len(casts) == 1, f"step {step}: {len(casts)} cast launches for the model's 3 sensors"
+            mujoco.mj_forward(model, before)
+            for name, sensor in alone.items():  # and each reads what it reads alone, bit for bit
+                np.testing.assert_array_equal(data.sensor(name).data, by_hand(model, before, sensor, step))
