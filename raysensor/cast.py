@@ -543,6 +543,8 @@ class _Recorded:
             if v is held[i]:
                 continue
             if type(v) is np.ndarray:
+                if i >= len(inputs) and not self.device.is_cpu:
+                    raise TypeError("launch_sliced: a GPU launch's outputs must be wp.arrays (copy them back yourself)")
                 host = self._bind(i, v)
                 if i >= len(inputs) and host is not v:
                     staged_out.append((v, host))
