@@ -380,17 +380,20 @@ class DepthCamera(RebuildOnLoad):
 
     def frame_cast(self, data: mujoco.MjData, world: int = 0):
         """This camera's part of a cast of several sensors of one MjData in one launch
-        (:meth:`Scene.cast_frames`): ``(frame, finish)``, where ``frame`` is the cast's frame tuple and
+        (:meth:`Scene.cast_frames`): ``(frame, effects, finish)``, where ``frame`` is the cast's frame tuple and
         ``finish(hits)`` makes the :class:`DepthFrame` from its hits (as :meth:`render` would, the
-        frame counter advanced here); None where this camera casts on its own (MotionDistortion, or an
-        orthographic projection)."""
+        frame counter advanced here), with ``effects`` between them: what the cast applies for it (or
+        None); None where this camera casts on its own (MotionDistortion, or an orthographic
+        projection)."""
         if self.motion is not None or self.orthographic:
             return None
         keys = world_indices(world, 1, False)
         pos, rot = self._check_worlds([data])
         body = -1 if self._auto_geoms is None else int(auto_bodies(self.model, [data], pos, self._auto_geoms)[0])
         count, self.frame = self.frame, self.frame + 1
+        fused = self._nsub == 1 and self.effects is not None and self.effects.divergence is None
         return ((pos[0], rot[0], self._cast_rays, body, self.width * self._nsub),
+                (self.effects, keys[0], count) if fused else None,
                 lambda hits: self._finish(hits, pos, rot, keys, count, False, None))
 
     def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, count: int, batched: bool,

@@ -96,9 +96,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     after the cast, without a second pass); ``segmented=True`` casts worlds that each have rays of their
     own (a model's sensors cast in one launch, each a world of its own recentred geometry): world w's
     tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``ray_body`` and the
-    outputs), and its image width is ``seg_width[w]``."""
-    if segmented and effects is not None:
-        raise ValueError("ray_kernel: segmented casts apply no effects (each sensor applies its own after)")
+    outputs), its image width is ``seg_width[w]`` and, with ``effects`` (the frames' effects together),
+    its effects' parameters and frame counter are ``fx_seg[w]`` and ``fx_frames[w]`` (``mask`` 0: none)."""
     from .effects import Status, draw_key, effects_func, params_struct  # effects import this module
 
     scalar = PRECISIONS[precision][0]
@@ -207,8 +206,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
         fx: Params,  # with effects: the sensor's parameters
         fx_world: wp.array(dtype=wp.int32),  # ... the key's world index of each world
-        fx_refl: wp.array(dtype=scalar),  # ... per geom reflectivity (Intensity)
+        fx_refl: wp.array(dtype=scalar),  # ... per geom reflectivity (Intensity); segmented: a row per world
         fx_frame: int,  # ... the key's frame counter
+        fx_seg: wp.array(dtype=Params),  # with effects and segmented: each world's parameters instead of fx
+        fx_frames: wp.array(dtype=wp.int32),  # ... and frame counter instead of fx_frame
         seg_tile: wp.array(dtype=wp.int32),  # with segmented: each world's first tile, and the total last
         seg_ray: wp.array(dtype=wp.int32),  # ... its first ray, and the total last
         seg_width: wp.array(dtype=wp.int32),  # ... its image width (0: runs)
@@ -392,8 +393,15 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             tests[tile_id] = ntest
 
         world_key = int(0)
+        refl_first = int(0)
+        fxp = fx
         if wp.static(effects is not None):
-            world_key = draw_key(fx.seed, fx_world[w], fx_frame)
+            if wp.static(segmented):
+                fxp = fx_seg[w]
+                refl_first = w * (fx_refl.shape[0] // seg_width.shape[0])  # each world's row of geoms
+                world_key = draw_key(fxp.seed, fx_world[w], fx_frames[w])
+            else:
+                world_key = draw_key(fx.seed, fx_world[w], fx_frame)
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
@@ -412,16 +420,17 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 d = best[l] / length[l]
             g = best_geom[l]
             if wp.static(effects is not None):
-                u = vec3()
-                if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
-                    u = frame * vec[first_vec + i]
-                d, st, value = apply_effects(fx, d, g, nrm, u, world_key, i, fx_refl)
-                status[out] = st
-                if st != hit:
-                    g = -1
-                    nrm = vec3()
-                if wp.static(fx_intensity):
-                    intensity[out] = value
+                if fxp.mask != 0:  # a segment without effects keeps its bare cast
+                    u = vec3()
+                    if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
+                        u = frame * vec[first_vec + i]
+                    d, st, value = apply_effects(fxp, d, g, nrm, u, world_key, i, fx_refl, refl_first)
+                    status[out] = st
+                    if st != hit:
+                        g = -1
+                        nrm = vec3()
+                    if wp.static(fx_intensity):
+                        intensity[out] = value
             dist[out] = d
             geomid[out] = g
             normal[out] = nrm
@@ -498,14 +507,23 @@ RECORDED_MAX = 32  # launch shapes kept per thread; the oldest is dropped
 STAGE_BYTES = 1 << 16
 
 
+def _numpy_dtype(arg_type):
+    """The numpy scalar type of an array argument's elements; None for other arguments and arrays of structs."""
+    if not wp.types.is_array(arg_type):
+        return None
+    try:
+        return wp.dtype_to_numpy(getattr(arg_type.dtype, "_wp_scalar_type_", arg_type.dtype))
+    except TypeError:  # a struct
+        return None
+
+
 class _Recorded:
     """The recorded launches of one kernel over ``total`` tiles in ``nslice`` slices, with the values
     their arguments hold and the staging buffers of numpy arguments."""
 
     def __init__(self, kernel: wp.Kernel, total: int, nslice: int, values: list, device: wp.Device) -> None:
         self.types = [a.type for a in kernel.adj.args]
-        self.dtypes = [wp.dtype_to_numpy(getattr(t.dtype, "_wp_scalar_type_", t.dtype)) if wp.types.is_array(t)
-                       else None for t in self.types]
+        self.dtypes = [_numpy_dtype(t) for t in self.types]  # of the array arguments numpy arrays may fill
         # numpy arguments get placeholders here; run() binds them
         first = [wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v
                  for v, t in zip(values, self.types)]

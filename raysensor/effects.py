@@ -387,6 +387,7 @@ def params_struct(precision: str):
     @wp.struct
     class Params:
         seed: int
+        mask: int  # which compiled-in effects apply (bit k: effects_func's flag k); 0: none, the bare cast
         attenuation: scalar
         s0: scalar
         s1: scalar
@@ -410,10 +411,12 @@ def params_struct(precision: str):
 def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool, intensity_dropout: bool,
                  intensity: bool, falloff: bool):
     """One ray's effects, for one combination (the code of every effect that is off is not compiled
-    in): ``f(p, d, geom, normal, u, key, ray, refl) -> (range, status, intensity)`` for the cast's
+    in; of those, ``p.mask`` says which apply, so that one kernel serves sensors with different
+    effects): ``f(p, d, geom, normal, u, key, ray, refl, refl_first) -> (range, status, intensity)`` for the cast's
     distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
     direction ``u`` (read by Intensity only), the world's key (:func:`draw_key` of the seed, the key's
-    world index and frame counter: the same for all of a world's rays) and the ray's index.
+    world index and frame counter: the same for all of a world's rays), the ray's index, and each
+    geom's reflectivity at ``refl[refl_first + geom]``.
     The one place of the effects' numerics: the effects kernel and the cast kernel both call it."""
     scalar = PRECISIONS[precision][0]
     vec3 = wp.types.vector(3, scalar)
@@ -424,7 +427,7 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
 
     @wp.func
     def apply_one(p: Params, dist: scalar, geom: int, normal: vec3, u: vec3, world_key: int, ray: int,
-                  refl: wp.array(dtype=scalar)):
+                  refl: wp.array(dtype=scalar), refl_first: int):
         d = dist
         s = hit
         if geom < 0:
@@ -434,28 +437,30 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
             key = wp.rand_init(world_key, ray)
         value = zero
         if wp.static(intensity):
-            if s == hit:
-                value = refl[geom] * wp.abs(wp.dot(normal, u)) * wp.exp(-p.attenuation * d)
+            if s == hit and (p.mask & wp.static(1 << 5)) != 0:
+                value = refl[refl_first + geom] * wp.abs(wp.dot(normal, u)) * wp.exp(-p.attenuation * d)
                 if wp.static(falloff):
-                    value = value / (d * d)
+                    if (p.mask & wp.static(1 << 6)) != 0:
+                        value = value / (d * d)
         if wp.static(dropout):
-            if s == hit:
+            if s == hit and (p.mask & wp.static(1 << 3)) != 0:
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
                 if wp.randf(state) < p.p_drop:
                     s = dropped
         if wp.static(intensity_dropout):
-            if s == hit:
+            if s == hit and (p.mask & wp.static(1 << 4)) != 0:
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
                 if wp.randf(state) < p.p_zero_intensity * wp.max(zero, one - value / p.intensity_limit):
                     s = dropped
         if wp.static(noise):
-            if s == hit:
+            if s == hit and (p.mask & wp.static(1 << 1)) != 0:
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
                 d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
         if wp.static(quantize):
-            d = p.resolution * wp.round(d / p.resolution)
+            if (p.mask & wp.static(1 << 2)) != 0:
+                d = p.resolution * wp.round(d / p.resolution)
         if wp.static(limits):
-            if s == hit:
+            if s == hit and (p.mask & wp.static(1 << 0)) != 0:
                 if d > p.max_range:
                     s = beyond
                 elif d < p.min_range:
@@ -526,7 +531,7 @@ def effects_kernel(precision: str, *flags: bool) -> wp.Kernel:
                 if wp.static(intensity):
                     u = rot[w * rot_wstride] * vec[w * vec_wstride + i]
                 r, s, value = apply_one(p, dist[k], geomid[k], normal[k], u, draw_key(p.seed, world[w], frame),
-                                        ray_offset + i, refl)
+                                        ray_offset + i, refl, 0)
                 out_range[k] = r
                 status[k] = s
                 if s != hit:
@@ -565,8 +570,8 @@ class Effects:
         noise = c.get(RangeNoise, RangeNoise())
         inten = c.get(Intensity)
         idrop = c.get(IntensityDropout, IntensityDropout(0.0, 1.0))
-        self._refl = wp.array(reflectivity(model, inten.reflectivity) if inten else np.zeros(0), dtype=self._scalar,
-                              device=self.device)
+        self.reflectivity = reflectivity(model, inten.reflectivity) if inten else np.zeros(0)  # per geom
+        self._refl = wp.array(self.reflectivity, dtype=self._scalar, device=self.device)
         p = self._params = params_struct(precision)()
         p.attenuation = inten.attenuation if inten else 0.0
         p.s0, p.s1, p.s2, p.bias = noise.s0, noise.s1, noise.s2, noise.bias
@@ -580,6 +585,7 @@ class Effects:
         # which effects are compiled in (effects_func's flags)
         self.flags = (RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c, IntensityDropout in c,
                       inten is not None, bool(inten and inten.falloff))
+        p.mask = sum(1 << k for k, on in enumerate(self.flags) if on)
         self.kernel = effects_kernel(precision, *self.flags)
         self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
         div = self.divergence

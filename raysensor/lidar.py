@@ -14,7 +14,7 @@ from .patterns import Pattern, as_pattern
 from .guards import RebuildOnLoad
 from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
 from .mount import Mount
-from .scene import Scene
+from .scene import Readings, Scene
 
 
 ALIGNMENTS = ("site", "yaw", "world")
@@ -285,10 +285,10 @@ class Lidar(RebuildOnLoad):
 
     def frame_cast(self, data: mujoco.MjData, world: int = 0):
         """This lidar's part of a cast of several sensors of one MjData in one launch
-        (:meth:`Scene.cast_frames`): ``(frame, finish)``, where ``frame`` is the cast's frame tuple and
-        ``finish(hits)`` makes the :class:`Scan` from its hits (as :meth:`scan` would, the frame
-        counter advanced here); None where this lidar casts on its own (MotionDistortion, or a
-        pattern with origins of its own)."""
+        (:meth:`Scene.cast_frames`): ``(frame, effects, finish)``, where ``frame`` is the cast's frame
+        tuple, ``effects`` what the cast applies for it (or None) and ``finish(hits)`` makes the
+        :class:`Scan` from its hits (as :meth:`scan` would, the frame counter advanced here); None
+        where this lidar casts on its own (MotionDistortion, or a pattern with origins of its own)."""
         if self.motion is not None or not self._shared_origin:
             return None
         pos, rot = self._check_worlds([data])
@@ -297,15 +297,20 @@ class Lidar(RebuildOnLoad):
         bodies = self._bodies([data], pos)
         rot = self._aligned(rot)
         body = -1 if bodies is None else int(bodies[0])
-        return ((pos[0], rot[0], self._directions, body, None),
+        fused = self.effects is not None and self.effects.divergence is None
+        return ((pos[0], rot[0], self._directions, body, None), (self.effects, keys[0], frame) if fused else None,
                 lambda hits: self._finish(hits, pos, rot, keys, frame, False, None))
 
     def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
                 threads: int | None) -> Scan:
-        """The Scan of a cast's hits (not yet through this lidar's effects or range limits)."""
-        dist, geomid, normal = hits
+        """The Scan of a cast's hits: RayHits (not yet through this lidar's effects or range limits),
+        or Readings (the effects applied in the cast)."""
         if not batched:
             pos, rot = pos[0], rot[0]
+        if isinstance(hits, Readings):
+            return Scan(hits.range, hits.geomid, hits.normal, self.pattern, pos, rot, hits.status,
+                        hits.intensity if self.effects.intensity else None)
+        dist, geomid, normal = hits
         if self.effects is not None:
             vec, vec_wstride = self._directions, 0
             div = self.effects.divergence

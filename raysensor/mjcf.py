@@ -606,7 +606,7 @@ class AttachedSensors(Mapping):
         with self._lock:  # the sensors' frame counters are set per call
             step = step_of(self.model, data)
             for entries in groups.values():
-                parts = []  # (declaration, (frame, finish)) of the sensors cast together
+                parts = []  # (declaration, (frame, effects, finish)) of the sensors cast together
                 for d, sensor in entries:
                     try:
                         sensor.frame = step
@@ -624,12 +624,13 @@ class AttachedSensors(Mapping):
                     continue
                 scene = entries[0][1].scene
                 try:
-                    hits = scene.cast_frames([frame for _, (frame, _) in parts], poses=scene.posed(data))
+                    hits = scene.cast_frames([frame for _, (frame, _, _) in parts],
+                                             effects=[effects for _, (_, effects, _) in parts], poses=scene.posed(data))
                 except Exception as err:  # noqa: BLE001
                     for d, _ in parts:
                         self._failed(d, data, err)
                     continue
-                for (d, (_, finish)), h in zip(parts, hits):
+                for (d, (_, _, finish)), h in zip(parts, hits):
                     try:
                         data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
                     except Exception as err:  # noqa: BLE001

@@ -273,6 +273,8 @@ class Scene(RebuildOnLoad):
         self._no_gap = wp.zeros((1, 1), dtype=s, device=dev)
         self._no_effects = (params_struct(self.precision)(), wp.zeros(1, dtype=wp.int32, device=dev),
                             wp.zeros(1, dtype=s, device=dev), 0)  # the kernel's fx, fx_world, fx_refl, fx_frame
+        self._no_segment_effects = (wp.zeros(1, dtype=params_struct(self.precision), device=dev),
+                                    wp.zeros(1, dtype=wp.int32, device=dev))  # ... fx_seg, fx_frames
         self._no_status = wp.empty(0, dtype=wp.uint8, device=dev)
         self._no_segments = (wp.zeros(1, dtype=wp.int32, device=dev),) * 3  # the kernel's seg_tile, seg_ray, seg_width
         self._no_intensity = wp.empty(0, dtype=s, device=dev)
@@ -500,12 +502,15 @@ class Scene(RebuildOnLoad):
         keys = np.asarray(worlds, np.int32).reshape(-1)
         return self._cast_frame(pos, xmat, vec, bodyexclude, None, image_width, threads, poses, (effects, keys, frame))
 
-    def cast_frames(self, frames: Sequence[tuple], *, threads: int | None = None,
-                    poses: Poses | None = None) -> list[RayHits]:
+    def cast_frames(self, frames: Sequence[tuple], *, effects: Sequence | None = None, threads: int | None = None,
+                    poses: Poses | None = None) -> list["RayHits | Readings"]:
         """Several frames' casts in one world, in one launch (a model's sensors, each step): ``frames``
         holds, per frame, ``(pos, xmat, vec, bodyexclude, image_width)`` as :meth:`cast_frame` takes
         them, with ``bodyexclude`` one body id (-1: none) for all of the frame's rays. Each frame is
-        cast about its own origin, so each result is bit for bit its own :meth:`cast_frame`'s."""
+        cast about its own origin, so each result is bit for bit its own :meth:`cast_frame`'s.
+        ``effects``: per frame None, or ``(Effects, world key, frame counter)`` to apply as
+        :meth:`cast_frame_readings` would (that frame's result is then Readings); ``vec`` must then
+        be unit directions."""
         state = self._state(poses)
         if state.batched or state.quat is not None:
             raise ValueError("cast_frames: the state must be one MjData's, without a second state (end)")
@@ -543,13 +548,44 @@ class Scene(RebuildOnLoad):
         ray_body = None if max(bodies) < 0 else np.repeat(np.array(bodies, np.int32), counts)
         flat = np.concatenate(dirs)
         check_threads(threads)
+        effects = [None] * len(frames) if effects is None else list(effects)
+        if len(effects) != len(frames):
+            raise ValueError(f"effects must hold one entry per frame ({len(frames)}), got {len(effects)}")
+        for k, e in enumerate(effects):
+            if e is not None and (len(e) != 3 or e[0].divergence is not None):
+                raise ValueError(f"effects[{k}] must be None or (Effects without BeamDivergence, world key, frame)")
+        fused = [e for e in effects if e is not None]
+        status = np.empty(R if fused else 0, np.uint8)
+        intensity = np.empty(R if any(e[0].intensity for e in fused) else 0, dt)
         if R and self._launch(state, ref, np.zeros((len(ref), 3)), 1, 0, flat, 0, np.stack(rot), 1, ray_body, None,
-                              0, 0, dist, geomid, normal, threads,
+                              0, 0, dist, geomid, normal, threads, effects if fused else None,
+                              status if fused else None, intensity if len(intensity) else None,
                               segments=(seg_tile, seg_ray, np.array(widths, np.int32))):
             _check_directions(flat)
             raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
                              "use precision='float64'")
-        return [RayHits(dist[a:b], geomid[a:b], normal[a:b]) for a, b in zip(seg_ray[:-1], seg_ray[1:])]
+        out = []
+        for (a, b), e in zip(zip(seg_ray[:-1], seg_ray[1:]), effects):
+            hits = RayHits(dist[a:b], geomid[a:b], normal[a:b])
+            out.append(hits if e is None else Readings(*hits, status[a:b], intensity[a:b] if e[0].intensity
+                                                       else np.empty(0, dt)))
+        return out
+
+    def _segment_effects(self, effects: list) -> tuple:
+        """The cast kernel's effect arguments (fx, fx_world, fx_refl, fx_frame, fx_seg, fx_frames) and
+        compiled-in effects for the frames of a segmented cast, each frame's ``(Effects, key, frame)``
+        or None: the effects of all frames compiled in, each frame's own switched on by its mask."""
+        present = [e for e in effects if e is not None]
+        flags = tuple(any(e[0].flags[k] for e in present) for k in range(len(present[0][0].flags)))
+        off = self._no_effects[0]  # mask 0: the frame keeps its bare cast
+        params = wp.array([off if e is None else e[0]._params for e in effects], dtype=params_struct(self.precision),
+                          device=self.device)
+        ngeom = self.model.ngeom
+        refl = np.concatenate([e[0].reflectivity if e is not None and e[0].intensity else np.zeros(ngeom)
+                               for e in effects])
+        keys = np.array([0 if e is None else e[1] for e in effects], np.int32)
+        frames = np.array([0 if e is None else int(e[2]) % 2**31 for e in effects], np.int32)
+        return (off, keys, refl, 0, params, frames), flags
 
     def _cast_frame(self, pos, xmat, vec, bodyexclude, time, image_width, threads, poses, readings=None):
         state = self._state(poses)
@@ -687,12 +723,18 @@ class Scene(RebuildOnLoad):
                 self._no_tests if self._tests is None else self._tests,
                 self._no_status if status is None else out(status, wp.uint8),
                 self._no_intensity if intensity is None else out(intensity, s)]
-        fx = self._no_effects if readings is None else readings[0].kernel_inputs(readings[1], readings[2])
+        if readings is None:
+            fx, flags = (*self._no_effects, *self._no_segment_effects), None
+        elif segments is None:
+            fx, flags = (*readings[0].kernel_inputs(readings[1], readings[2]), *self._no_segment_effects), \
+                readings[0].flags
+        else:
+            fx, flags = self._segment_effects(readings)
         geom_pos = state.xpos - ref[:, None]  # centres about each world's reference point, in float64
         gap = self._sphere_gaps(state, ref, ray_time is not None)
         kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
                               clipped=state.clipped, sphere_gap=gap is not None,
-                              effects=None if readings is None else readings[0].flags, segmented=segments is not None)
+                              effects=flags, segmented=segments is not None)
         rot_geom, order, member_radius, node_radius = state.rot, state.order, state.member_radius, state.node_radius
         if segments is not None:  # the one world's geometry for each segment
             S = len(ref)

@@ -128,3 +128,35 @@ def test_ray_follows_model_edits_between_calls(world):
     data.qpos[:] = data.qpos  # a new state of the same model
     mujoco.mj_forward(model, data)
     agrees()
+
+
+def test_frames_cast_in_one_launch_equal_each_cast_alone():
+    """Scene.cast_frames (a model's sensors in one launch) against each frame's own cast_frame and
+    cast_frame_readings, bit for bit: per-frame bodies, image widths and effects (or none)."""
+    from raysensor import effects as fx
+    from raysensor.models import demo_model
+
+    model = demo_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = rs.Scene(model)
+    poses = scene.posed(data)
+    rng = np.random.default_rng(0)
+    frames = []
+    for n, body, width in ((100, -1, None), (1, 1, None), (3072, -1, 64), (640, 2, 32)):
+        pos = rng.normal(size=3) * 2 + [0, 0, 1]
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        vec = rng.normal(size=(n, 3))
+        frames.append((pos, rot, (vec / np.linalg.norm(vec, axis=1, keepdims=True)).astype(np.float32), body, width))
+    noisy = fx.prepare(model, [fx.Dropout(0.3), fx.RangeNoise(0.01)], seed=2)
+    bright = fx.prepare(model, [fx.Intensity(falloff=True), fx.RangeLimits(0.5, 5)], seed=5)
+    for effects in (None, [(noisy, 3, 7), None, (bright, 0, 9), (noisy, 1, 2)]):
+        got = scene.cast_frames(frames, effects=effects, poses=poses)
+        for k, ((pos, rot, vec, body, width), g) in enumerate(zip(frames, got)):
+            kw = dict(poses=poses, image_width=width, bodyexclude=None if body < 0 else np.full(len(vec), body))
+            e = None if effects is None else effects[k]
+            alone = scene.cast_frame(pos, rot, vec, **kw) if e is None else \
+                scene.cast_frame_readings(pos, rot, vec, e[0], [e[1]], e[2], **kw)
+            assert type(g) is type(alone)
+            for a, b in zip(g, alone):
+                assert np.array_equal(a, b, equal_nan=True), k
