@@ -104,7 +104,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     fn = geom_funcs(scalar)
     vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
     Params = params_struct(precision)
-    apply_effects = effects_func(precision, *(effects or (False,) * 7))
+    apply_effects = effects_func(precision, *(effects or (False,) * 7), masked=segmented)
     fx_intensity = bool(effects and effects[5])
     hit = wp.uint8(int(Status.HIT))
     rays = dict(fn.ray)
@@ -420,7 +420,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 d = best[l] / length[l]
             g = best_geom[l]
             if wp.static(effects is not None):
-                if fxp.mask != 0:  # a segment without effects keeps its bare cast
+                applies = True
+                if wp.static(segmented):
+                    applies = fxp.mask != 0  # a segment without effects keeps its bare cast
+                if applies:
                     u = vec3()
                     if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
                         u = frame * vec[first_vec + i]

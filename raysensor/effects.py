@@ -409,10 +409,10 @@ def params_struct(precision: str):
 
 @functools.cache
 def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool, intensity_dropout: bool,
-                 intensity: bool, falloff: bool):
+                 intensity: bool, falloff: bool, masked: bool = False):
     """One ray's effects, for one combination (the code of every effect that is off is not compiled
-    in; of those, ``p.mask`` says which apply, so that one kernel serves sensors with different
-    effects): ``f(p, d, geom, normal, u, key, ray, refl, refl_first) -> (range, status, intensity)`` for the cast's
+    in; with ``masked``, ``p.mask`` says which of those apply, so that one kernel serves sensors with
+    different effects): ``f(p, d, geom, normal, u, key, ray, refl, refl_first) -> (range, status, intensity)`` for the cast's
     distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
     direction ``u`` (read by Intensity only), the world's key (:func:`draw_key` of the seed, the key's
     world index and frame counter: the same for all of a world's rays), the ray's index, and each
@@ -426,6 +426,13 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
     random = noise or dropout or intensity_dropout
 
     @wp.func
+    def on(p: Params, bit: int) -> bool:
+        """Does the effect of flag ``bit`` apply (always, unless ``masked``)?"""
+        if wp.static(masked):
+            return (p.mask & (1 << bit)) != 0
+        return True
+
+    @wp.func
     def apply_one(p: Params, dist: scalar, geom: int, normal: vec3, u: vec3, world_key: int, ray: int,
                   refl: wp.array(dtype=scalar), refl_first: int):
         d = dist
@@ -437,30 +444,30 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
             key = wp.rand_init(world_key, ray)
         value = zero
         if wp.static(intensity):
-            if s == hit and (p.mask & wp.static(1 << 5)) != 0:
+            if s == hit and on(p, 5):
                 value = refl[refl_first + geom] * wp.abs(wp.dot(normal, u)) * wp.exp(-p.attenuation * d)
                 if wp.static(falloff):
-                    if (p.mask & wp.static(1 << 6)) != 0:
+                    if on(p, 6):
                         value = value / (d * d)
         if wp.static(dropout):
-            if s == hit and (p.mask & wp.static(1 << 3)) != 0:
+            if s == hit and on(p, 3):
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_DROPOUT))
                 if wp.randf(state) < p.p_drop:
                     s = dropped
         if wp.static(intensity_dropout):
-            if s == hit and (p.mask & wp.static(1 << 4)) != 0:
+            if s == hit and on(p, 4):
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_INTENSITY_DROPOUT))
                 if wp.randf(state) < p.p_zero_intensity * wp.max(zero, one - value / p.intensity_limit):
                     s = dropped
         if wp.static(noise):
-            if s == hit and (p.mask & wp.static(1 << 1)) != 0:
+            if s == hit and on(p, 1):
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
                 d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
         if wp.static(quantize):
-            if (p.mask & wp.static(1 << 2)) != 0:
+            if on(p, 2):
                 d = p.resolution * wp.round(d / p.resolution)
         if wp.static(limits):
-            if s == hit and (p.mask & wp.static(1 << 0)) != 0:
+            if s == hit and on(p, 0):
                 if d > p.max_range:
                     s = beyond
                 elif d < p.min_range:
