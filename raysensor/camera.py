@@ -11,8 +11,8 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
-from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
-from .mount import Mount
+from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
+from .mount import Mount, MountedSensor
 from .scene import Readings, Scene, object_id
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
@@ -197,7 +197,7 @@ def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = 
     return float(value)
 
 
-class DepthCamera(RebuildOnLoad):
+class DepthCamera(MountedSensor, RebuildOnLoad):
     """A depth camera that casts one ray per pixel (or ``supersample**2``) from a MuJoCo camera.
 
     Pixel rays follow MuJoCo: rows from the top, pixel centres at +0.5, the camera looks along -z of
@@ -312,23 +312,6 @@ class DepthCamera(RebuildOnLoad):
             self._offsets = np.arange(self.height) / self.height * self.motion.readout_time
             self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
 
-    def excluded_body(self, data: mujoco.MjData) -> int:
-        """The body whose geoms this camera's rays skip when rendering ``data`` (-1: none): with
-        ``bodyexclude="auto"`` the body of the geoms containing the camera's position (see the class doc)."""
-        if self._auto_geoms is None:
-            return self.bodyexclude
-        self._check_worlds([data])
-        return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
-
-    def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
-        """MjData of this camera's model, with a camera pose that mj_forward filled: the mount's
-        poses, (B, 3) and (B, 3, 3)."""
-        if not worlds:
-            raise ValueError("data must hold at least one MjData")
-        for d in worlds:
-            self.scene._check_data(d)
-        return self.mount.poses(worlds)
-
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                threads: int | None = None) -> DepthFrame:
         """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
@@ -345,7 +328,7 @@ class DepthCamera(RebuildOnLoad):
             raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
         keys = world_indices(world, len(worlds), batched)
         pos, rot = self._check_worlds(worlds)  # (B, 3), (B, 3, 3)
-        bodies = None if self._auto_geoms is None else auto_bodies(self.model, worlds, pos, self._auto_geoms)
+        bodies = self._bodies(worlds, pos)
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
         nray = len(self._rays)
@@ -389,7 +372,8 @@ class DepthCamera(RebuildOnLoad):
             return None
         keys = world_indices(world, 1, False)
         pos, rot = self._check_worlds([data])
-        body = -1 if self._auto_geoms is None else int(auto_bodies(self.model, [data], pos, self._auto_geoms)[0])
+        bodies = self._bodies([data], pos)
+        body = -1 if bodies is None else int(bodies[0])
         count, self.frame = self.frame, self.frame + 1
         fused = self._nsub == 1 and self.effects is not None and self.effects.divergence is None
         return ((pos[0], rot[0], self._cast_rays, body, self.width * self._nsub),

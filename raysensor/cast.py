@@ -392,10 +392,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         if wp.static(count_tests):
             tests[tile_id] = ntest
 
-        world_key = int(0)
-        refl_first = int(0)
-        fxp = fx
         if wp.static(effects is not None):
+            world_key = int(0)
+            refl_first = int(0)
+            fxp = fx
             if wp.static(segmented):
                 fxp = fx_seg[w]
                 refl_first = w * (fx_refl.shape[0] // seg_width.shape[0])  # each world's row of geoms

@@ -12,8 +12,8 @@ from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
 from .guards import RebuildOnLoad
-from .inside import auto_bodies, auto_body, auto_candidates, cast_excluding, check_auto_bodyexclude
-from .mount import Mount
+from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
+from .mount import Mount, MountedSensor
 from .scene import Readings, Scene
 
 
@@ -112,7 +112,7 @@ def _range_limit(name: str, value) -> float | None:
     return float(value)
 
 
-class Lidar(RebuildOnLoad):
+class Lidar(MountedSensor, RebuildOnLoad):
     """A scan pattern on a site: rays leave the site (or the pattern's per-ray origins, in the site
     frame) along the pattern's site-frame directions, rotated by ``site_xmat`` each scan.
 
@@ -206,29 +206,6 @@ class Lidar(RebuildOnLoad):
     def nray(self) -> int:
         return len(self.pattern)
 
-    def excluded_body(self, data: mujoco.MjData) -> int:
-        """The body whose geoms this lidar's rays skip when scanning ``data`` (-1: none): with
-        ``bodyexclude="auto"`` the body of the geoms containing the lidar's position (see the class doc)."""
-        if self._auto_geoms is None:
-            return self.bodyexclude
-        self._check_worlds([data])
-        return auto_body(self.model, data, self.mount.pose(data)[0], self._auto_geoms)
-
-    def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
-        """MjData of this lidar's model, with a mount pose that mj_forward filled: the mount's poses,
-        (W, 3) and (W, 3, 3)."""
-        if not worlds:
-            raise ValueError("data must hold at least one MjData")
-        for d in worlds:
-            self.scene._check_data(d)
-        return self.mount.poses(worlds)
-
-    def _bodies(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> np.ndarray | None:
-        """Each world's body that "auto" skips for the lidar at ``pos`` (W, 3), or None without "auto"."""
-        if self._auto_geoms is None:
-            return None
-        return auto_bodies(self.model, worlds, pos, self._auto_geoms)
-
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
              threads: int | None = None) -> Scan:
         """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
@@ -246,7 +223,7 @@ class Lidar(RebuildOnLoad):
         worlds = list(data) if batched else [data]
         pos, rot = self._check_worlds(worlds)  # (W, 3), (W, 3, 3) site -> world
         if self.motion is not None:
-            return self._scan_moving(worlds, batched, end, world, threads)
+            return self._scan_moving(worlds, batched, end, world, threads, self._bodies(worlds, pos))
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
         bodies = self._bodies(worlds, pos)
@@ -337,9 +314,11 @@ class Lidar(RebuildOnLoad):
             geomid[lost], normal[lost] = -1, 0
         return Scan(dist, geomid, normal, self.pattern, pos, rot)
 
-    def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads) -> Scan:
+    def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads,
+                     bodies: np.ndarray | None) -> Scan:
         """The scan with MotionDistortion: each ray from the site's pose at its time, against the
-        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`)."""
+        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`); ``bodies``: as
+        :meth:`_bodies` gives them."""
         fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
                                                 lambda d: self.mount.pose(d)[1])
         ray = self._offset_of_ray
@@ -351,8 +330,7 @@ class Lidar(RebuildOnLoad):
         pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
                                                        self.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
-        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched,
-                                              self._bodies(worlds, self.mount.poses(worlds)[0]), self.nray,
+        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, bodies, self.nray,
                                               lambda i, body, poses: self.scene.cast(pnt[i], vec[i], bodyexclude=body,
                                                                               poses=poses, time=fraction, threads=threads))
         status = intensity = None

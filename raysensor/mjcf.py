@@ -610,9 +610,8 @@ class AttachedSensors(Mapping):
                 for d, sensor in entries:
                     try:
                         sensor.frame = step
-                        part = sensor.frame_cast(data, world)
+                        part = sensor.frame_cast(data, world)  # None: the frame counter left as set
                         if part is None:
-                            sensor.frame = step
                             result = sensor.scan(data, world=world) if d.kind == "lidar" else \
                                 sensor.render(data, world=world)
                             data.sensordata[d.adr:d.adr + d.dim] = values(d, result)

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from .guards import check_pose
+from .inside import auto_bodies, auto_body
 from .scene import object_id
 
 # kind -> (object type, MjData position field, MjData orientation field)
@@ -81,3 +82,36 @@ class Mount:
         if self.rot is not None:
             xmat = xmat @ self.rot
         return xpos, xmat
+
+
+class MountedSensor:
+    """What a Lidar and a DepthCamera share about where they sit: their ``mount``, the ``scene`` they
+    cast with, and ``bodyexclude`` ("auto": the candidate geoms ``_auto_geoms``, else None)."""
+
+    model: mujoco.MjModel
+    mount: Mount
+    bodyexclude: int | str
+    _auto_geoms: np.ndarray | None
+
+    def excluded_body(self, data: mujoco.MjData) -> int:
+        """The body whose geoms this sensor's rays skip in ``data`` (-1: none): with
+        ``bodyexclude="auto"`` the body of the geoms containing the sensor's position (see the class doc)."""
+        if self._auto_geoms is None:
+            return self.bodyexclude
+        pos, _ = self._check_worlds([data])
+        return auto_body(self.model, data, pos[0], self._auto_geoms)
+
+    def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """MjData of this sensor's model, with a mount pose that mj_forward filled: the mount's poses,
+        (W, 3) and (W, 3, 3)."""
+        if not worlds:
+            raise ValueError("data must hold at least one MjData")
+        for d in worlds:
+            self.scene._check_data(d)
+        return self.mount.poses(worlds)
+
+    def _bodies(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> np.ndarray | None:
+        """Each world's body that "auto" skips for the sensor at ``pos`` (W, 3), or None without "auto"."""
+        if self._auto_geoms is None:
+            return None
+        return auto_bodies(self.model, worlds, pos, self._auto_geoms)

@@ -526,16 +526,11 @@ class Scene(RebuildOnLoad):
             if p.shape != (3,) or m.shape not in ((9,), (3, 3)) or v.ndim != 2 or v.shape[1] != 3:
                 raise ValueError(f"frames[{k}]: pos must be (3,), xmat (9,) or (3, 3) and vec (N, 3), got "
                                  f"{p.shape}, {m.shape} and {v.shape}")
-            if width is not None and (isinstance(width, bool) or not isinstance(width, (int, np.integer))
-                                      or width <= 0 or len(v) % width):
-                raise ValueError(f"frames[{k}]: image_width must be None or a positive int dividing the {len(v)} "
-                                 f"rays, got {width!r}")
+            widths.append(_image_blocks(state, width, len(v), f"frames[{k}]: image_width"))
             pos.append(p)
             rot.append(m.reshape(3, 3))
             dirs.append(v)
             bodies.append(-1 if body is None else _check_bodyexclude(self.model, body))
-            # blocks where cast_frame would take them (see there)
-            widths.append(int(width or 0) if state.table.cull and (width or 0) < BLOCKS_BELOW_WIDTH else 0)
         counts = np.array([len(v) for v in dirs])
         seg_ray = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         seg_tile = np.concatenate([[0], np.cumsum([tile_count(1, n, w) if n else 0 for n, w in zip(counts, widths)])
@@ -600,11 +595,7 @@ class Scene(RebuildOnLoad):
         if xmat.shape not in ((*lead, 9), (*lead, 3, 3)):
             raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
         N = vec.shape[0]
-        if image_width is not None and (isinstance(image_width, bool) or not isinstance(image_width, (int, np.integer))
-                                        or image_width <= 0 or N % image_width):
-            raise ValueError(f"image_width must be None or a positive int dividing the {N} rays, got {image_width!r}")
-        # blocks help only where the kernel culls, and only in narrow images (see cast.BLOCKS_BELOW_WIDTH)
-        blocks = int(image_width or 0) if state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
+        blocks = _image_blocks(state, image_width, N, "image_width")
         return self._run(state, pos.reshape(-1, 1, 3), True, False, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N),
                          threads, self._check_ray_bodies(bodyexclude, N), self._check_time(state, time, N), blocks,
                          readings)
@@ -761,6 +752,16 @@ class Scene(RebuildOnLoad):
 
 
 _IDENTITY = np.eye(3)[None]
+
+
+def _image_blocks(state: Poses, image_width, nray: int, what: str) -> int:
+    """The kernel's block width for rays that are an image ``image_width`` wide (``what`` names it in
+    the error): the width where blocks help, only where the kernel culls and in narrow images (see
+    cast.BLOCKS_BELOW_WIDTH), else 0 (runs of rays)."""
+    if image_width is not None and (isinstance(image_width, bool) or not isinstance(image_width, (int, np.integer))
+                                    or image_width <= 0 or nray % image_width):
+        raise ValueError(f"{what} must be None or a positive int dividing the {nray} rays, got {image_width!r}")
+    return int(image_width or 0) if state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
 
 
 def _poses(worlds: list[mujoco.MjData], ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
