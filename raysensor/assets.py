@@ -1,4 +1,4 @@
-"""Mesh and height-field assets -> triangle sets: Warp meshes (a BVH each) in their geom's frame.
+"""Mesh and height-field assets -> triangle sets, each with a BVH, in their geom's frame.
 
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .intersect import GEOM_HFIELD, GEOM_MESH
+from .intersect import GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
 
 
 def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.ndarray]:
@@ -41,27 +41,57 @@ def hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np
     return vert, faces.astype(np.int32)
 
 
-# The BVH's boxes are grown by this fraction of the set's size (see _watertight_mesh).
+# Each box is grown by this fraction of its set's size, so that a ray through a vertex on a box's
+# corner is never culled by the rounding of the slab test.
 BOX_PAD = 1e-4
 
 
-def _watertight_mesh(vert: np.ndarray, face: np.ndarray, device: wp.Device) -> wp.Mesh:
-    """A wp.Mesh whose ray queries are watertight: Warp's ray/triangle test is (it has no cracks
-    between triangles that share vertices), but its BVH's slab test rounds, so a ray through a vertex
-    at the corner of a leaf's box can be culled with every triangle there. So the BVH is built over
-    boxes grown by ``BOX_PAD`` of the set's size (each face's box stands in for it, as a degenerate
-    triangle from its lower to its upper corner), and then the points are replaced by the faces' own
-    vertices, without a refit: the BVH keeps its grown boxes and the triangle tests run on the exact
-    triangles. Every face gets its own three points (the same values where faces share a vertex)."""
-    tri = vert[face]  # (F, 3, 3)
-    pad = np.float32(BOX_PAD * max(float(np.abs(vert).max(initial=0.0)), 1e-30))
-    lower, upper = tri.min(axis=1) - pad, tri.max(axis=1) + pad
-    boxes = np.stack([lower, upper, lower], axis=1).reshape(-1, 3)  # bounds: [lower, upper]
-    points = wp.array(boxes, dtype=wp.vec3f, device=device)
-    mesh = wp.Mesh(points, wp.array(np.arange(3 * len(face), dtype=np.int32), dtype=wp.int32, device=device),
-                   bvh_constructor="sah")
-    points.assign(wp.array(tri.reshape(-1, 3), dtype=wp.vec3f, device=device))  # in place, no refit
-    return mesh
+def triangle_bvh(vert: np.ndarray, face: np.ndarray) -> dict:
+    """A BVH over one triangle set (in its geom's frame): the triangles sorted along a Morton curve of
+    their centroids into leaves of ``LEAF_TRIANGLES``, a complete binary tree over the leaves in heap
+    order (node k has children 2k and 2k + 1; leaf j is node L + j of L leaves, a power of two).
+
+    Returns node boxes ``lower``/``upper`` (2L, 3) (node 0 unused; an empty node has lower > upper),
+    the sorted triangles' vertices ``tri`` (L LEAF_TRIANGLES, 3, 3) and their face ids ``tri_face``
+    (-1: an empty slot) and ``nleaf``.
+    """
+    tri = vert[face].astype(np.float64)  # (F, 3, 3)
+    nface = len(face)
+    centre = tri.mean(axis=1)
+    lo, hi = centre.min(axis=0, initial=np.inf), centre.max(axis=0, initial=-np.inf)
+    # one scale for all axes, so that the top splits cut a long mesh across its length
+    cells = ((centre - lo) / max(float((hi - lo).max(initial=0.0)), 1e-300) * 1023).astype(np.uint64)
+    order = np.argsort(spread_bits(cells[:, 0]) | spread_bits(cells[:, 1]) << np.uint64(1)
+                       | spread_bits(cells[:, 2]) << np.uint64(2), kind="stable")
+    nleaf = 1 << max(0, int(np.ceil(np.log2(max(1, -(-nface // LEAF_TRIANGLES))))))
+    slots = nleaf * LEAF_TRIANGLES
+    tri_face = np.full(slots, -1, np.int32)
+    tri_face[:nface] = order
+    sorted_tri = np.zeros((slots, 3, 3))
+    sorted_tri[:nface] = tri[order]
+    pad = BOX_PAD * max(float(np.abs(tri).max(initial=0.0)), 1e-30)
+    low = np.full((slots, 3), np.inf)
+    high = np.full((slots, 3), -np.inf)
+    low[:nface], high[:nface] = sorted_tri[:nface].min(axis=1) - pad, sorted_tri[:nface].max(axis=1) + pad
+    lower, upper = np.zeros((2 * nleaf, 3)), np.zeros((2 * nleaf, 3))
+    low, high = low.reshape(nleaf, LEAF_TRIANGLES, 3).min(axis=1), high.reshape(nleaf, LEAF_TRIANGLES, 3).max(axis=1)
+    level = nleaf
+    while level >= 1:
+        lower[level:2 * level], upper[level:2 * level] = low, high
+        level //= 2
+        if level:
+            low, high = low.reshape(level, 2, 3).min(axis=1), high.reshape(level, 2, 3).max(axis=1)
+    empty = ~(lower <= upper).all(axis=1)
+    lower[empty] = upper[empty] = 1e30  # a point no ray reaches
+    return {"lower": lower, "upper": upper, "tri": sorted_tri, "tri_face": tri_face, "nleaf": nleaf}
+
+
+def spread_bits(x: np.ndarray) -> np.ndarray:
+    """Put two zero bits between each of the low 10 bits of x (for 3-D Morton codes)."""
+    x = x & np.uint64(0x3FF)
+    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
 
 
 class TriangleSets:
@@ -75,12 +105,15 @@ class TriangleSets:
         self._dtype = np.float64 if scalar == wp.float64 else np.float32
         self._device = device
         self._keys: list[tuple[int, int]] = []  # (geom type, asset id) of each set
+        self._hfields: list[int] = []  # the sets that are height fields
         self._sets: list[dict] = []
         self._struct = None
 
     def slot(self, geom: int) -> int:
         key = (int(self.model.geom_type[geom]), int(self.model.geom_dataid[geom]))
         if key not in self._keys:
+            if key[0] == GEOM_HFIELD:
+                self._hfields.append(len(self._keys))
             self._keys.append(key)
             self._sets.append(self._build(key))
             self._struct = None
@@ -99,9 +132,8 @@ class TriangleSets:
     def refresh(self) -> None:
         """Rebuild every height field whose samples or size changed since it was built."""
         m = self.model
-        for k, (geom_type, asset) in enumerate(self._keys):
-            if geom_type != GEOM_HFIELD:
-                continue
+        for k in self._hfields:
+            geom_type, asset = self._keys[k]
             built, adr = self._sets[k], m.hfield_adr[asset]
             if not (np.array_equal(built["size"], m.hfield_size[asset])
                     and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
@@ -125,7 +157,7 @@ class TriangleSets:
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
                      "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
-        entry["mesh"] = _watertight_mesh(np.asarray(vert, np.float32), face, self._device) if len(face) else None
+        entry["bvh"] = triangle_bvh(entry["vert"], face)
         return entry
 
     def assets(self):
@@ -143,10 +175,17 @@ class TriangleSets:
         verts = [s["vert"] for s in self._sets] or [np.zeros((0, 3))]
         faces = [s["face"] + vert_adr[k] for k, s in enumerate(self._sets)] or [np.zeros((0, 3), np.int32)]
         samples = [s["samples"] for s in self._sets] or [np.zeros(0)]
+        bvhs = [s["bvh"] for s in self._sets] or [triangle_bvh(np.zeros((0, 3)), np.zeros((0, 3), np.int32))]
+        node_adr = np.cumsum([0] + [len(b["lower"]) for b in bvhs])
+        slot_adr = np.cumsum([0] + [len(b["tri_face"]) for b in bvhs])
         a = self._assets_type()
-        # a set without faces (an empty mesh) gets id 0 and is never queried: its geom has no triangles
-        a.mesh = wp.array(np.array([s["mesh"].id if s["mesh"] else 0 for s in self._sets] or [0], np.uint64),
-                          dtype=wp.uint64, device=dev)
+        a.bvh_nleaf = wp.array(np.array([b["nleaf"] for b in bvhs], np.int32), dtype=wp.int32, device=dev)
+        a.bvh_node_adr = wp.array(node_adr[:-1].astype(np.int32), dtype=wp.int32, device=dev)
+        a.bvh_tri_adr = wp.array(slot_adr[:-1].astype(np.int32), dtype=wp.int32, device=dev)
+        a.bvh_lower = wp.array(np.concatenate([b["lower"] for b in bvhs]).astype(dt), dtype=scalar_vec3, device=dev)
+        a.bvh_upper = wp.array(np.concatenate([b["upper"] for b in bvhs]).astype(dt), dtype=scalar_vec3, device=dev)
+        a.bvh_tri = wp.array(np.concatenate([b["tri"] for b in bvhs]).reshape(-1, 3).astype(dt), dtype=scalar_vec3, device=dev)
+        a.bvh_tri_face = wp.array(np.concatenate([b["tri_face"] for b in bvhs]), dtype=wp.int32, device=dev)
         a.face_adr = wp.array(face_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
                               dtype=wp.int32, device=dev)
         a.vert = wp.array(np.concatenate(verts).astype(dt), dtype=scalar_vec3, device=dev)
@@ -156,5 +195,4 @@ class TriangleSets:
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=self._scalar, device=dev)
-        self._keep = [s["mesh"] for s in self._sets]  # the wp.Mesh objects must outlive their ids
         return a

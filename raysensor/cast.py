@@ -28,7 +28,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from .intersect import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs
+from .assets import spread_bits
+from .intersect import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs, triangle_lanes
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 METHODS = ("stable", "textbook")
@@ -115,6 +116,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     ray_geom = _dispatch(rays, types)
     within_rbound, within_size_box = fn.within_rbound, fn.within_size_box
     geom_normal = _dispatch(fn.normal, types)
+    mesh_lanes = triangle_lanes(scalar, TILE)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
     lanes = wp.types.vector(TILE, scalar)
@@ -169,6 +171,23 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     def pose_at(pos: vec3, pos_end: vec3, q0: quat, q1: quat, tau: scalar):
         """A geom's pose at time tau between two states: (centre, rows = local axes)."""
         return pos + tau * (pos_end - pos), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(q0, q1, tau)))
+
+    @wp.func
+    def settle(t: scalar, part: int, o: vec3, u: vec3, length: scalar, p: vec3, r: mat33, size: vec3, cut: scalar,
+               box_clip: int, skip: int, body: int, g: int, best: scalar, best_geom: int, best_part: int):
+        """A lane's nearest hit after geom g's answer (t, part): mj_ray's pre-tests where a size changed at
+        run time (see scene.py), the per-ray excluded body, and mj_ray's tie rule (the lowest geom id)."""
+        if wp.static(clipped):
+            if cut >= zero:
+                t = wp.where(within_rbound(o, u, p, cut), t, inf)
+            if box_clip != 0:
+                t = wp.where(within_size_box(o, u, length, p, r, size), t, inf)
+        if wp.static(exclude_per_ray):
+            t = wp.where(skip == body, inf, t)
+        better = wp.where(t == best, g < best_geom, t < best)
+        if wp.static(not has_parts):
+            part = best_part
+        return wp.where(better, t, best), wp.where(better, g, best_geom), wp.where(better, part, best_part)
 
     # max_unroll 1: the lane loops stay loops, which the CPU compiler vectorises; fuse_fp off: no FMA
     # contraction on CUDA either, so CPU and GPU round alike
@@ -355,27 +374,50 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 box_clip = int(0)
                 if wp.static(clipped):
                     box_clip = geom_box_clip[j]
+                if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
+                    # the tile's rays in the mesh's frame walk its BVH together
+                    lx = lanes()
+                    ly = lanes()
+                    lz = lanes()
+                    lux = lanes()
+                    luy = lanes()
+                    luz = lanes()
+                    for l in range(TILE):
+                        if wp.static(moving):
+                            p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
+                                           tau[l])
+                        dx = ox[l] - p[0]
+                        dy = oy[l] - p[1]
+                        dz = oz[l] - p[2]
+                        lx[l] = r[0, 0] * dx + r[0, 1] * dy + r[0, 2] * dz
+                        ly[l] = r[1, 0] * dx + r[1, 1] * dy + r[1, 2] * dz
+                        lz[l] = r[2, 0] * dx + r[2, 1] * dy + r[2, 2] * dz
+                        lux[l] = r[0, 0] * ux[l] + r[0, 1] * uy[l] + r[0, 2] * uz[l]
+                        luy[l] = r[1, 0] * ux[l] + r[1, 1] * uy[l] + r[1, 2] * uz[l]
+                        luz[l] = r[2, 0] * ux[l] + r[2, 1] * uy[l] + r[2, 2] * uz[l]
+                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, best, data, assets)
+                    for l in range(TILE):
+                        if wp.static(moving):
+                            p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
+                                           tau[l])
+                        bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),
+                                            length[l], p, r, size, cut, box_clip, skip_body[l], body, g, best[l],
+                                            best_geom[l], best_part[l])
+                        best[l] = bt
+                        best_geom[l] = bg
+                        best_part[l] = bp
+                    continue
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
                         p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
                                        tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
-                    if wp.static(clipped):  # mj_ray's pre-tests, where a size changed at run time (see scene.py)
-                        if cut >= zero:
-                            t = wp.where(within_rbound(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut),
-                                         t, inf)
-                        if box_clip != 0:
-                            t = wp.where(within_size_box(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l],
-                                                         p, r, size), t, inf)
-                    if wp.static(exclude_per_ray):
-                        t = wp.where(skip_body[l] == body, inf, t)
-                    # mj_ray keeps the lowest geom id on an exact tie (a miss has geom -1)
-                    better = wp.where(t == best[l], g < best_geom[l], t < best[l])
-                    best[l] = wp.where(better, t, best[l])
-                    best_geom[l] = wp.where(better, g, best_geom[l])
-                    if wp.static(has_parts):
-                        best_part[l] = wp.where(better, part, best_part[l])
+                    bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], p, r,
+                                        size, cut, box_clip, skip_body[l], body, g, best[l], best_geom[l], best_part[l])
+                    best[l] = bt
+                    best_geom[l] = bg
+                    best_part[l] = bp
             if wp.static(cull and has_bounded):
                 if last > first:
                     far = best[0]
@@ -441,52 +483,74 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     return cast
 
 
-def bounding_tree(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Order each world's bounding spheres along a Morton curve and build the culling tree over them.
-
-    pos: (W, n, 3) centres, radius: (n,) or (W, n); a radius of -inf leaves that sphere out (an empty
-    slot). Returns the per-world order (W, n) and the tree's bounding spheres in heap order: centres
-    (W, 2L, 3) and radii (W, 2L) with L leaves (a power of two; leaf j, node L + j, holds sorted
-    spheres [j LEAF, (j+1) LEAF)); empty nodes have radius -1.
-    """
+def morton_order(pos: np.ndarray) -> np.ndarray:
+    """(W, n) the order of each world's points ``pos`` (W, n, 3) along a Morton curve (for the culling
+    tree's leaves: near geoms share a leaf)."""
     nworld, n = pos.shape[:2]
-    if n == 0:
-        return np.zeros((nworld, 0), int), np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0)
     if n <= LEAF:
-        order = np.broadcast_to(np.arange(n), (nworld, n))
-    else:
-        lo, hi = pos.min(axis=1, keepdims=True), pos.max(axis=1, keepdims=True)
-        cells = ((pos - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.uint64)  # 10 bits per axis
-        order = np.argsort(_spread_bits(cells[..., 0]) | _spread_bits(cells[..., 1]) << np.uint64(1)
-                           | _spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
-    nleaf = 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
-    sorted_pos = np.zeros((nworld, nleaf * LEAF, 3))
-    sorted_pos[:, :n] = np.take_along_axis(pos, order[..., None], axis=1)
-    sorted_r = np.full((nworld, nleaf * LEAF), -np.inf)
-    sorted_r[:, :n] = np.take_along_axis(np.broadcast_to(radius, (nworld, n)), order, axis=1)
-    node_pos = np.zeros((nworld, 2 * nleaf, 3))
-    node_radius = np.full((nworld, 2 * nleaf), -1.0)
-    level, size = nleaf, LEAF  # nodes on this level, spheres under each
+        return np.ascontiguousarray(np.broadcast_to(np.arange(n), (nworld, n)), dtype=np.int32)
+    lo, hi = pos.min(axis=1, keepdims=True), pos.max(axis=1, keepdims=True)
+    cells = ((pos - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.uint64)  # 10 bits per axis
+    order = np.argsort(spread_bits(cells[..., 0]) | spread_bits(cells[..., 1]) << np.uint64(1)
+                       | spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
+    return order.astype(np.int32)
+
+
+def tree_leaves(n: int) -> int:
+    """Leaves of the culling tree over n geoms: a power of two, LEAF geoms each."""
+    return 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
+
+
+@wp.kernel(enable_backward=False)
+def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
+                member_pos: wp.array2d(dtype=wp.vec3d), member_radius: wp.array2d(dtype=wp.float64),
+                node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
+    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
+    node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
+    merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
+    w = wp.tid() * stride + start
+    n = order.shape[1]
+    for k in range(n):
+        member_pos[w, k] = pos[w, order[w, k]]
+        member_radius[w, k] = radius[w, order[w, k]]
+    nleaf = node_radius.shape[1] // 2
+    level = int(nleaf)
+    size = int(wp.static(LEAF))
     while level >= 1:
-        # each node's sphere bounds its member spheres directly (tighter than merging its children's)
-        p = sorted_pos.reshape(nworld, level, size, 3)
-        r = sorted_r.reshape(nworld, level, size)
-        valid = np.isfinite(r)
-        count = valid.sum(axis=2)
-        centre = np.where(valid[..., None], p, 0).sum(axis=2) / np.maximum(count, 1)[..., None]
-        reach = np.where(valid, np.linalg.norm(p - centre[:, :, None], axis=-1) + r, -np.inf).max(axis=2)
-        node_pos[:, level:2 * level] = centre
-        node_radius[:, level:2 * level] = np.where(count > 0, reach, -1.0)
-        level, size = level // 2, size * 2
-    return np.ascontiguousarray(order), node_pos, node_radius
+        for node in range(level, 2 * level):
+            first = (node - level) * size
+            last = wp.min(first + size, n)
+            centre = wp.vec3d()
+            count = int(0)
+            for k in range(first, last):
+                if member_radius[w, k] > wp.float64(-1.0e308):
+                    centre += member_pos[w, k]
+                    count += 1
+            reach = wp.float64(-1.0)
+            if count > 0:
+                centre = centre / wp.float64(count)
+                reach = wp.float64(0.0)
+                for k in range(first, last):
+                    if member_radius[w, k] > wp.float64(-1.0e308):
+                        reach = wp.max(reach, wp.length(member_pos[w, k] - centre) + member_radius[w, k])
+            node_pos[w, node] = centre
+            node_radius[w, node] = reach
+        level = level // 2
+        size = size * 2
 
 
-def _spread_bits(x: np.ndarray) -> np.ndarray:
-    """Put two zero bits between each of the low 10 bits of x (for 3-D Morton codes)."""
-    x = x & np.uint64(0x3FF)
-    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
-        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-    return x
+def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
+    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
+    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (member
+    centres (W, n, 3) and radii (W, n) in that order, node centres (W, 2L, 3) and radii (W, 2L) in heap
+    order: node k has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
+    nworld, n = order.shape
+    nleaf = tree_leaves(n)
+    member_pos, member_radius = np.empty((nworld, n, 3)), np.empty((nworld, n))
+    node_pos, node_radius = np.zeros((nworld, 2 * nleaf, 3)), np.full((nworld, 2 * nleaf), -1.0)
+    launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
+                  [member_pos, member_radius, node_pos, node_radius], wp.get_device("cpu"), threads=1)
+    return member_pos, member_radius, node_pos, node_radius
 
 
 def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
 # mj_ray rejects a face (plane, box slab, cylinder cap) unless vec's component along its normal
 # exceeds mjMINVAL, and a quadric whose leading coefficient is below it.
 MJ_MINVAL = 1e-15
@@ -74,6 +75,9 @@ class GeomFuncs(NamedTuple):
     sphere_gap: wp.Function  # the sphere with its gap from the host (huge spheres near the rays)
     within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
     within_size_box: wp.Function  # (o, u, length, pos, rot, size) -> bool: mj_ray's mesh box test
+    ray_basis: wp.Function  # u -> (e1, e2): the plane across a ray (triangle tests)
+    triangle_distance: wp.Function  # watertight ray/triangle distance, in scalar components
+    plane_distance: wp.Function  # the distance to a hit face's plane (float64)
 
 
 @functools.cache
@@ -89,12 +93,21 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     # overlap by this times the coordinates at their seam, so that no ray slips between them; the
     # tolerance model's band (check.py) is wider
     roundoff = scalar(4.0 * (2.0**-53 if f64 else 2.0**-24))
+    slab_grow = one + scalar(16.0) * roundoff  # more than the 1 + 2 gamma(3) of Ize's robust traversal
+    tiny = scalar(1e-30 if f64 else 1e-20)
+    stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
 
     @wp.struct
     class Assets:
         """Triangle sets (one per mesh asset, one per height field), in their geom's local frame."""
 
-        mesh: wp.array(dtype=wp.uint64)  # per set: the wp.Mesh (float32 BVH) id
+        bvh_nleaf: wp.array(dtype=wp.int32)  # per set: leaves of its BVH (see assets.triangle_bvh)
+        bvh_node_adr: wp.array(dtype=wp.int32)  # per set: its node 0 in bvh_lower / bvh_upper
+        bvh_tri_adr: wp.array(dtype=wp.int32)  # per set: its first triangle slot in bvh_tri_face
+        bvh_lower: wp.array(dtype=vec3)  # node boxes, heap order
+        bvh_upper: wp.array(dtype=vec3)
+        bvh_tri: wp.array(dtype=vec3)  # three vertices per triangle slot, in tree order
+        bvh_tri_face: wp.array(dtype=wp.int32)  # the slot's face in its set, -1 empty
         face_adr: wp.array(dtype=wp.int32)  # per set: its first face in ``face``
         vert: wp.array(dtype=vec3)  # every set's vertices
         face: wp.array(dtype=wp.vec3i)  # every set's faces: indices into ``vert``, MuJoCo's winding
@@ -228,26 +241,131 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return assets.vert[idx[0]], assets.vert[idx[1]], assets.vert[idx[2]]
 
     @wp.func
-    def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets):
-        """Nearest triangle of set ``data`` (two-sided, watertight: Warp's BVH and ray/triangle test
-        in float32), nearer than ``limit`` or tied with it: (t, face); in float64 the distance is then
-        recomputed from the face's plane."""
-        reach = wp.where(limit < inf, wp.float32(limit) * wp.float32(1.0 + 1e-6) + wp.float32(1e-30),
-                         wp.float32(wp.inf))
+    def ray_basis(u: vec3):
+        """Two unit vectors that make (e1, e2, u) an orthonormal basis (Duff et al.'s branchless one)."""
+        sign = wp.where(u[2] >= zero, one, -one)
+        a = -one / (sign + u[2])
+        b = u[0] * u[1] * a
+        return vec3(one + sign * u[0] * u[0] * a, sign * b, -sign * u[0]), vec3(b, sign + u[1] * u[1] * a, -u[1])
+
+    @wp.func
+    def triangle_distance(ox: scalar, oy: scalar, oz: scalar, ux: scalar, uy: scalar, uz: scalar, e1x: scalar,
+                          e1y: scalar, e1z: scalar, e2x: scalar, e2y: scalar, e2z: scalar, v0: vec3, v1: vec3,
+                          v2: vec3) -> scalar:
+        """Distance along the unit u from o to the triangle, two-sided, edges inclusive; inf on a miss.
+        Watertight as Woop et al.'s test: each vertex is projected onto the plane across the ray (basis
+        e1, e2 of :func:`ray_basis`) by the same arithmetic in every face that holds it, and each edge
+        is tested by the 2-D cross product of its two projected vertices, which the faces sharing it
+        compute with the same rounding up to sign, so no ray slips between faces."""
+        dx = v0[0] - ox
+        dy = v0[1] - oy
+        dz = v0[2] - oz
+        ax = dx * e1x + dy * e1y + dz * e1z
+        ay = dx * e2x + dy * e2y + dz * e2z
+        az = dx * ux + dy * uy + dz * uz
+        dx = v1[0] - ox
+        dy = v1[1] - oy
+        dz = v1[2] - oz
+        bx = dx * e1x + dy * e1y + dz * e1z
+        by = dx * e2x + dy * e2y + dz * e2z
+        bz = dx * ux + dy * uy + dz * uz
+        dx = v2[0] - ox
+        dy = v2[1] - oy
+        dz = v2[2] - oz
+        cx = dx * e1x + dy * e1y + dz * e1z
+        cy = dx * e2x + dy * e2y + dz * e2z
+        cz = dx * ux + dy * uy + dz * uz
+        w0 = cx * by - cy * bx  # edge v1 v2
+        w1 = ax * cy - ay * cx  # edge v2 v0
+        w2 = bx * ay - by * ax  # edge v0 v1
+        det = w0 + w1 + w2
+        inside = (w0 >= zero and w1 >= zero and w2 >= zero) or (w0 <= zero and w1 <= zero and w2 <= zero)
+        t = (w0 * az + w1 * bz + w2 * cz) / wp.where(det != zero, det, one)
+        return wp.where(inside and det != zero and t >= zero, t, inf)
+
+    @wp.func
+    def slab_inverse(u: vec3) -> vec3:
+        """1 / u per axis, a zero component taken as tiny (the slab test then never divides 0 by 0)."""
+        return vec3(one / wp.where(u[0] != zero, u[0], tiny), one / wp.where(u[1] != zero, u[1], tiny),
+                    one / wp.where(u[2] != zero, u[2], tiny))
+
+    @wp.func
+    def slab_entry(o: vec3, inv: vec3, lower: vec3, upper: vec3) -> scalar:
+        """Where the ray (o, 1 / inv) enters the box, >= 0; inf if it misses. Conservative: the exit is
+        grown by a few units of rounding, so a ray through a corner is kept."""
+        x0 = (lower[0] - o[0]) * inv[0]
+        x1 = (upper[0] - o[0]) * inv[0]
+        y0 = (lower[1] - o[1]) * inv[1]
+        y1 = (upper[1] - o[1]) * inv[1]
+        z0 = (lower[2] - o[2]) * inv[2]
+        z1 = (upper[2] - o[2]) * inv[2]
+        enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), zero))
+        leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.max(z0, z1))
+        return wp.where(enter <= leave * slab_grow, enter, inf)
+
+    @wp.func
+    def plane_distance(lo: vec3, lu: vec3, t: scalar, data: int, face: int, assets: Assets) -> scalar:
+        """The distance to the plane of the face hit (t a triangle test's, inf on a miss), which rounds
+        less than the watertight test's (kept in float64, whose tolerance is tight)."""
+        if face < 0:
+            return t
+        v0, v1, v2 = triangle(assets, data, face)
+        n = wp.cross(v0 - v2, v1 - v2)
+        d = wp.dot(n, v2 - lo) / wp.dot(n, lu)
+        return wp.where(d >= zero, d, zero)
+
+    @wp.func
+    def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets, cells: wp.vec4i, ncell: int):
+        """Nearest triangle of set ``data`` nearer than ``limit`` or tied with it (two-sided, watertight:
+        :func:`triangle_distance`), one ray walking the set's BVH nearer child first: (t, face); ties
+        go to the lowest face, as mj_ray scans them. A height field's (``ncell`` > 0 cells per row, two
+        triangles each) only in the cells [cells[0], cells[1]) x rows [cells[2], cells[3])."""
         t = inf
         face = int(-1)
-        mesh_id = assets.mesh[data]
-        if mesh_id == wp.uint64(0):  # a set without faces
-            return t, face
-        q = wp.mesh_query_ray(mesh_id, wp.vec3f(lo), wp.vec3f(lu), reach)
-        if q.result:
-            face = q.face
-            t = scalar(q.t)
-            if wp.static(f64):
-                v0, v1, v2 = triangle(assets, data, face)
-                n = wp.cross(v0 - v2, v1 - v2)
-                t = wp.dot(n, v2 - lo) / wp.dot(n, lu)
-                t = wp.where(t >= zero, t, zero)
+        inv = slab_inverse(lu)
+        e1, e2 = ray_basis(lu)
+        nleaf = assets.bvh_nleaf[data]
+        base = assets.bvh_node_adr[data]
+        stack = stack_t()
+        depth = int(0)
+        node = int(1)
+        while node != 0:
+            reach = wp.min(t, limit)
+            if slab_entry(lo, inv, assets.bvh_lower[base + node], assets.bvh_upper[base + node]) <= reach:
+                if node >= nleaf:
+                    slot = assets.bvh_tri_adr[data] + (node - nleaf) * wp.static(LEAF_TRIANGLES)
+                    for k in range(slot, slot + wp.static(LEAF_TRIANGLES)):
+                        f = assets.bvh_tri_face[k]
+                        if ncell > 0:
+                            c = (f // 2) % ncell
+                            r = (f // 2) // ncell
+                            if c < cells[0] or c >= cells[1] or r < cells[2] or r >= cells[3]:
+                                f = -1
+                        if f >= 0:
+                            d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2],
+                                                  e2[0], e2[1], e2[2], assets.bvh_tri[3 * k],
+                                                  assets.bvh_tri[3 * k + 1], assets.bvh_tri[3 * k + 2])
+                            if d <= limit and (d < t or (d == t and f < face)):
+                                t = d
+                                face = f
+                    node = 0
+                else:
+                    near = 2 * node
+                    c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
+                    c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                    if wp.dot(c1 - c0, lu) < zero:
+                        near += 1
+                    stack[depth] = near ^ 1
+                    depth += 1
+                    node = near
+                    continue
+            else:
+                node = 0
+            if depth > 0:
+                depth -= 1
+                node = stack[depth]
+        if wp.static(f64):
+            t = plane_distance(lo, lu, t, data, face, assets)
         return t, face
 
     @wp.func
@@ -398,7 +516,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         half-sizes ``geom_size`` first: the kernel does so with :func:`within_size_box` only where that
         box no longer holds the mesh, a size changed at run time.)"""
         lo, lu = to_local(o, u, pos, rot)
-        return ray_triangles(lo, lu, limit, data, assets)
+        return ray_triangles(lo, lu, limit, data, assets, wp.vec4i(), 0)
 
     @wp.func
     def mesh_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
@@ -440,7 +558,25 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         top_o = lo - vec3(zero, zero, top)
         t_top, top_face = ray_box_local(top_o, lu, length, top_half, roundoff)
         if t_top < inf:
-            tt, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets)
+            # mj_ray tests the cells under the ray's segment in the top box (a rectangle of them, one
+            # cell wider): a triangle raised past the top (a sample above 1) is hit only there
+            leave = t_top
+            for f in range(6):
+                sol = box_face(top_o, lu, length, top_half, f // 2, scalar(2 * (f % 2) - 1), roundoff)
+                if sol < inf:
+                    leave = wp.max(leave, sol)
+            s0 = wp.where(leave > t_top, t_top, zero)
+            s1 = wp.where(leave > t_top, leave, t_top)
+            shape = assets.hfield_shape[data]
+            dx = scalar(2.0) * hs[0] / scalar(shape[1] - 1)
+            dy = scalar(2.0) * hs[1] / scalar(shape[0] - 1)
+            x0 = (lo[0] + s0 * lu[0] + hs[0]) / dx
+            x1 = (lo[0] + s1 * lu[0] + hs[0]) / dx
+            y0 = (lo[1] + s0 * lu[1] + hs[1]) / dy
+            y1 = (lo[1] + s1 * lu[1] + hs[1]) / dy
+            cells = wp.vec4i(wp.max(0, int(wp.floor(wp.min(x0, x1))) - 1), wp.min(shape[1] - 1, int(wp.ceil(wp.max(x0, x1))) + 1),
+                             wp.max(0, int(wp.floor(wp.min(y0, y1))) - 1), wp.min(shape[0] - 1, int(wp.ceil(wp.max(y0, y1))) + 1))
+            tt, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets, cells, shape[1] - 1)
             if tt < t:
                 t = tt
                 part = face
@@ -471,4 +607,118 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound, within_size_box)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound, within_size_box,
+                     ray_basis, triangle_distance, plane_distance)
+
+
+@functools.cache
+def triangle_lanes(scalar: type, tile: int) -> wp.Function:
+    """``lanes(ox, oy, oz, ux, uy, uz, limit, data, assets) -> (t, face)``: :func:`geom_funcs`'s
+    ``ray_triangles`` for the ``tile`` rays of a tile at once (origins and unit directions per lane, in
+    the set's frame, as lane vectors). The lanes walk the BVH together: a node is entered when any lane's
+    ray meets its box nearer than that lane's nearest hit, and each box and triangle is tested for
+    every lane in one loop, which the CPU vectorises."""
+    fn = geom_funcs(scalar)
+    vec3, Assets = fn.vec3, fn.assets
+    lanes = wp.types.vector(tile, scalar)
+    lanes_int = wp.types.vector(tile, wp.int32)
+    stack_t = wp.types.vector(32, wp.int32)
+    zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
+    f64 = scalar == wp.float64
+    grow = one + scalar(64.0 * (2.0**-53 if f64 else 2.0**-24))
+    tiny = scalar(1e-30 if f64 else 1e-20)
+    basis, distance = fn.ray_basis, fn.triangle_distance
+
+    @wp.func
+    def inverse(u: scalar) -> scalar:
+        return one / wp.where(u != zero, u, tiny)
+
+    @wp.func
+    def lanes_triangles(ox: lanes, oy: lanes, oz: lanes, ux: lanes, uy: lanes, uz: lanes, limit: lanes, data: int,
+                        assets: Assets):
+        t = lanes()
+        face = lanes_int()
+        ix = lanes()
+        iy = lanes()
+        iz = lanes()
+        e1x = lanes()
+        e1y = lanes()
+        e1z = lanes()
+        e2x = lanes()
+        e2y = lanes()
+        e2z = lanes()
+        mx = zero
+        my = zero
+        mz = zero
+        for l in range(tile):
+            t[l] = inf
+            face[l] = -1
+            e1, e2 = basis(vec3(ux[l], uy[l], uz[l]))
+            e1x[l] = e1[0]
+            e1y[l] = e1[1]
+            e1z[l] = e1[2]
+            e2x[l] = e2[0]
+            e2y[l] = e2[1]
+            e2z[l] = e2[2]
+            ix[l] = inverse(ux[l])
+            iy[l] = inverse(uy[l])
+            iz[l] = inverse(uz[l])
+            mx += ux[l]
+            my += uy[l]
+            mz += uz[l]
+        nleaf = assets.bvh_nleaf[data]
+        base = assets.bvh_node_adr[data]
+        slots = assets.bvh_tri_adr[data] - nleaf * wp.static(LEAF_TRIANGLES)
+        stack = stack_t()
+        depth = int(0)
+        node = int(1)
+        while node != 0:
+            lo = assets.bvh_lower[base + node]
+            hi = assets.bvh_upper[base + node]
+            reached = int(0)
+            for l in range(tile):
+                x0 = (lo[0] - ox[l]) * ix[l]
+                x1 = (hi[0] - ox[l]) * ix[l]
+                y0 = (lo[1] - oy[l]) * iy[l]
+                y1 = (hi[1] - oy[l]) * iy[l]
+                z0 = (lo[2] - oz[l]) * iz[l]
+                z1 = (hi[2] - oz[l]) * iz[l]
+                enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), zero))
+                leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.max(z0, z1))
+                reached += wp.where(enter <= leave * grow and enter <= wp.min(t[l], limit[l]), 1, 0)
+            if reached > 0:
+                if node >= nleaf:
+                    first = slots + node * wp.static(LEAF_TRIANGLES)
+                    for k in range(first, first + wp.static(LEAF_TRIANGLES)):
+                        f = assets.bvh_tri_face[k]
+                        if f < 0:
+                            continue
+                        v0 = assets.bvh_tri[3 * k]
+                        v1 = assets.bvh_tri[3 * k + 1]
+                        v2 = assets.bvh_tri[3 * k + 2]
+                        for l in range(tile):
+                            d = distance(ox[l], oy[l], oz[l], ux[l], uy[l], uz[l], e1x[l], e1y[l], e1z[l], e2x[l],
+                                         e2y[l], e2z[l], v0, v1, v2)
+                            better = d <= limit[l] and (d < t[l] or (d == t[l] and f < face[l]))
+                            t[l] = wp.where(better, d, t[l])
+                            face[l] = wp.where(better, f, face[l])
+                else:
+                    near = 2 * node
+                    c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
+                    c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                    if (c1[0] - c0[0]) * mx + (c1[1] - c0[1]) * my + (c1[2] - c0[2]) * mz < zero:
+                        near += 1
+                    stack[depth] = near ^ 1
+                    depth += 1
+                    node = near
+                    continue
+            node = 0
+            if depth > 0:
+                depth -= 1
+                node = stack[depth]
+        if wp.static(f64):
+            for l in range(tile):
+                t[l] = fn.plane_distance(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), t[l], data, face[l], assets)
+        return t, face
+
+    return lanes_triangles

@@ -14,7 +14,8 @@ import warp as wp
 
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, warn
-from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
+from .cast import (BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, morton_order, ray_kernel,
+                   refit_tree, tile_count)
 from .effects import params_struct
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 
@@ -180,7 +181,8 @@ class _Table:
         tri = np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD])
         self.dataid = np.full(len(self.ids), -1, np.int32)
         self.dataid[tri] = [scene._sets.slot(g) for g in self.ids[tri]]
-        self.cull = self.nbounded > CULL_ABOVE
+        # a mesh or height field costs far more than a tile's cone test: cull them however few
+        self.cull = self.nbounded > CULL_ABOVE or bool(np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD]).any())
         dev = scene.device
         self.geom_type_host = types[self.ids]
         self.spheres = np.flatnonzero(self.geom_type_host == GEOM_SPHERE)  # table indices
@@ -253,7 +255,7 @@ class Scene(RebuildOnLoad):
         self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._scalar, self.device)
         self._tables: dict[bytes, _Table] = {}
         self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
-        self._tree_cache = None  # (key, tree): the culling tree and the poses it was built for
+        self._tree_cache = None  # (table, leaf order, key, tree): the culling tree and the poses it fits
         self._nonfinite_warned: set[int] = set()
         self._shape_cache: _Shape | None = None  # see _shape
         table = self._table()
@@ -384,8 +386,10 @@ class Scene(RebuildOnLoad):
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         # and tests a mesh against the box of half-sizes geom_size, which holds it unless a size changed
+        # (mesh_vert is float32: its extremes may pass geom_size, made from float64, by a rounding)
         meshes = types == GEOM_MESH
-        box_clip = meshes & (np.any(self._sets.extents(table.dataid) > size, axis=1) | np.any(size <= 0, axis=1))
+        outgrown = self._sets.extents(table.dataid) > size * (1 + 2.0**-20)
+        box_clip = meshes & (np.any(outgrown, axis=1) | np.any(size <= 0, axis=1))
         dev, s, dt = self.device, self._scalar, self._np_dtype
         self._shape_cache = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
                                    wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
@@ -403,22 +407,25 @@ class Scene(RebuildOnLoad):
                  "them, as in mj_ray")
 
     def _tree(self, table: _Table, xpos, xpos_end, rbound, finite):
-        """The bounded geoms' culling tree (cached while they stand still): (order (W, nb) of table
-        indices, node centres (W, 2L, 3), node radii (W, 2L), and the geoms' own bounding spheres in
-        that order, centres (W, nb, 3) and radii (W, nb)); a trivial one without culling."""
+        """The bounded geoms' culling tree: (order (W, nb) of table indices, node centres (W, 2L, 3),
+        node radii (W, 2L), and the geoms' own bounding spheres in that order, centres (W, nb, 3) and
+        radii (W, nb)); a trivial one without culling. The leaf order is made once per table and world
+        count (along a Morton curve of the first poses) and the spheres refitted to each state: kept
+        while the geoms stand still."""
         nw, k0 = len(xpos), table.nplane
         if not table.cull:
             return table.flat_tree(nw)
         pos = xpos[:, k0:]
         move = None if xpos_end is None else xpos_end[:, k0:] - pos
-        key = (table, rbound, pos, move, finite)  # rbound: _shape's array, the same object while sizes are
+        key = (rbound, pos, move, finite)  # rbound: _shape's array, the same object while sizes are
         cached = self._tree_cache
-        if cached is not None and cached[0][0] is table and cached[0][1] is rbound and all(
+        fresh = cached is None or cached[0] is not table or len(cached[1]) != nw
+        if not fresh and cached[2][0] is rbound and all(
                 (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
-                for a, b in zip(cached[0][2:], key[2:])):
-            return cached[1]
+                for a, b in zip(cached[2][1:], key[1:])):
+            return cached[3]
         # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
-        # a geom with a non-finite pose is left out of the tree (radius -inf: an empty slot)
+        # a geom with a non-finite pose is left out of the tree (radius -inf)
         radius = np.broadcast_to(rbound[k0:], pos.shape[:2])
         centre = pos
         if move is not None:
@@ -426,10 +433,10 @@ class Scene(RebuildOnLoad):
         if finite is not None:
             ok = finite[:, k0:]
             radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
-        order, node_pos, node_radius = bounding_tree(centre, radius)
-        tree = ((order + k0).astype(np.int32), node_pos, node_radius,
-                np.take_along_axis(centre, order[..., None], axis=1), np.take_along_axis(radius, order, axis=1))
-        self._tree_cache = (key, tree)
+        order = morton_order(centre) if fresh else cached[1]
+        member_pos, member_radius, node_pos, node_radius = refit_tree(order, centre, radius)
+        tree = (order + np.int32(k0), node_pos, node_radius, member_pos, member_radius)
+        self._tree_cache = (table, order, key, tree)
         return tree
 
     def cast(self, pnt, vec, *, bodyexclude=None, time=None, threads: int | None = None,
@@ -761,7 +768,8 @@ def _image_blocks(state: Poses, image_width, nray: int, what: str) -> int:
     if image_width is not None and (isinstance(image_width, bool) or not isinstance(image_width, (int, np.integer))
                                     or image_width <= 0 or nray % image_width):
         raise ValueError(f"{what} must be None or a positive int dividing the {nray} rays, got {image_width!r}")
-    return int(image_width or 0) if state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH else 0
+    blocks = GEOM_MESH in state.table.types or (state.table.cull and (image_width or 0) < BLOCKS_BELOW_WIDTH)
+    return int(image_width or 0) if blocks else 0
 
 
 def _poses(worlds: list[mujoco.MjData], ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -61,36 +61,88 @@ def test_rays_through_vertices_hit_as_mj_ray(precision):
     assert entering.mean() > 0.3 and np.all(hits.geomid[entering] == 0) and np.all(ref.geomid[entering] == 0)
 
 
-def test_the_ray_warp_culls_at_a_vertex_hits():
-    """A ray (float32, in the mesh's frame) through a vertex of the walker scene's head mesh, where a
-    wp.Mesh of the exact vertices culls the leaf holding the vertex's triangles and reports the far
-    side: Warp's slab test rounds. The grown boxes find the near face, as mj_ray does."""
+def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[float, float]:
+    """The nearest hit of one ray (in the mesh's frame) by a triangle set's BVH: walked by one ray,
+    and by a whole tile of lanes holding that ray."""
+    from raysensor.cast import TILE
+    from raysensor.intersect import GEOM_MESH, geom_funcs, triangle_lanes
+
+    scalar = wp.float64 if precision == "float64" else wp.float32
+    fn = geom_funcs(scalar)
+    sets = assets.TriangleSets(model, fn.assets, scalar, wp.get_device("cpu"))
+    slot = sets.slot(int(np.flatnonzero((model.geom_type == GEOM_MESH) & (model.geom_dataid == mesh))[0]))
+    one_ray, tile = fn.ray[GEOM_MESH], triangle_lanes(scalar, TILE)
+    lanes = wp.types.vector(TILE, scalar)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def query(o: fn.vec3, u: fn.vec3, slot: int, a: fn.assets, t: wp.array(dtype=scalar)):
+        rot = fn.mat33(scalar(1.0), scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0), scalar(0.0), scalar(0.0),
+                       scalar(0.0), scalar(1.0))
+        d, face = one_ray(o, u, scalar(1.0), scalar(wp.inf), fn.vec3(), rot, fn.vec3(), slot, a)
+        t[0] = d
+        inf = lanes()
+        for l in range(TILE):
+            inf[l] = scalar(wp.inf)
+        ts, faces = tile(lanes(o[0]), lanes(o[1]), lanes(o[2]), lanes(u[0]), lanes(u[1]), lanes(u[2]), inf, slot, a)
+        t[1] = ts[TILE - 1]
+
+    t = wp.zeros(2, dtype=scalar)
+    wp.launch(query, 1, inputs=[fn.vec3(*start), fn.vec3(*direction), slot, sets.assets(), t])
+    return tuple(float(x) for x in t.numpy())
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_a_ray_through_a_vertex_on_a_box_corner_hits_the_near_face(precision):
+    """A ray (in the mesh's frame) through a vertex of the walker scene's head mesh, where a BVH of
+    boxes not grown (Warp's own wp.Mesh, as raysensor used before) culls the leaf holding the vertex's
+    triangles and reports the far side. Both traversals find the near face, as mj_ray does."""
     from geom_scenes import walker_scene
 
     model, _ = walker_scene(2)
-    mesh = int(model.geom_dataid[3])
-    vert, face = assets.mesh_triangles(model, mesh)
-    start = wp.vec3f(*(float.fromhex(x) for x in ("0x1.0510440000000p+2", "-0x1.81f2420000000p+1",
-                                                    "-0x1.65c0da0000000p+1")))
-    direction = wp.vec3f(*(float.fromhex(x) for x in ("-0x1.87320c0000000p-1", "0x1.c9d6f80000000p-2",
-                                                        "0x1.dc426e0000000p-2")))
+    start = [float.fromhex(x) for x in ("0x1.0510440000000p+2", "-0x1.81f2420000000p+1", "-0x1.65c0da0000000p+1")]
+    direction = [float.fromhex(x) for x in ("-0x1.87320c0000000p-1", "0x1.c9d6f80000000p-2", "0x1.dc426e0000000p-2")]
+    for t in _first_hits(model, int(model.geom_dataid[3]), start, direction, precision):
+        assert t == pytest.approx(4.9343405, rel=1e-6)  # the face mj_ray hits at that vertex
 
-    @wp.kernel
-    def query(mesh_id: wp.uint64, start: wp.vec3f, direction: wp.vec3f, t: wp.array(dtype=wp.float32)):
-        q = wp.mesh_query_ray(mesh_id, start, direction, 1e30)
-        t[0] = wp.where(q.result, q.t, -1.0)
 
-    def first_hit(m):
-        t = wp.zeros(1, dtype=wp.float32)
-        wp.launch(query, 1, inputs=[m.id, start, direction, t])
-        return float(t.numpy()[0])
+def _open_cap() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """An open mesh: a square pyramid without its base (its four base edges each on one face only),
+    on a turned free body."""
+    xml = """<mujoco><asset><mesh name="cap" inertia="shell" vertex="0 0 0  1 0 0  1 1 0  0 1 0  0.5 0.5 0.3"
+      face="0 1 4  1 2 4  2 3 4  3 0 4"/></asset>
+      <worldbody><body pos="0.2 0.1 0.3" euler="10 20 30"><freejoint/><geom type="mesh" mesh="cap"/></body>
+      </worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
 
-    device = wp.get_device("cpu")
-    plain = wp.Mesh(wp.array(vert, dtype=wp.vec3f, device=device), wp.array(face.reshape(-1), dtype=wp.int32,
-                                                                            device=device))
-    near = first_hit(assets._watertight_mesh(vert, face, device))
-    assert near == pytest.approx(4.9343405, rel=1e-6)  # the face mj_ray hits at that vertex
-    assert first_hit(plain) > near + 1  # Warp's own BVH: the far side (if this fails, Warp got robust)
+
+def test_float64_hits_just_inside_an_open_edge_far_away():
+    """dm_control's Jaco hand has open meshes; mj_ray hit its link_6_insert 2.5e-9 m inside a
+    boundary edge from 7 m away, where float32 cannot resolve the edge, and raysensor's float64 missed
+    too (a float32 BVH chose its faces). Rays 1e-9 m inside each open edge, from 7 m: float64 hits as
+    mj_ray does; in float32 either answer is rounding, and check() says so."""
+    from raysensor.check import check
+
+    model, data = _open_cap()
+    vert = model.mesh_vert[:model.mesh_vertnum[0]].astype(np.float64)
+    face = model.mesh_face[:model.mesh_facenum[0]]
+    rng = np.random.default_rng(5)
+    inside = []
+    for a, b, apex in face:  # along the base edge (a, b) of each face, 1e-9 m towards its apex
+        on = vert[a] + rng.uniform(0.05, 0.95, (100, 1)) * (vert[b] - vert[a])
+        inside.append(on + (vert[apex] - on) / np.linalg.norm(vert[apex] - on, axis=1, keepdims=True) * 1e-9)
+    R = data.geom_xmat[0].reshape(3, 3)
+    target = data.geom_xpos[0] + np.concatenate(inside) @ R.T
+    outward = target - data.geom_xpos[0]
+    pnt = target + (outward / np.linalg.norm(outward, axis=1, keepdims=True) + rng.normal(size=target.shape) * 0.3) * 7
+    ref = mj_ray_reference(model, data, pnt, target - pnt)
+    assert np.all(ref.geomid == 0)
+    hits = rs.ray(model, data, pnt, target - pnt, precision="float64")
+    np.testing.assert_array_equal(hits.geomid, ref.geomid)
+    np.testing.assert_allclose(hits.dist, ref.dist, rtol=1e-12)
+    assert check(model, data, pnt, target - pnt, precision="float32").ok
 
 
 def test_mesh_clipped_by_a_shrunk_geom_size():
@@ -110,3 +162,82 @@ def test_mesh_clipped_by_a_shrunk_geom_size():
         assert cmp.ok, cmp.summary()
         assert scene._poses.clipped == (scale < 1)
     assert (ref.geomid >= 0).mean() > 0.2
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_height_field_raised_past_its_top_as_mj_ray(precision):
+    """Samples above 1 raise triangles past the field's top (size[2]); mj_ray then hits them only in
+    the cells under the ray's segment inside the top box (dm_control's Escape terrain has such
+    samples). Rays from all around at a spike above the top agree with mj_ray."""
+    xml = """<mujoco><asset><hfield name="h" nrow="5" ncol="5" size="1 1 0.5 0.1"/></asset>
+      <worldbody><geom type="hfield" hfield="h" euler="5 -8 20"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    model.hfield_data[:] = 0.2
+    model.hfield_data[12] = 1.6  # the centre sample at 0.8 m, above the top at 0.5 m
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(0)
+    pnt = rng.uniform([-2, -2, -0.5], [2, 2, 1.5], (5000, 3))
+    vec = rng.uniform([-0.5, -0.5, 0.3], [0.5, 0.5, 0.9], (5000, 3)) - pnt
+    ref = mj_ray_reference(model, data, pnt, vec)
+    cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec, precision=precision), ref, precision)
+    assert cmp.ok, cmp.summary()
+    spike = ref.geomid == 0
+    assert spike.mean() > 0.5
+
+
+def _meshes_model(n: int, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """n small non-convex meshes (a notched box each) at random poses, vertices not exact in float32."""
+    rng = np.random.default_rng(seed)
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1],
+                  [0.5, 0.5, 1.3]]) * 0.1 + 0.0123
+    f = "0 2 1 0 3 2 0 1 5 0 5 4 1 2 6 1 6 5 2 3 7 2 7 6 3 0 4 3 4 7 4 5 8 5 6 8 6 7 8 7 4 8"
+    bodies = "".join(f'<body pos="{x} {y} {z}" euler="{a} {b} {c}"><geom type="mesh" mesh="m"/></body>'
+                     for x, y, z, a, b, c in np.column_stack([rng.uniform(-2, 2, (n, 3)), rng.uniform(0, 360, (n, 3))]))
+    xml = f"""<mujoco><asset><mesh name="m" vertex="{' '.join(map(str, v.ravel()))}" face="{f}"/></asset>
+      <worldbody>{bodies}</worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_meshes_as_compiled_take_no_box_clip():
+    """mj_ray tests a mesh against its geom_size box, which holds it as compiled: mesh_vert (float32)
+    may pass geom_size (float64) by a rounding, which is no reason for the slower kernel that clips
+    (every dm_control Kinova mesh took it)."""
+    model, data = _meshes_model(4)
+    vert = model.mesh_vert[:model.mesh_vertnum[0]].astype(np.float64)
+    assert np.any(np.abs(vert).max(axis=0) > model.geom_size[0])  # the rounding this is about
+    scene = rs.Scene(model)
+    scene.update(data)
+    assert not scene._poses.clipped
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_a_thousand_meshes_as_mj_ray(precision):
+    model, data = _meshes_model(1000)
+    rng = np.random.default_rng(1)
+    pnt = rng.uniform(-3, 3, (3000, 3))
+    vec = data.geom_xpos[rng.integers(0, model.ngeom, 3000)] + rng.normal(size=(3000, 3)) * 0.03 - pnt
+    ref = mj_ray_reference(model, data, pnt, vec)
+    cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec, precision=precision), ref, precision)
+    assert cmp.ok, cmp.summary()
+    assert (ref.geomid >= 0).mean() > 0.5
+
+
+def test_degenerate_faces_as_mj_ray():
+    """A mesh with a zero-area face (three collinear vertices) and a repeated face."""
+    xml = """<mujoco><asset><mesh name="m" inertia="shell" vertex="0 0 0  1 0 0  0 1 0  0 0 1  0.5 0 0"
+      face="0 1 2  0 1 3  0 2 3  1 2 3  0 4 1  0 1 2"/></asset>
+      <worldbody><body euler="10 20 30"><geom type="mesh" mesh="m"/></body></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(2)
+    pnt = rng.normal(size=(3000, 3)) * 2
+    vec = data.geom_xpos[0] + rng.normal(size=(3000, 3)) * 0.3 - pnt
+    for precision in ("float32", "float64"):
+        ref = mj_ray_reference(model, data, pnt, vec)
+        cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec, precision=precision), ref, precision)
+        assert cmp.ok, cmp.summary()
