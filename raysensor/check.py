@@ -195,10 +195,9 @@ class _Geometry:
             # the band's width across the ray: the rounding of the coordinates, and the distance bound
             # as it moves the hit point across the ray (times cos: a grazing ray's long distance error
             # is mostly along the surface); times sqrt(2), so that a sideways move crosses any edge
-            # within it. Triangle sets find their face in float32 whatever the precision (Warp's BVH).
-            e = max(eps, U32) if self.model.geom_type[g] in (GEOM_MESH, GEOM_HFIELD) else eps
+            # within it.
             across_bound = bound[i] * self.cos[i] if np.isfinite(bound[i]) else 0.0
-            width = np.sqrt(2) * (4 * (e + U64) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
+            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
             e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(u, e1)

@@ -142,7 +142,16 @@ def test_float64_hits_just_inside_an_open_edge_far_away():
     hits = rs.ray(model, data, pnt, target - pnt, precision="float64")
     np.testing.assert_array_equal(hits.geomid, ref.geomid)
     np.testing.assert_allclose(hits.dist, ref.dist, rtol=1e-12)
-    assert check(model, data, pnt, target - pnt, precision="float32").ok
+    # float32 slips through some of these edges to the cap's far side: rounding there, and in float64
+    # (whose face is now found in float64) a wrong answer
+    hits32 = rs.ray(model, data, pnt, target - pnt)
+    assert compare(model, data, pnt, target - pnt, hits32, ref, "float32").ok
+    slipped = np.flatnonzero(np.abs(hits32.dist - ref.dist) > 1e-3 * ref.dist)
+    assert len(slipped) > 0
+    far = rs.RayHits(*(np.asarray(a[slipped], dtype=np.float64 if a.dtype.kind == "f" else a.dtype) for a in hits32))
+    cmp = compare(model, data, pnt[slipped], (target - pnt)[slipped], far,
+                  rs.RayHits(*(a[slipped] for a in ref)), "float64")
+    assert not cmp.ok
 
 
 def test_mesh_clipped_by_a_shrunk_geom_size():
