@@ -1,4 +1,5 @@
-"""Mesh and height-field assets -> triangle sets, each with a BVH, in their geom's frame.
+"""Mesh and height-field assets, in their geom's frame: a mesh's triangles with a BVH, a height
+field's samples with a min/max pyramid.
 
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
@@ -14,7 +15,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .intersect import GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+from .intersect import BOX_PAD, GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
 
 
 def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.ndarray]:
@@ -24,26 +25,26 @@ def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.nda
     return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
 
 
-def hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, faces) of a height field's top surface: sample (row r, column c) at
-    (c dx - x, r dy - y, data z), two triangles per cell split along its (c, r)-(c+1, r+1) diagonal,
-    wound so that (v0 - v2) x (v1 - v2) points up (mj_ray's normal)."""
-    nrow, ncol = int(model.hfield_nrow[hfield]), int(model.hfield_ncol[hfield])
-    sx, sy, sz, _ = model.hfield_size[hfield]
-    adr = model.hfield_adr[hfield]
-    z = model.hfield_data[adr:adr + nrow * ncol].astype(np.float64) * sz
-    cols, rows = np.meshgrid(np.arange(ncol), np.arange(nrow))
-    vert = np.column_stack([cols.ravel() * (2 * sx / (ncol - 1)) - sx, rows.ravel() * (2 * sy / (nrow - 1)) - sy, z])
-    c, r = np.meshgrid(np.arange(ncol - 1), np.arange(nrow - 1))
-    a = (r * ncol + c).ravel()  # (c, r)
-    b, d, e = a + 1, a + ncol + 1, a + ncol  # (c+1, r), (c+1, r+1), (c, r+1)
-    faces = np.stack([np.column_stack([a, b, d]), np.column_stack([a, d, e])], axis=1).reshape(-1, 3)
-    return vert, faces.astype(np.int32)
+def hfield_pyramid(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The min/max pyramid of a height field's cells: ``z`` (nrow, ncol) the samples' heights (local z).
+    The cells, padded to a square of 2^K per side, are the leaves of a quadtree; level k holds
+    4^k nodes (row-major, i 2^k + j), level k's first node at (4^k - 1) / 3. Returns each node's lowest
+    and highest sample (inf and -inf for an empty one) and K."""
+    cells = np.stack([z[:-1, :-1], z[:-1, 1:], z[1:, :-1], z[1:, 1:]])
+    levels = max(0, int(np.ceil(np.log2(max(cells.shape[1:])))))
+    side = 1 << levels
+    low = np.full((side, side), np.inf)
+    high = np.full((side, side), -np.inf)
+    low[:cells.shape[1], :cells.shape[2]] = cells.min(axis=0)
+    high[:cells.shape[1], :cells.shape[2]] = cells.max(axis=0)
+    lows, highs = [low], [high]
+    while side > 1:
+        side //= 2
+        lows.append(lows[-1].reshape(side, 2, side, 2).min(axis=(1, 3)))
+        highs.append(highs[-1].reshape(side, 2, side, 2).max(axis=(1, 3)))
+    return np.concatenate([a.ravel() for a in lows[::-1]]), np.concatenate([a.ravel() for a in highs[::-1]]), levels
 
 
-# Each box is grown by this fraction of its set's size, so that a ray through a vertex on a box's
-# corner is never culled by the rounding of the slab test.
-BOX_PAD = 1e-4
 
 
 def triangle_bvh(vert: np.ndarray, face: np.ndarray) -> dict:
@@ -146,16 +147,20 @@ class TriangleSets:
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
-                     "shape": (0, 0), "samples": np.zeros(0)}
+                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0), "levels": 0}
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
                 raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor needs at least 2 x 2")
-            vert, face = hfield_triangles(m, asset)
+            if max(nrow, ncol) > 8193:
+                raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor casts up to 8193 a side")
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
+            samples = m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)
+            zmin, zmax, levels = hfield_pyramid(samples.reshape(nrow, ncol) * size[2])
+            vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)  # its triangles are made from the samples
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)}
+                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax, "levels": levels}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         entry["bvh"] = triangle_bvh(entry["vert"], face)
         return entry
@@ -195,4 +200,11 @@ class TriangleSets:
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=self._scalar, device=dev)
+        pyramid_adr = np.cumsum([0] + [len(s["zmin"]) for s in self._sets])
+        a.hfield_pyramid = wp.array(np.array([(pyramid_adr[k], s["levels"]) for k, s in enumerate(self._sets)] or [(0, 0)],
+                                             np.int32), dtype=wp.vec2i, device=dev)
+        a.hfield_zmin = wp.array(np.concatenate([s["zmin"] for s in self._sets] or [np.zeros(0)]).astype(dt),
+                                 dtype=self._scalar, device=dev)
+        a.hfield_zmax = wp.array(np.concatenate([s["zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),
+                                 dtype=self._scalar, device=dev)
         return a

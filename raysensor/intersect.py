@@ -27,6 +27,9 @@ import numpy as np
 import warp as wp
 
 LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
+# Each box is grown by this fraction of its set's size, so that a ray through a vertex on a box's
+# corner is never culled by the rounding of the slab test.
+BOX_PAD = 1e-4
 # mj_ray rejects a face (plane, box slab, cylinder cap) unless vec's component along its normal
 # exceeds mjMINVAL, and a quadric whose leading coefficient is below it.
 MJ_MINVAL = 1e-15
@@ -96,6 +99,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     slab_grow = one + scalar(16.0) * roundoff  # more than the 1 + 2 gamma(3) of Ize's robust traversal
     tiny = scalar(1e-30 if f64 else 1e-20)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
+    hfield_stack_t = wp.types.vector(48, wp.int32)  # 3 per level of a pyramid up to 8192 cells a side, and one
 
     @wp.struct
     class Assets:
@@ -114,6 +118,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
         hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
         hfield_data: wp.array(dtype=scalar)  # elevation samples in [0, 1], row-major
+        hfield_pyramid: wp.array(dtype=wp.vec2i)  # per set (height fields): first node, levels K (assets.hfield_pyramid)
+        hfield_zmin: wp.array(dtype=scalar)  # per node: its cells' lowest and highest sample (local z)
+        hfield_zmax: wp.array(dtype=scalar)
 
     @wp.func
     def nearest_root(hit: bool, t0: scalar, t1: scalar) -> scalar:
@@ -315,11 +322,10 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return wp.where(d >= zero, d, zero)
 
     @wp.func
-    def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets, cells: wp.vec4i, ncell: int):
-        """Nearest triangle of set ``data`` nearer than ``limit`` or tied with it (two-sided, watertight:
-        :func:`triangle_distance`), one ray walking the set's BVH nearer child first: (t, face); ties
-        go to the lowest face, as mj_ray scans them. A height field's (``ncell`` > 0 cells per row, two
-        triangles each) only in the cells [cells[0], cells[1]) x rows [cells[2], cells[3])."""
+    def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets):
+        """Nearest triangle of mesh set ``data`` nearer than ``limit`` or tied with it (two-sided,
+        watertight: :func:`triangle_distance`), one ray walking the set's BVH nearer child first:
+        (t, face); ties go to the lowest face, as mj_ray scans them."""
         t = inf
         face = int(-1)
         inv = slab_inverse(lu)
@@ -336,11 +342,6 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                     slot = assets.bvh_tri_adr[data] + (node - nleaf) * wp.static(LEAF_TRIANGLES)
                     for k in range(slot, slot + wp.static(LEAF_TRIANGLES)):
                         f = assets.bvh_tri_face[k]
-                        if ncell > 0:
-                            c = (f // 2) % ncell
-                            r = (f // 2) // ncell
-                            if c < cells[0] or c >= cells[1] or r < cells[2] or r >= cells[3]:
-                                f = -1
                         if f >= 0:
                             d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2],
                                                   e2[0], e2[1], e2[2], assets.bvh_tri[3 * k],
@@ -516,12 +517,94 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         half-sizes ``geom_size`` first: the kernel does so with :func:`within_size_box` only where that
         box no longer holds the mesh, a size changed at run time.)"""
         lo, lu = to_local(o, u, pos, rot)
-        return ray_triangles(lo, lu, limit, data, assets, wp.vec4i(), 0)
+        return ray_triangles(lo, lu, limit, data, assets)
 
     @wp.func
     def mesh_normal(o: vec3, u: vec3, t: scalar, pos: vec3, rot: mat33, size: vec3, part: int, data: int,
                     assets: Assets) -> vec3:
         return to_world(rot, triangle_normal(assets, data, part))
+
+    @wp.func
+    def hfield_vertex(assets: Assets, data: int, r: int, c: int) -> vec3:
+        """Sample (row r, column c) of height field set ``data`` in its geom's frame."""
+        hs = assets.hfield_size[data]
+        shape = assets.hfield_shape[data]
+        return vec3(scalar(c) * (scalar(2.0) * hs[0] / scalar(shape[1] - 1)) - hs[0],
+                    scalar(r) * (scalar(2.0) * hs[1] / scalar(shape[0] - 1)) - hs[1],
+                    assets.hfield_data[shape[2] + r * shape[1] + c] * hs[2])
+
+    @wp.func
+    def hfield_triangle(assets: Assets, data: int, face: int):
+        """Triangle ``face`` of a height field: cell (r, c) = divmod(face // 2, ncol - 1) split as mj_ray
+        splits it, (c, r) (c+1, r) (c+1, r+1) and (c, r) (c+1, r+1) (c, r+1), wound so the normal points up."""
+        ncell = assets.hfield_shape[data][1] - 1
+        r = (face // 2) // ncell
+        c = (face // 2) % ncell
+        a = hfield_vertex(assets, data, r, c)
+        d = hfield_vertex(assets, data, r + 1, c + 1)
+        if face % 2 == 0:
+            return a, hfield_vertex(assets, data, r, c + 1), d
+        return a, d, hfield_vertex(assets, data, r + 1, c)
+
+    @wp.func
+    def hfield_cells(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets, cells: wp.vec4i):
+        """Nearest triangle of height field set ``data`` among the cells [cells[0], cells[1]) x rows
+        [cells[2], cells[3]) nearer than ``limit`` or tied with it (watertight: :func:`triangle_distance`):
+        (t, face), ties to the lowest face. One ray walks the set's min/max pyramid, nearer quadrant
+        first, entering a node when the ray meets its box (its cells, their lowest to highest sample)."""
+        t = inf
+        face = int(-1)
+        hs = assets.hfield_size[data]
+        shape = assets.hfield_shape[data]
+        first, levels = assets.hfield_pyramid[data][0], assets.hfield_pyramid[data][1]
+        dx = scalar(2.0) * hs[0] / scalar(shape[1] - 1)
+        dy = scalar(2.0) * hs[1] / scalar(shape[0] - 1)
+        pad = scalar(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), hs[2])
+        inv = slab_inverse(lu)
+        e1, e2 = ray_basis(lu)
+        near_i = wp.where(lu[1] >= zero, 0, 1)  # the quadrant the ray meets first, by its direction
+        near_j = wp.where(lu[0] >= zero, 0, 1)
+        stack = hfield_stack_t()
+        stack[0] = 0  # (level k, row i, column j) packed as k << 26 | i << 13 | j
+        depth = int(1)
+        while depth > 0:
+            depth -= 1
+            k = stack[depth] >> 26
+            i = (stack[depth] >> 13) & 8191
+            j = stack[depth] & 8191
+            span = 1 << (levels - k)  # cells per side of the node
+            c0 = wp.max(j * span, cells[0])
+            c1 = wp.min((j + 1) * span, cells[1])
+            r0 = wp.max(i * span, cells[2])
+            r1 = wp.min((i + 1) * span, cells[3])
+            if c0 >= c1 or r0 >= r1:
+                continue
+            node = first + ((1 << (2 * k)) - 1) // 3 + (i << k) + j
+            lower = vec3(scalar(c0) * dx - hs[0] - pad, scalar(r0) * dy - hs[1] - pad, assets.hfield_zmin[node] - pad)
+            upper = vec3(scalar(c1) * dx - hs[0] + pad, scalar(r1) * dy - hs[1] + pad, assets.hfield_zmax[node] + pad)
+            if slab_entry(lo, inv, lower, upper) > wp.min(t, limit):
+                continue
+            if k == levels:  # a cell: its two triangles
+                for half_cell in range(2):
+                    f = 2 * (i * (shape[1] - 1) + j) + half_cell
+                    v0, v1, v2 = hfield_triangle(assets, data, f)
+                    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
+                                          e2[2], v0, v1, v2)
+                    if d <= limit and (d < t or (d == t and f < face)):
+                        t = d
+                        face = f
+                continue
+            for q in range(4):  # farthest quadrant pushed first, the nearest popped first
+                qi = wp.where(q < 2, 1 - near_i, near_i)
+                qj = wp.where(q % 2 == 0, 1 - near_j, near_j)
+                stack[depth] = ((k + 1) << 26) | ((2 * i + qi) << 13) | (2 * j + qj)
+                depth += 1
+        if wp.static(f64) and face >= 0:  # the plane's distance rounds less (see plane_distance)
+            v0, v1, v2 = hfield_triangle(assets, data, face)
+            n = wp.cross(v0 - v2, v1 - v2)
+            d = wp.dot(n, v2 - lo) / wp.dot(n, lu)
+            t = wp.where(d >= zero, d, zero)
+        return t, face
 
     @wp.func
     def hfield_side_profile(assets: Assets, data: int, face: int, p: vec3) -> scalar:
@@ -576,7 +659,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
             y1 = (lo[1] + s1 * lu[1] + hs[1]) / dy
             cells = wp.vec4i(wp.max(0, int(wp.floor(wp.min(x0, x1))) - 1), wp.min(shape[1] - 1, int(wp.ceil(wp.max(x0, x1))) + 1),
                              wp.max(0, int(wp.floor(wp.min(y0, y1))) - 1), wp.min(shape[0] - 1, int(wp.ceil(wp.max(y0, y1))) + 1))
-            tt, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets, cells, shape[1] - 1)
+            tt, face = hfield_cells(lo, lu, wp.min(t, limit), data, assets, cells)
             if tt < t:
                 t = tt
                 part = face
@@ -596,7 +679,8 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                       assets: Assets) -> vec3:
         n = vec3()
         if part >= 0:
-            n = triangle_normal(assets, data, part)
+            v0, v1, v2 = hfield_triangle(assets, data, part)
+            n = wp.normalize(wp.cross(v0 - v2, v1 - v2))
         else:
             n = box_face_normal(-1 - part)
         return to_world(rot, n)
