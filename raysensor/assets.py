@@ -125,11 +125,6 @@ class TriangleSets:
         radius = np.array([s["radius"] for s in self._sets] + [0.0])
         return radius[np.where(slots >= 0, slots, -1)]
 
-    def extents(self, slots: np.ndarray) -> np.ndarray:
-        """(n, 3) largest |vertex coordinate| of each set per axis of its geom's frame (0 where -1)."""
-        extent = np.array([np.abs(s["vert"]).max(axis=0, initial=0.0) for s in self._sets] + [np.zeros(3)])
-        return extent[np.where(slots >= 0, slots, -1)]
-
     def refresh(self) -> None:
         """Rebuild every height field whose samples or size changed since it was built."""
         m = self.model

@@ -87,9 +87,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
     ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
     between two states: positions interpolated linearly, orientations by slerp; ``clipped=True``
-    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` and its box test to
-    those with ``geom_box_clip`` (geoms that outgrew their geom_rbound, meshes their geom_size, at
-    run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the host
+    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` (geoms that outgrew
+    their geom_rbound at run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the host
     (``geom_gap``), for scenes with a sphere huge next to its distance from the rays; ``effects`` (the
     flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray effects to each ray as
     it is written: ``dist`` then holds the range, ``status`` and ``intensity`` are written too, and
@@ -114,7 +113,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     elif sphere_gap:
         rays[GEOM_SPHERE] = fn.sphere_gap
     ray_geom = _dispatch(rays, types)
-    within_rbound, within_size_box = fn.within_rbound, fn.within_size_box
+    within_rbound, slab_entry, slab_inverse = fn.within_rbound, fn.slab_entry, fn.slab_inverse
     geom_normal = _dispatch(fn.normal, types)
     mesh_lanes = triangle_lanes(scalar, TILE)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
@@ -173,15 +172,14 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         return pos + tau * (pos_end - pos), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(q0, q1, tau)))
 
     @wp.func
-    def settle(t: scalar, part: int, o: vec3, u: vec3, length: scalar, p: vec3, r: mat33, size: vec3, cut: scalar,
-               box_clip: int, skip: int, body: int, g: int, best: scalar, best_geom: int, best_part: int):
-        """A lane's nearest hit after geom g's answer (t, part): mj_ray's pre-tests where a size changed at
-        run time (see scene.py), the per-ray excluded body, and mj_ray's tie rule (the lowest geom id)."""
+    def settle(t: scalar, part: int, o: vec3, u: vec3, p: vec3, cut: scalar, skip: int, body: int, g: int,
+               best: scalar, best_geom: int, best_part: int):
+        """A lane's nearest hit after geom g's answer (t, part): mj_ray's bounding-sphere pre-test where a
+        size changed at run time (see scene.py), the per-ray excluded body, and mj_ray's tie rule (the
+        lowest geom id)."""
         if wp.static(clipped):
             if cut >= zero:
                 t = wp.where(within_rbound(o, u, p, cut), t, inf)
-            if box_clip != 0:
-                t = wp.where(within_size_box(o, u, length, p, r, size), t, inf)
         if wp.static(exclude_per_ray):
             t = wp.where(skip == body, inf, t)
         better = wp.where(t == best, g < best_geom, t < best)
@@ -200,7 +198,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
         geom_size: wp.array(dtype=vec3),
         geom_cut: wp.array(dtype=scalar),  # >= 0: mj_ray's geom_rbound test applies (the geom outgrew it)
-        geom_box_clip: wp.array(dtype=wp.int32),  # 1: mj_ray's geom_size box test applies (a mesh outgrew it)
         nplane: int,
         geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
         geom_gap: wp.array2d(dtype=scalar),  # (world, geom) spheres: |centre| - radius there (float64 on the host)
@@ -371,9 +368,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     ntest += TILE
                 r = geom_rot[w, j]
                 cut = geom_cut[j]
-                box_clip = int(0)
-                if wp.static(clipped):
-                    box_clip = geom_box_clip[j]
                 if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
                     # the tile's rays in the mesh's frame walk its BVH together
                     lx = lanes()
@@ -382,6 +376,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     lux = lanes()
                     luy = lanes()
                     luz = lanes()
+                    limit = lanes()
+                    flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
                     for l in range(TILE):
                         if wp.static(moving):
                             p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
@@ -395,14 +391,18 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         lux[l] = r[0, 0] * ux[l] + r[0, 1] * uy[l] + r[0, 2] * uz[l]
                         luy[l] = r[1, 0] * ux[l] + r[1, 1] * uy[l] + r[1, 2] * uz[l]
                         luz[l] = r[2, 0] * ux[l] + r[2, 1] * uy[l] + r[2, 2] * uz[l]
-                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, best, data, assets)
+                        # mj_ray's pre-test: a ray that misses the box of half-sizes geom_size (a flat one
+                        # holds no mesh) misses the mesh, though a vertex may stand out of it by a rounding
+                        entry = slab_entry(vec3(lx[l], ly[l], lz[l]), slab_inverse(vec3(lux[l], luy[l], luz[l])), -size,
+                                           size)
+                        limit[l] = wp.where(entry < inf and not flat, best[l], -inf)
+                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data, assets)
                     for l in range(TILE):
                         if wp.static(moving):
                             p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
                                            tau[l])
                         bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),
-                                            length[l], p, r, size, cut, box_clip, skip_body[l], body, g, best[l],
-                                            best_geom[l], best_part[l])
+                                            p, cut, skip_body[l], body, g, best[l], best_geom[l], best_part[l])
                         best[l] = bt
                         best_geom[l] = bg
                         best_part[l] = bp
@@ -413,8 +413,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                                        tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data, assets)
-                    bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], p, r,
-                                        size, cut, box_clip, skip_body[l], body, g, best[l], best_geom[l], best_part[l])
+                    bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut,
+                                        skip_body[l], body, g, best[l], best_geom[l], best_part[l])
                     best[l] = bt
                     best_geom[l] = bg
                     best_part[l] = bp

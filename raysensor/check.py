@@ -297,8 +297,10 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     both = (g_ours >= 0) & (g_ref >= 0)
     dt = np.where(both, np.abs(t_ours - t_ref), 0.0)
     same = g_ours == g_ref
-    bound = np.where(same & both, geo_ref.bound(np.maximum(t_ref, 0), eps), 0.0)
-    tie_bound = np.maximum(geo_ref.bound(np.maximum(t_ref, 0), eps), geo_ours.bound(np.maximum(t_ours, 0), eps))
+    # each cast rounds by its own face's angle to the ray (at a vertex or edge the two may take different faces)
+    either = np.maximum(geo_ref.bound(np.maximum(t_ref, 0), eps), geo_ours.bound(np.maximum(t_ours, 0), eps))
+    bound = np.where(same & both, either, 0.0)
+    tie_bound = either
     near_tie = both & ~same & (dt <= tie_bound)
     # a nearer answer than the reference is allowed only if our geom is within its band, and a
     # farther one (or a miss) only if the reference's geom is; the other types are probed only where

@@ -77,7 +77,8 @@ class GeomFuncs(NamedTuple):
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
     sphere_gap: wp.Function  # the sphere with its gap from the host (huge spheres near the rays)
     within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
-    within_size_box: wp.Function  # (o, u, length, pos, rot, size) -> bool: mj_ray's mesh box test
+    slab_inverse: wp.Function  # u -> 1 / u per axis (slab tests)
+    slab_entry: wp.Function  # (o, inv, lower, upper) -> where the ray enters the box, inf on a miss
     ray_basis: wp.Function  # u -> (e1, e2): the plane across a ray (triangle tests)
     triangle_distance: wp.Function  # watertight ray/triangle distance, in scalar components
     plane_distance: wp.Function  # the distance to a hit face's plane (float64)
@@ -174,15 +175,6 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         along = wp.dot(f, u)
         perp = f - along * u
         return wp.dot(perp, perp) <= rbound * rbound and along >= -rbound
-
-    @wp.func
-    def within_size_box(o: vec3, u: vec3, length: scalar, pos: vec3, rot: mat33, size: vec3) -> bool:
-        """mj_ray's test of a mesh geom's box of half-sizes geom_size (its faces, without a seam). A
-        flat box (a size set to 0 at run time) holds no mesh: mj_ray then hits it only where a ray's
-        rounding lands exactly on the box, and raysensor not at all."""
-        lo, lu = to_local(o, u, pos, rot)
-        t, face = ray_box_local(lo, lu, length, size, zero)
-        return t < inf and size[0] > zero and size[1] > zero and size[2] > zero
 
     @wp.func
     def quadric_roots(f: vec3, d: vec3, r: scalar, length: scalar):
@@ -513,10 +505,12 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     @wp.func
     def mesh(o: vec3, u: vec3, length: scalar, limit: scalar, pos: vec3, rot: mat33, size: vec3, data: int,
              assets: Assets):
-        """The mesh's own triangles, two-sided; part: the face. (mj_ray also tests the box of
-        half-sizes ``geom_size`` first: the kernel does so with :func:`within_size_box` only where that
-        box no longer holds the mesh, a size changed at run time.)"""
+        """The mesh's own triangles, two-sided; part: the face. Only for a ray that meets the box of
+        half-sizes ``geom_size``, as mj_ray tests first (a vertex may stand out of it by a rounding, or
+        far where a size shrank at run time); a flat box holds no mesh."""
         lo, lu = to_local(o, u, pos, rot)
+        if slab_entry(lo, slab_inverse(lu), -size, size) == inf or size[0] <= zero or size[1] <= zero or size[2] <= zero:
+            return inf, int(-1)
         return ray_triangles(lo, lu, limit, data, assets)
 
     @wp.func
@@ -691,8 +685,8 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_ELLIPSOID: ellipsoid_normal, GEOM_CYLINDER: cylinder_normal, GEOM_BOX: box_normal,
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
-    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound, within_size_box,
-                     ray_basis, triangle_distance, plane_distance)
+    return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound,
+                     slab_inverse, slab_entry, ray_basis, triangle_distance, plane_distance)
 
 
 @functools.cache

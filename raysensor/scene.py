@@ -136,8 +136,7 @@ class Poses(NamedTuple):
     rot: np.ndarray  # (W, n, 3, 3) rows = local axes, in the kernel's precision
     size: wp.array  # (n,) geom_size as the model has it now
     cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
-    box_clip: wp.array  # (n,) 1 where mj_ray's geom_size box test can clip a mesh, else 0
-    clipped: bool  # some geom has cut >= 0 or box_clip
+    clipped: bool  # some geom has cut >= 0
     order: np.ndarray  # (W, nbounded) int32 table indices of the bounded geoms in tree order
     node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
     node_radius: np.ndarray  # (W, 2L)
@@ -159,7 +158,6 @@ class _Shape(NamedTuple):
     own: np.ndarray  # (n,) each geom's bounding radius for its shape and size now
     size: wp.array
     cut: wp.array
-    box_clip: wp.array
     clipped: bool
 
 
@@ -361,7 +359,7 @@ class Scene(RebuildOnLoad):
             self._warn_nonfinite(ids[~finite.all(axis=0)])
         order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, shape.own, finite)
         return Poses(table, len(worlds), batched, xpos, np.swapaxes(xmat, -1, -2).astype(self._np_dtype), shape.size,
-                     shape.cut, shape.box_clip, shape.clipped, order, node_pos, node_radius, member_pos, member_radius,
+                     shape.cut, shape.clipped, order, node_pos, node_radius, member_pos, member_radius,
                      xpos_end, quat, quat_end, shape.assets)
 
     def _shape(self, table: "_Table") -> "_Shape":
@@ -385,17 +383,11 @@ class Scene(RebuildOnLoad):
         # needs the test (cut); a geom inside its rbound passes it wherever it is hit
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
-        # and tests a mesh against the box of half-sizes geom_size, which holds it unless a size changed
-        # (mesh_vert is float32: its extremes may pass geom_size, made from float64, by a rounding)
-        meshes = types == GEOM_MESH
-        outgrown = self._sets.extents(table.dataid) > size * (1 + 2.0**-20)
-        box_clip = meshes & (np.any(outgrown, axis=1) | np.any(size <= 0, axis=1))
         dev, s, dt = self.device, self._scalar, self._np_dtype
         self._shape_cache = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
                                    wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
                                    wp.array(cut.astype(dt), dtype=s, device=dev),
-                                   wp.array(box_clip.astype(np.int32), dtype=wp.int32, device=dev),
-                                   bool((cut >= 0).any() or box_clip.any()))
+                                   bool((cut >= 0).any()))
         return self._shape_cache
 
     def _warn_nonfinite(self, geoms: np.ndarray) -> None:
@@ -743,7 +735,7 @@ class Scene(RebuildOnLoad):
         else:
             moving = [state.xpos_end - ref[:, None], state.quat, state.quat_end, ray_time]  # quats (W, n, 4)
         inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
-                  state.cut, state.box_clip, table.nplane, geom_pos, self._no_gap if gap is None else gap, rot_geom,
+                  state.cut, table.nplane, geom_pos, self._no_gap if gap is None else gap, rot_geom,
                   *moving[:3], order, state.member_pos - ref[:, None], member_radius, state.node_pos - ref[:, None],
                   node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
                   rot, rot_wstride, self._no_body if ray_body is None else ray_body, *fx,

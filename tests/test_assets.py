@@ -62,23 +62,24 @@ def test_rays_through_vertices_hit_as_mj_ray(precision):
 
 
 def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[float, float]:
-    """The nearest hit of one ray (in the mesh's frame) by a triangle set's BVH: walked by one ray,
-    and by a whole tile of lanes holding that ray."""
+    """The nearest hit of one ray (in the mesh's frame) by a triangle set's BVH: walked by one ray
+    (with mj_ray's geom_size box test), and by a whole tile of lanes holding that ray."""
     from raysensor.cast import TILE
     from raysensor.intersect import GEOM_MESH, geom_funcs, triangle_lanes
 
     scalar = wp.float64 if precision == "float64" else wp.float32
     fn = geom_funcs(scalar)
     sets = assets.TriangleSets(model, fn.assets, scalar, wp.get_device("cpu"))
-    slot = sets.slot(int(np.flatnonzero((model.geom_type == GEOM_MESH) & (model.geom_dataid == mesh))[0]))
+    geom = int(np.flatnonzero((model.geom_type == GEOM_MESH) & (model.geom_dataid == mesh))[0])
+    slot = sets.slot(geom)
     one_ray, tile = fn.ray[GEOM_MESH], triangle_lanes(scalar, TILE)
     lanes = wp.types.vector(TILE, scalar)
 
     @wp.kernel(module="unique", enable_backward=False)
-    def query(o: fn.vec3, u: fn.vec3, slot: int, a: fn.assets, t: wp.array(dtype=scalar)):
+    def query(o: fn.vec3, u: fn.vec3, size: fn.vec3, slot: int, a: fn.assets, t: wp.array(dtype=scalar)):
         rot = fn.mat33(scalar(1.0), scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0), scalar(0.0), scalar(0.0),
                        scalar(0.0), scalar(1.0))
-        d, face = one_ray(o, u, scalar(1.0), scalar(wp.inf), fn.vec3(), rot, fn.vec3(), slot, a)
+        d, face = one_ray(o, u, scalar(1.0), scalar(wp.inf), fn.vec3(), rot, size, slot, a)
         t[0] = d
         inf = lanes()
         for l in range(TILE):
@@ -87,7 +88,7 @@ def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[flo
         t[1] = ts[TILE - 1]
 
     t = wp.zeros(2, dtype=scalar)
-    wp.launch(query, 1, inputs=[fn.vec3(*start), fn.vec3(*direction), slot, sets.assets(), t])
+    wp.launch(query, 1, inputs=[fn.vec3(*start), fn.vec3(*direction), fn.vec3(*model.geom_size[geom]), slot, sets.assets(), t])
     return tuple(float(x) for x in t.numpy())
 
 
@@ -156,7 +157,7 @@ def test_float64_hits_just_inside_an_open_edge_far_away():
 
 def test_mesh_clipped_by_a_shrunk_geom_size():
     """mj_ray tests a mesh against the box of half-sizes geom_size first: shrunk at run time, it cuts
-    the mesh, and raysensor cuts it the same way (with the test compiled in only then)."""
+    the mesh, and raysensor cuts it the same way."""
     model, data = _ico_model()
     rng = np.random.default_rng(3)
     pnt = data.geom_xpos[0] + rng.normal(size=(3000, 3)) * 4
@@ -169,7 +170,6 @@ def test_mesh_clipped_by_a_shrunk_geom_size():
         ref = mj_ray_reference(model, data, pnt, vec)
         cmp = compare(model, data, pnt, vec, hits, ref)
         assert cmp.ok, cmp.summary()
-        assert scene._poses.clipped == (scale < 1)
     assert (ref.geomid >= 0).mean() > 0.2
 
 
@@ -211,15 +211,25 @@ def _meshes_model(n: int, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]
     return model, data
 
 
-def test_meshes_as_compiled_take_no_box_clip():
-    """mj_ray tests a mesh against its geom_size box, which holds it as compiled: mesh_vert (float32)
-    may pass geom_size (float64) by a rounding, which is no reason for the slower kernel that clips
-    (every dm_control Kinova mesh took it)."""
-    model, data = _meshes_model(4)
+def test_a_vertex_out_of_the_size_box_by_a_rounding_as_mj_ray():
+    """mj_ray tests a mesh only for rays that meet its geom_size box; mesh_vert is float32, so a
+    vertex can stand out of that box (made in float64) by a rounding, and rays that touch only that
+    sliver miss in mj_ray. raysensor tests the box for every mesh, at no kernel variant's cost (every
+    dm_control Kinova mesh took a slower one), and agrees in float64 at the vertices."""
+    model, data = _meshes_model(1)
     vert = model.mesh_vert[:model.mesh_vertnum[0]].astype(np.float64)
-    assert np.any(np.abs(vert).max(axis=0) > model.geom_size[0])  # the rounding this is about
-    scene = rs.Scene(model)
+    out = np.abs(vert) > model.geom_size[0]
+    assert out.any()  # the rounding this is about
+    rng = np.random.default_rng(4)
+    R = data.geom_xmat[0].reshape(3, 3)
+    corner = vert[rng.choice(np.flatnonzero(out.any(axis=1)), 2000)]
+    target = data.geom_xpos[0] + corner @ R.T
+    pnt = target + rng.normal(size=(2000, 3))
+    ref = mj_ray_reference(model, data, pnt, target - pnt)
+    scene = rs.Scene(model, precision="float64")
     scene.update(data)
+    cmp = compare(model, data, pnt, target - pnt, scene.cast(pnt, target - pnt), ref, "float64")
+    assert cmp.ok, cmp.summary()
     assert not scene._poses.clipped
 
 
