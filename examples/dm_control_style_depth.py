@@ -127,7 +127,7 @@ def main(out: str = "raysensor-demo", steps: int = 200, sample: int = 3000) -> i
     hits = rs.RayHits(np.where(geomid >= 0, frame.range.ravel()[pixels], -1), geomid,
                       frame.normal.reshape(-1, 3)[pixels])
     reference = mj_ray_reference(model, data, pnt, vec, geomgroup=RENDERED_GROUPS,
-                                 bodyexclude=camera.excluded_body(data))
+                                 geomexclude=camera.excluded_geoms(data))
     result = compare(model, data, pnt, vec, hits, reference)
     print(f"{len(pixels)} pixels against mj_ray: {result.summary()}")
     print("OK: the depth image agrees with mj_ray within rounding" if result.ok else "FAILED: disagreements")

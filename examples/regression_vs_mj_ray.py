@@ -47,7 +47,7 @@ def test_every_site_lidar_matches_mj_ray():
         # the lidar's own ranges, judged against mj_ray with the tolerance model (the lidar rotates its
         # rays in float32 in the kernel, so they may differ from any host-side cast by rounding)
         hits = rs.RayHits(np.where(scan.hit, scan.range, -1), scan.geomid, scan.normal)
-        reference = mj_ray_reference(model, data, data.site_xpos[site], vec, bodyexclude=lidar.excluded_body(data))
+        reference = mj_ray_reference(model, data, data.site_xpos[site], vec, geomexclude=lidar.excluded_geoms(data))
         result = compare(model, data, data.site_xpos[site], vec, hits, reference)
         assert result.ok, f"site {model.site(site).name}: {result.summary()}"
 

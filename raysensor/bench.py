@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 from .camera import DepthCamera
-from .check import IN_BAND, compare, mj_ray_reference
+from .check import IN_BAND, compare, mj_ray_reference, without_geoms
 from .hard_cases import hard_cases
 from .models import capsule_robots_model, mesh_robots_model, spheres_model, spheres_xml, terrain_model
 from .scene import Scene
@@ -133,7 +133,7 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
         # the fine grid's rays, reordered so that a pixel's k * k sub-rays are contiguous
         pnt, vec = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
                     for a in pixel_rays(model, data, cam, width * k, height * k))
-        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.excluded_body(data))
+        ref = mj_ray_reference(model, data, pnt, vec, geomexclude=camera.excluded_geoms(data))
         cos = vec @ -data.cam_xmat[camera.camid].reshape(3, 3)[:, 2]  # depth = range * cos
         depth = np.where(ref.geomid >= 0, ref.dist * cos, np.inf).reshape(-1, k * k).min(axis=1)
         ours = frame.depth.ravel()
@@ -511,7 +511,7 @@ def _robot_table(scenes: list[RobotScene], width: int, height: int, repeat: int)
     import os
 
     threads = os.cpu_count() or 1
-    print(f"Robot models: float32, {width}x{height} DepthCamera (bodyexclude='auto'; mj_multiRay skips the same body); "
+    print(f"Robot models: float32, {width}x{height} DepthCamera (bodyexclude='auto'; mj_multiRay skips the same geoms); "
           f"raysensor uses {threads} threads, mj_multiRay 1; Warp's mesh_query_ray (one wp.Mesh of every "
           f"triangle in the world frame, planes as 2 triangles) as one launch on 1 thread and split over "
           f"{threads}; Mrays/s best / median of {repeat} alternating rounds")
@@ -523,9 +523,9 @@ def _robot_table(scenes: list[RobotScene], width: int, height: int, repeat: int)
         cam = DepthCamera(model, sc.camera, width, height)
         pnt, vec = pixel_rays(model, data, sc.camera, width, height)
         single_origin = np.allclose(pnt, pnt[0])
-        body = cam.excluded_body(data)
         fns = {"raysensor": lambda: cam.render(data).depth}
-        peer, peer_geomid = multiray(model, data, pnt[0], vec, body) if single_origin else (None, None)
+        peer, peer_geomid = multiray(without_geoms(model, cam.excluded_geoms(data)), data, pnt[0], vec) \
+            if single_origin else (None, None)
         if peer is not None:
             fns["mj_multiRay"] = peer
         warp1 = warp_mesh_peer(model, data, pnt[0], vec, 1) if single_origin else None

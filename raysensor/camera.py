@@ -11,7 +11,7 @@ import numpy as np
 from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
-from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
+from .inside import cast_excluding
 from .mount import Mount, MountedSensor
 from .scene import Readings, Scene, object_id
 
@@ -211,13 +211,14 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
       one side, the other keeps that aspect ratio.
     geomgroup, flg_static: the :class:`Scene`'s filters (mj_ray's rules; default: every group, static
       geoms included). ``geomgroup=(1, 1, 1, 0, 0, 0)`` sees what mujoco.Renderer draws by default.
-    bodyexclude: ``"auto"`` skips, on each render, the body of the geoms the camera sits inside (found
-      with :func:`raysensor.inside.geoms_containing` at ``cam_xpos``), as the renderer's back-face
-      culling lets a camera see out of a geom; a camera outside every geom skips nothing, so a tracking
-      camera sees the body it follows. All of that body's geoms are skipped, not only the one the camera
-      is in (a ray skips whole bodies, as mj_ray's ``bodyexclude``). An int is passed to the
-      :class:`Scene` as is (mj_ray's rule). MuJoCo's camera rangefinder always skips ``cam_bodyid``;
-      pass ``bodyexclude=int(model.cam_bodyid[cam])`` to reproduce that.
+    bodyexclude, subtree, geomexclude: what the rays skip (see :func:`raysensor.inside.exclusion`).
+      ``bodyexclude="auto"`` (the default) skips, on each render, exactly the geoms whose solid contains
+      the camera (:func:`raysensor.inside.geoms_containing`, a mesh by its triangles), as the renderer's
+      back-face culling lets a camera see out of them; never the rest of their body. A warning names
+      each such geom once. -1 skips nothing; a body or a list of bodies skips their geoms; ``subtree``
+      a body and its descendants; ``geomexclude`` a list of geoms. MuJoCo's camera rangefinder skips
+      ``cam_bodyid``: pass ``bodyexclude=int(model.cam_bodyid[cam])`` to reproduce that.
+    min_range: hits nearer than this along the ray (model length units) read as no hit; None: none.
     max_range: hits farther than this along the ray (model length units) read as no hit; None: no limit.
     no_hit: the depth and range value where nothing is hit (default +inf).
     supersample: k >= 1 casts k x k sub-pixel rays on a regular grid inside each pixel; a pixel is hit
@@ -238,21 +239,23 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
       pose" below is the mounted frame.
 
     A camera pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load; it renders
-    only MjData made from its own model (``data.model is camera.model``).
+    MjData made from its own model or an equal copy of it (a pickled MjData's).
     """
 
     _pickled_state = ("frame",)
 
     def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
                  height: int | None = None, *, geomgroup=None, flg_static: bool = True,
-                 bodyexclude: int | str = "auto", max_range: float | None = None,
+                 bodyexclude="auto", subtree: str | int | None = None, geomexclude=(),
+                 min_range: float | None = None, max_range: float | None = None,
                  no_hit: float = np.inf, supersample: int = 1, effects: Sequence = (), seed: int = 0,
                  precision: str = "float32", device: str = "cpu", body: str | int | None = None, pos=None,
                  quat=None) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
-                                 flg_static=flg_static, bodyexclude=bodyexclude, max_range=max_range, no_hit=no_hit,
+                                 flg_static=flg_static, bodyexclude=bodyexclude, subtree=subtree, geomexclude=geomexclude,
+                                 min_range=min_range, max_range=max_range, no_hit=no_hit,
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
                                  device=device, body=body, pos=pos, quat=quat)
         self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
@@ -261,18 +264,19 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
             Mount(model, "body", body, pos, quat)
         self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         self.width, self.height = image_size(model, self.camid, width, height)
-        self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
-        self.scene = Scene(model, geomgroup, flg_static, -1 if bodyexclude == "auto" else bodyexclude,
-                           precision=precision, device=device)
-        self._auto_geoms = auto_candidates(self.scene) if bodyexclude == "auto" else None
+        self.model = model
+        self.scene = Scene(model, geomgroup, flg_static, precision=precision, device=device)
+        self._exclusion(bodyexclude, subtree, geomexclude)
+        self.min_range = _check_real("min_range", min_range, allow_none=True)
         self.max_range = _check_real("max_range", max_range, allow_none=True, positive=True)
+        if self.min_range is not None and not self.min_range >= 0:
+            raise ValueError(f"min_range must be >= 0, got {min_range}")
         self.no_hit = _check_real("no_hit", no_hit)
         if isinstance(supersample, (bool, np.bool_)) or not isinstance(supersample, (int, np.integer)):
             raise TypeError(f"supersample must be an int >= 1, got {type(supersample).__name__}")
         if supersample < 1:
             raise ValueError(f"supersample must be >= 1, got {supersample}")
         self.supersample = int(supersample)
-        self.model = model
         self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
@@ -281,9 +285,10 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                 raise ValueError("a DepthCamera's MotionDistortion takes readout_time (seconds), not rotation_rate")
             if self.effects is not None and self.effects.divergence is not None:
                 raise ValueError("MotionDistortion works without BeamDivergence")
-        if self.effects is not None and (self.max_range is not None or self.no_hit != np.inf):
-            raise ValueError("max_range/no_hit: with effects, give them as RangeLimits(max_range=..., no_return=...) "
-                             "in effects")
+        if self.effects is not None and (self.min_range is not None or self.max_range is not None
+                                         or self.no_hit != np.inf):
+            raise ValueError("min_range/max_range/no_hit: with effects, give them as RangeLimits(min_range=..., "
+                             "max_range=..., no_return=...) in effects")
         self.frame = 0
 
         k = self.supersample
@@ -328,10 +333,9 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
             raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
         keys = world_indices(world, len(worlds), batched)
         pos, rot = self._check_worlds(worlds)  # (B, 3), (B, 3, 3)
-        bodies = self._bodies(worlds, pos)
+        excluded = self._excluded(worlds, pos)
         count, self.frame = self.frame, self.frame + 1
         times = world_dirs = None
-        nray = len(self._rays)
         if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
             fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
                                                     lambda d: self.mount.pose(d)[1])  # per row
@@ -340,24 +344,23 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
             rows = (self.height, -1, 3)  # the cast rays by row: each row a group
             pnt, world_dirs = (a.reshape(len(worlds), -1, 3) for a in
                                sweep_rays(pos, rot, self._origins.reshape(rows), self._rays.reshape(rows)))
-            hits = cast_excluding(self.scene, worlds, ends, batched, bodies, nray, lambda i, body, poses: self.scene.cast(
-                pnt[i], world_dirs[i], bodyexclude=body, poses=poses, time=fraction[self._row_of_ray], threads=threads))
+            hits = cast_excluding(self.scene, worlds, ends, batched, excluded, lambda i, poses: self.scene.cast(
+                pnt[i], world_dirs[i], poses=poses, time=fraction[self._row_of_ray], threads=threads))
             times = np.repeat(times, self.width, axis=1)
         else:
             if self.orthographic:  # parallel rays from the image plane: one origin per ray
                 pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
                 vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
-                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast(
-                    pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
+                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses: self.scene.cast(
+                    pnt[i], vec[i], poses=poses, threads=threads))
             elif self._nsub == 1 and self.effects is not None and self.effects.divergence is None:
                 # one ray a pixel: the effects applied in the cast kernel, as each ray is written
-                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
+                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
                                       self.scene.cast_frame_readings(
-                                          pos[i], rot[i], self._cast_rays, self.effects, keys[i], count,
-                                          bodyexclude=body, poses=poses, image_width=self.width, threads=threads))
+                                          pos[i], rot[i], self._cast_rays, self.effects, keys[i], count, poses=poses, image_width=self.width, threads=threads))
             else:
-                hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                      self.scene.cast_frame(pos[i], rot[i], self._cast_rays, bodyexclude=body, poses=poses,
+                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
+                                      self.scene.cast_frame(pos[i], rot[i], self._cast_rays, poses=poses,
                                                             image_width=self.width * self._nsub, threads=threads))
         return self._finish(hits, pos, rot, keys, count, batched, threads, world_dirs, times)
 
@@ -372,13 +375,12 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
             return None
         keys = world_indices(world, 1, False)
         pos, rot = self._check_worlds([data])
-        bodies = self._bodies([data], pos)
-        body = -1 if bodies is None else int(bodies[0])
+        excluded = self._excluded([data], pos)[0]
         count, self.frame = self.frame, self.frame + 1
         fused = self._nsub == 1 and self.effects is not None and self.effects.divergence is None
-        return ((pos[0], rot[0], self._cast_rays, body, self.width * self._nsub),
+        return ((pos[0], rot[0], self._cast_rays, -1, self.width * self._nsub),
                 (self.effects, keys[0], count) if fused else None,
-                lambda hits: self._finish(hits, pos, rot, keys, count, False, None))
+                lambda hits: self._finish(hits, pos, rot, keys, count, False, None), excluded)
 
     def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, count: int, batched: bool,
                 threads: int | None, world_dirs: np.ndarray | None = None, times: np.ndarray | None = None
@@ -390,9 +392,9 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
         # geomid -1 and normal 0
         dist, geomid = hits[0].reshape(B, P, k2), hits.geomid.reshape(B, P, k2)  # RayHits.dist or Readings.range
         normal = hits.normal.reshape(B, P, k2, 3)
-        if self.max_range is not None:
-            far = dist > self.max_range
-            geomid[far], normal[far] = -1, 0
+        if self.min_range is not None or self.max_range is not None:
+            lost = (dist < (self.min_range or 0.0)) | (dist > (np.inf if self.max_range is None else self.max_range))
+            geomid[lost], normal[lost] = -1, 0
         rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
         shape = (B, self.height, self.width)
         if k2 > 1:  # each pixel's nearest hitting sub-ray (or the returns divergence picks), by flat index

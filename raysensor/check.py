@@ -25,6 +25,7 @@ mj_ray's own float64 rounding is added to each bound (its textbook quadratic los
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -72,10 +73,23 @@ def mj_ray_geom(model: mujoco.MjModel, data: mujoco.MjData, geom: int, pnt, vec)
     return mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom], model.geom_size[geom], pnt, vec, t, None)
 
 
+def without_geoms(model: mujoco.MjModel, geoms) -> mujoco.MjModel:
+    """A copy of ``model`` in which mj_ray (and mj_multiRay) skip the geoms ``geoms`` (ids): they are
+    made invisible (no material, rgba alpha 0). The model itself when ``geoms`` is empty."""
+    geoms = np.asarray(geoms, dtype=np.int64).reshape(-1)
+    if not len(geoms):
+        return model
+    hidden = copy.copy(model)
+    hidden.geom_matid[geoms] = -1
+    hidden.geom_rgba[geoms, 3] = 0
+    return hidden
+
+
 def mj_ray_reference(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomgroup=None, flg_static: bool = True,
-                     bodyexclude: int = -1) -> RayHits:
+                     bodyexclude: int = -1, geomexclude=()) -> RayHits:
     """``mj_ray`` once per ray, in float64 (slow; the reference). Zero or non-finite ``vec`` raise
-    ``ValueError`` here instead of reaching mj_ray, which would end the process."""
+    ``ValueError`` here instead of reaching mj_ray, which would end the process. ``geomexclude``:
+    geom ids skipped as well (a sensor's :meth:`excluded_geoms`; see :func:`without_geoms`)."""
     vec = np.asarray(vec, dtype=np.float64)
     _check_directions(vec)
     shape = vec.shape[:-1]
@@ -83,6 +97,7 @@ def mj_ray_reference(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomg
     pnt = np.broadcast_to(np.asarray(pnt, dtype=np.float64), (*shape, 3)).reshape(-1, 3)
     group = _check_geomgroup(geomgroup)
     bodyexclude = _check_bodyexclude(model, bodyexclude)
+    model = without_geoms(model, geomexclude)
     dist = np.empty(len(vec))
     geomid = np.empty(len(vec), np.int32)
     normal = np.empty((len(vec), 3))

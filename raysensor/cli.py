@@ -77,7 +77,7 @@ def _demo_files(model: mujoco.MjModel, data: mujoco.MjData, out: str) -> bool:
     vec = cam.directions[::8, ::8].reshape(-1, 3) @ data.cam_xmat[cam.camid].reshape(3, 3).T
     sub = frame.geomid[::8, ::8].ravel(), frame.range[::8, ::8].ravel(), frame.normal[::8, ::8].reshape(-1, 3)
     hits = RayHits(np.where(sub[0] >= 0, sub[1], -1), sub[0], sub[2])
-    result = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec, bodyexclude=cam.excluded_body(data)))
+    result = compare(model, data, pnt, vec, hits, mj_ray_reference(model, data, pnt, vec, geomexclude=cam.excluded_geoms(data)))
     hit = np.isfinite(frame.depth)
     print(f"  depth camera 'depth' 640 x 480: {seconds * 1e3:.1f} ms per image (best of 5), {hit.mean():.1%} of pixels "
           f"hit, depth {frame.depth[hit].min():.2f} to {frame.depth[hit].max():.2f}; wrote {depth_npy} (float32, "

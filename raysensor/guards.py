@@ -7,8 +7,11 @@ import functools
 import os
 import sys
 import warnings
+import weakref
+import zlib
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from . import cast
@@ -66,3 +69,29 @@ class RebuildOnLoad:
     def __reduce__(self):
         state = {name: getattr(self, name) for name in self._pickled_state}
         return functools.partial(type(self), **self._init_kwargs), (), state or None
+
+
+# what raysensor reads of a model's structure: two models alike in these cast alike on each other's MjData
+_SIZES = ("nbody", "ngeom", "ncam", "nsite", "nmesh", "nmeshvert", "nmeshface", "nhfield", "nhfielddata")
+_ARRAYS = ("body_parentid", "body_weldid", "geom_type", "geom_bodyid", "geom_dataid", "cam_bodyid", "site_bodyid",
+           "mesh_vertadr", "mesh_vertnum", "mesh_faceadr", "mesh_facenum", "mesh_vert", "mesh_face",
+           "hfield_nrow", "hfield_ncol", "hfield_adr")
+_FINGERPRINTS: "weakref.WeakKeyDictionary[mujoco.MjModel, tuple]" = weakref.WeakKeyDictionary()
+
+
+def fingerprint(model: mujoco.MjModel) -> tuple:
+    """The model's sizes and a CRC of the structural arrays raysensor reads (kept per model object:
+    computed once)."""
+    found = _FINGERPRINTS.get(model)
+    if found is None:
+        crc = 0
+        for name in _ARRAYS:
+            crc = zlib.crc32(np.ascontiguousarray(getattr(model, name)).tobytes(), crc)
+        found = _FINGERPRINTS[model] = (*(getattr(model, n) for n in _SIZES), crc)
+    return found
+
+
+def same_model(a: mujoco.MjModel, b: mujoco.MjModel) -> bool:
+    """``a`` is ``b``, or an equal copy of it (as a pickled MjData carries: ``d2.model is m2`` is false):
+    the same :func:`fingerprint` and geom sizes as they are now."""
+    return a is b or (fingerprint(a) == fingerprint(b) and np.array_equal(a.geom_size, b.geom_size))

@@ -11,11 +11,10 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from .guards import warn
 from .intersect import (GEOM_BOX as _BOX, GEOM_CAPSULE as _CAPSULE, GEOM_CYLINDER as _CYLINDER,
                         GEOM_ELLIPSOID as _ELLIPSOID, GEOM_HFIELD as _HFIELD, GEOM_MESH as _MESH, GEOM_PLANE,
                         GEOM_SPHERE as _SPHERE, GEOM_TYPES)
-from .scene import RayHits, Scene, _check_bodyexclude, geom_mask
+from .scene import RayHits, Scene, geom_mask
 
 _SDF = int(mujoco.mjtGeom.mjGEOM_SDF)
 
@@ -24,9 +23,10 @@ def geoms_containing(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: n
     """Ids (ascending) of the geoms among ``geoms`` (default: all) whose solid contains the world-frame
     ``point`` (3,), surface included, posed by ``data.geom_xpos`` / ``geom_xmat``.
 
-    Sphere, capsule, ellipsoid, cylinder and box: exact. Plane: never. Mesh: its convex hull (its
-    bounding box where the model has no hull). Height field: below the surface (bilinear between the
-    grid's samples) within its footprint and above its base. SDF: its bounding box.
+    Sphere, capsule, ellipsoid, cylinder and box: exact. Plane: never. Mesh: its own triangles, not its
+    hull (the winding number of the surface about the point is at least 1/2, so an open or inward-wound
+    mesh works too). Height field: below its triangulated surface (two triangles per cell, as mj_ray
+    casts it) within its footprint and above its base. SDF: its bounding box.
     """
     ids = np.arange(model.ngeom) if geoms is None else np.asarray(geoms, dtype=np.int64)
     p = np.asarray(point, dtype=np.float64)
@@ -47,31 +47,30 @@ def geoms_containing(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: n
     inside |= (kind == _SDF) & box
     for k in np.flatnonzero(box & ((kind == _MESH) | (kind == _HFIELD))):
         g = ids[k]
-        inside[k] = _in_hull(model, g, local[k]) if kind[k] == _MESH else _below_hfield(model, g, local[k])
+        inside[k] = _in_mesh(model, g, local[k]) if kind[k] == _MESH else _below_hfield(model, g, local[k])
     return ids[inside]
 
 
-def _in_hull(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
-    """Inside the convex hull of the geom's mesh (its vertices are in the geom's frame); the bounding
-    box test has already passed, which is all there is where the mesh has no hull."""
+def _in_mesh(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
+    """Inside the geom's mesh (its vertices are in the geom's frame), by the winding number of its
+    triangles about ``local``: the sum of their solid angles over 4 pi (van Oosterom and Strackee)."""
     mesh = int(model.geom_dataid[geom])
-    adr = int(model.mesh_graphadr[mesh])
-    if adr < 0:
-        return True
-    nvert, nface = int(model.mesh_graph[adr]), int(model.mesh_graph[adr + 1])
-    # graph: numvert, numface, vert_edgeadr, vert_globalid, edge_localid (numvert + 3 numface), face_globalid
-    start = adr + 2 + 3 * nvert + 3 * nface
-    faces = model.mesh_graph[start:start + 3 * nface].reshape(nface, 3)
     vert = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
-    a, b, c = (vert[faces[:, i]].astype(np.float64) for i in range(3))
-    normal = np.cross(b - a, c - a)
-    centre = vert[np.unique(faces)].astype(np.float64).mean(axis=0)  # inside the hull
-    normal *= np.where(np.einsum("fi,fi->f", normal, a - centre) < 0, -1.0, 1.0)[:, None]  # outward
-    return bool(np.all(np.einsum("fi,fi->f", normal, local - a) <= 0))
+    face = model.mesh_face[model.mesh_faceadr[mesh]:model.mesh_faceadr[mesh] + model.mesh_facenum[mesh]]
+    a, b, c = (vert[face[:, i]].astype(np.float64) - local for i in range(3))
+    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+    if np.any((la == 0) | (lb == 0) | (lc == 0)):
+        return True  # on a vertex: on the surface
+    det = np.einsum("fi,fi->f", a, np.cross(b, c))
+    den = la * lb * lc + np.einsum("fi,fi->f", a, b) * lc + np.einsum("fi,fi->f", b, c) * la \
+        + np.einsum("fi,fi->f", c, a) * lb
+    winding = np.sum(np.arctan2(det, den)) / (2 * np.pi)
+    return bool(abs(winding) >= 0.5)
 
 
 def _below_hfield(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
-    """Within the footprint (checked by the bounding box), above the base and below the surface."""
+    """Within the footprint (checked by the bounding box), above the base and below the surface of
+    the cell's two triangles, split along the (c, r)-(c+1, r+1) diagonal as mj_ray's."""
     h = int(model.geom_dataid[geom])
     sx, sy, top, base = model.hfield_size[h]
     nrow, ncol = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
@@ -79,21 +78,66 @@ def _below_hfield(model: mujoco.MjModel, geom: int, local: np.ndarray) -> bool:
     # rows run along y from -sy, columns along x from -sx
     col = (local[0] + sx) / (2 * sx) * (ncol - 1)
     row = (local[1] + sy) / (2 * sy) * (nrow - 1)
-    c0, r0 = min(int(col), ncol - 2) if ncol > 1 else 0, min(int(row), nrow - 2) if nrow > 1 else 0
+    c0, r0 = min(max(int(col), 0), ncol - 2), min(max(int(row), 0), nrow - 2)
     fc, fr = col - c0, row - r0
-    patch = elevation[r0:r0 + 2, c0:c0 + 2]
-    patch = np.pad(patch, ((0, 2 - patch.shape[0]), (0, 2 - patch.shape[1])), mode="edge")
-    height = ((1 - fr) * ((1 - fc) * patch[0, 0] + fc * patch[0, 1]) + fr * ((1 - fc) * patch[1, 0] + fc * patch[1, 1]))
+    h00, h01 = elevation[r0, c0], elevation[r0, c0 + 1]
+    h10, h11 = elevation[r0 + 1, c0], elevation[r0 + 1, c0 + 1]
+    if fc >= fr:  # the triangle (c, r), (c+1, r+1), (c+1, r)
+        height = h00 + fc * (h01 - h00) + fr * (h11 - h01)
+    else:  # (c, r), (c+1, r+1), (c, r+1)
+        height = h00 + fr * (h10 - h00) + fc * (h11 - h10)
     return bool(-base <= local[2] <= height * top)
 
 
-def check_auto_bodyexclude(model: mujoco.MjModel, bodyexclude) -> int | str:
-    """A sensor's ``bodyexclude``: ``"auto"``, -1 or a body id."""
-    if isinstance(bodyexclude, str):
-        if bodyexclude != "auto":
-            raise ValueError(f"bodyexclude must be 'auto', -1 or a body id, got {bodyexclude!r}")
-        return bodyexclude
-    return _check_bodyexclude(model, bodyexclude)
+def _ids(model: mujoco.MjModel, objtype: mujoco.mjtObj, arg: str, value) -> list[int]:
+    """One body or geom, or a sequence of them (names or ids) -> ids; errors name ``arg``."""
+    kind, count = ("body", model.nbody) if objtype == mujoco.mjtObj.mjOBJ_BODY else ("geom", model.ngeom)
+    items = [value] if isinstance(value, (str, int, np.integer)) else value
+    try:
+        items = list(items)
+    except TypeError:
+        items = [value]
+    ids = []
+    for v in items:
+        if isinstance(v, str):
+            found = mujoco.mj_name2id(model, objtype, v)
+            if found < 0:
+                raise ValueError(f"{arg}: the model has no {kind} named {v!r}")
+            ids.append(found)
+        elif isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)):
+            if not 0 <= v < count:
+                raise ValueError(f"{arg}: {kind} id {v} is not in [0, {count - 1}]")
+            ids.append(int(v))
+        else:
+            raise TypeError(f"{arg} must be a {kind} name or id, or a list of them, got {type(v).__name__} {v!r}")
+    return ids
+
+
+def exclusion(model: mujoco.MjModel, bodyexclude="auto", subtree=None, geomexclude=()) -> tuple[bool, np.ndarray]:
+    """A sensor's exclusion: (auto, the geoms it always skips, ascending).
+
+    bodyexclude: ``"auto"`` (skip the geoms the sensor sits inside, see :func:`auto_geoms`), -1 (none),
+    or a body or a list of bodies (names or ids): their geoms. subtree: a body (name or id) whose geoms
+    and every descendant's are skipped (a whole robot). geomexclude: geoms (names or ids) skipped."""
+    auto = isinstance(bodyexclude, str) and bodyexclude == "auto"
+    if auto or (isinstance(bodyexclude, (int, np.integer)) and not isinstance(bodyexclude, bool)
+                and bodyexclude == -1):
+        bodies = []
+    else:
+        bodies = _ids(model, mujoco.mjtObj.mjOBJ_BODY, "bodyexclude", bodyexclude)
+    if subtree is not None:
+        if isinstance(subtree, (bool, np.bool_)) or not isinstance(subtree, (str, int, np.integer)):
+            raise TypeError(f"subtree must be one body (a name or id), got {subtree!r}")
+        (root,) = _ids(model, mujoco.mjtObj.mjOBJ_BODY, "subtree", subtree)
+        below = np.zeros(model.nbody, bool)
+        below[root] = True
+        for b in range(root + 1, model.nbody):  # a parent's id is below its children's
+            below[b] = below[model.body_parentid[b]]
+        bodies += np.flatnonzero(below).tolist()
+    geoms = _ids(model, mujoco.mjtObj.mjOBJ_GEOM, "geomexclude", geomexclude)
+    static = np.isin(model.geom_bodyid, bodies)
+    static[geoms] = True
+    return auto, np.flatnonzero(static)
 
 
 def auto_candidates(scene: Scene) -> np.ndarray:
@@ -104,19 +148,19 @@ def auto_candidates(scene: Scene) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-def auto_bodies(model: mujoco.MjModel, worlds: list[mujoco.MjData], points: np.ndarray, geoms: np.ndarray
-                ) -> np.ndarray:
-    """:func:`auto_body` for each world (``points`` (W, 3)): (W,) body ids. Geoms whose bounding
-    sphere (``geom_rbound``) does not hold the point are ruled out for every world at once, so a
-    sensor outside every geom (the usual case) costs no per-world test."""
+def auto_geoms(model: mujoco.MjModel, worlds: list[mujoco.MjData], points: np.ndarray, geoms: np.ndarray
+               ) -> list[np.ndarray]:
+    """For each world, the geoms among ``geoms`` that contain the sensor at ``points`` (W, 3) (see
+    :func:`geoms_containing`): what ``bodyexclude="auto"`` skips. Geoms whose bounding sphere
+    (``geom_rbound``) does not hold the point are ruled out for every world at once, so a sensor
+    outside every geom (the usual case) costs no per-world test."""
     centres = worlds[0].geom_xpos[geoms][None] if len(worlds) == 1 else np.stack([d.geom_xpos[geoms] for d in worlds])
     offset = centres - points[:, None]  # (W, G, 3)
     reach = _reach(model, geoms)
     near = np.einsum("wgi,wgi->wg", offset, offset) <= reach * reach
-    bodies = np.full(len(worlds), -1)
-    for w in np.flatnonzero(near.any(axis=1)):
-        bodies[w] = auto_body(model, worlds[w], points[w], geoms[near[w]])
-    return bodies
+    none = np.empty(0, np.int64)
+    return [geoms_containing(model, worlds[w], points[w], geoms[near[w]]) if near[w].any() else none
+            for w in range(len(worlds))]
 
 
 _REACH: dict[tuple, tuple] = {}  # (id(model), geoms) -> (model, geom_size, geom_rbound, reach), see _reach
@@ -143,41 +187,24 @@ def _reach(model: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray:
     return reach
 
 
-def auto_body(model: mujoco.MjModel, data: mujoco.MjData, point, geoms: np.ndarray) -> int:
-    """The body that ``bodyexclude="auto"`` skips for a sensor at the world-frame ``point``: the body of
-    the lowest-id geom among ``geoms`` that contains it, or -1 (none). A ray can skip one body only:
-    where geoms of several bodies contain the point, a warning names them and the others still block."""
-    ids = geoms_containing(model, data, point, geoms)
-    if not len(ids):
-        return -1
-    bodies = model.geom_bodyid[ids]
-    if np.any(bodies != bodies[0]):
-        names = sorted({model.body(b).name or str(b) for b in bodies})
-        warn(f"the sensor at {np.asarray(point).tolist()} is inside geoms of bodies {names}; bodyexclude='auto' "
-             f"skips only {model.body(bodies[0]).name or bodies[0]!r}, the others block its rays")
-    return int(bodies[0])
-
-
 def cast_excluding(scene: Scene, worlds: list[mujoco.MjData], ends: list[mujoco.MjData] | None, batched: bool,
-                   bodies: np.ndarray | None, nray: int, cast: Callable) -> RayHits:
-    """Pose the worlds (and their ``ends``) and cast them with ``cast(index, bodyexclude, poses)``,
-    where ``index`` picks the worlds' rows of per-world inputs (0 for one MjData) and ``bodyexclude``
-    is the per-ray body array for :meth:`Scene.cast` (None: none). ``bodies`` (W,) is each world's
-    body to skip (-1: none) or None; worlds that skip different bodies are cast in separate calls
-    (a Scene's per-ray exclusion is shared by its worlds). The poses are the call's own, not the
-    Scene's last update, so that threads sharing a sensor do not see each other's."""
-    def per_ray(body):
-        return None if body is None or body < 0 else np.full(nray, body, np.int32)
-
-    groups = [None] if bodies is None else bodies if len(bodies) == 1 else np.unique(bodies)
+                   excluded: list[tuple[int, ...]], cast: Callable) -> RayHits:
+    """Pose the worlds (and their ``ends``) without each world's ``excluded`` geoms and cast them with
+    ``cast(index, poses)``, where ``index`` picks the worlds' rows of per-world inputs (0 for one
+    MjData). Worlds that skip different geoms are cast in separate calls (a pose's geom table is
+    shared by its worlds). The poses are the call's own, not the Scene's last update, so that threads
+    sharing a sensor do not see each other's."""
+    groups = sorted(set(excluded))
     if len(groups) == 1:
-        poses = scene.posed(worlds if batched else worlds[0], None if ends is None else ends if batched else ends[0])
-        return cast(slice(None) if batched else 0, per_ray(groups[0]), poses)
+        poses = scene.posed(worlds if batched else worlds[0], None if ends is None else ends if batched else ends[0],
+                            geomexclude=groups[0])
+        return cast(slice(None) if batched else 0, poses)
     out = None
-    for body in groups:
-        idx = np.flatnonzero(bodies == body)
-        poses = scene.posed([worlds[i] for i in idx], None if ends is None else [ends[i] for i in idx])
-        hits = cast(idx, per_ray(body), poses)
+    for skip in groups:
+        idx = np.array([w for w, e in enumerate(excluded) if e == skip])
+        poses = scene.posed([worlds[i] for i in idx], None if ends is None else [ends[i] for i in idx],
+                            geomexclude=skip)
+        hits = cast(idx, poses)
         if out is None:  # RayHits, or Readings
             out = type(hits)(*(np.empty((len(worlds), *a.shape[1:]), a.dtype) for a in hits))
         for whole, part in zip(out, hits):

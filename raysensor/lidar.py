@@ -12,7 +12,7 @@ from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
 from .guards import RebuildOnLoad
-from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
+from .inside import cast_excluding
 from .mount import Mount, MountedSensor
 from .scene import Readings, Scene
 
@@ -121,10 +121,9 @@ class Lidar(MountedSensor, RebuildOnLoad):
     a child site (see :class:`raysensor.mount.Mount`). "The site" below is this frame.
 
     ``geomgroup``, ``flg_static``: the :class:`Scene`'s filters (mj_ray's rules; default: every group,
-    static geoms included). ``bodyexclude="auto"`` skips, on each scan, the body of the geoms that
-    contain the site (found with :func:`raysensor.inside.geoms_containing` at ``site_xpos``; none when
-    the site is outside every geom, so a lidar mounted on top of its chassis sees the chassis);
-    an int is passed to :class:`Scene` as is (-1: exclude nothing). Readings outside
+    static geoms included). ``bodyexclude``, ``subtree``, ``geomexclude``: what the rays skip, as for
+    :class:`DepthCamera` ("auto", the default: exactly the geoms whose solid contains the site, so a
+    lidar mounted on top of its chassis sees the chassis). Readings outside
     ``[min_range, max_range]`` (metres) read as no return. The :class:`Scene` is built once, here.
     A Lidar pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load.
 
@@ -149,14 +148,16 @@ class Lidar(MountedSensor, RebuildOnLoad):
     def __init__(self, model: mujoco.MjModel, site: str | int | None = None, pattern=None, *,
                  body: str | int | None = None, camera: str | int | None = None, pos=None, quat=None,
                  geomgroup=None, flg_static: bool = True,
-                 bodyexclude="auto", min_range: float | None = None, max_range: float | None = None,
+                 bodyexclude="auto", subtree: str | int | None = None, geomexclude=(),
+                 min_range: float | None = None, max_range: float | None = None,
                  alignment: str = "site", effects: Sequence = (), seed: int = 0, precision: str = "float32",
                  device: str = "cpu") -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self._init_kwargs = dict(model=model, site=site, pattern=pattern, body=body, camera=camera, pos=pos, quat=quat,
                                  geomgroup=geomgroup, flg_static=flg_static,
-                                 bodyexclude=bodyexclude, min_range=min_range, max_range=max_range,
+                                 bodyexclude=bodyexclude, subtree=subtree, geomexclude=geomexclude,
+                                 min_range=min_range, max_range=max_range,
                                  alignment=alignment, effects=effects, seed=seed, precision=precision,
                                  device=device)
         self.model = model
@@ -177,10 +178,8 @@ class Lidar(MountedSensor, RebuildOnLoad):
         if self.min_range is not None and self.max_range is not None and self.min_range > self.max_range:
             raise ValueError(f"min_range ({self.min_range}) must not exceed max_range ({self.max_range})")
         self.name = self.mount.name
-        self.bodyexclude = check_auto_bodyexclude(model, bodyexclude)
-        self.scene = Scene(model, geomgroup, flg_static, -1 if bodyexclude == "auto" else bodyexclude,
-                           precision=precision, device=device)
-        self._auto_geoms = auto_candidates(self.scene) if bodyexclude == "auto" else None
+        self.scene = Scene(model, geomgroup, flg_static, precision=precision, device=device)
+        self._exclusion(bodyexclude, subtree, geomexclude)
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
         if self.motion is not None:
@@ -223,31 +222,30 @@ class Lidar(MountedSensor, RebuildOnLoad):
         worlds = list(data) if batched else [data]
         pos, rot = self._check_worlds(worlds)  # (W, 3), (W, 3, 3) site -> world
         if self.motion is not None:
-            return self._scan_moving(worlds, batched, end, world, threads, self._bodies(worlds, pos))
+            return self._scan_moving(worlds, batched, end, world, threads, self._excluded(worlds, pos))
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
-        bodies = self._bodies(worlds, pos)
+        excluded = self._excluded(worlds, pos)
         rot = self._aligned(rot)
-        nray = len(self._rays)
         if self._shared_origin and self.effects is not None and self.effects.divergence is None:
             # the effects applied in the cast kernel, as each ray is written
             rng, geomid, normal, status, intensity = cast_excluding(
-                self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast_frame_readings(
-                    pos[i], rot[i], self._directions, self.effects, keys[i], frame, bodyexclude=body, poses=poses,
+                self.scene, worlds, None, batched, excluded, lambda i, poses: self.scene.cast_frame_readings(
+                    pos[i], rot[i], self._directions, self.effects, keys[i], frame, poses=poses,
                     threads=threads))
             if not batched:
                 pos, rot = pos[0], rot[0]
             return Scan(rng, geomid, normal, self.pattern, pos, rot, status,
                         intensity if self.effects.intensity else None)
         if self._shared_origin:  # rotated in the kernel
-            hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                  self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body, poses=poses,
+            hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
+                                  self.scene.cast_frame(pos[i], rot[i], self._directions, poses=poses,
                                                         threads=threads))
         else:
             rot_t = np.swapaxes(rot, -1, -2)
             pnt, vec = pos[..., None, :] + self._origins @ rot_t, self._rays @ rot_t
-            hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                  self.scene.cast(pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
+            hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
+                                  self.scene.cast(pnt[i], vec[i], poses=poses, threads=threads))
         return self._finish(hits, pos, rot, keys, frame, batched, threads)
 
     def _aligned(self, rot: np.ndarray) -> np.ndarray:
@@ -271,12 +269,11 @@ class Lidar(MountedSensor, RebuildOnLoad):
         pos, rot = self._check_worlds([data])
         keys = world_indices(world, 1, False)
         frame, self.frame = self.frame, self.frame + 1
-        bodies = self._bodies([data], pos)
+        excluded = self._excluded([data], pos)[0]
         rot = self._aligned(rot)
-        body = -1 if bodies is None else int(bodies[0])
         fused = self.effects is not None and self.effects.divergence is None
-        return ((pos[0], rot[0], self._directions, body, None), (self.effects, keys[0], frame) if fused else None,
-                lambda hits: self._finish(hits, pos, rot, keys, frame, False, None))
+        return ((pos[0], rot[0], self._directions, -1, None), (self.effects, keys[0], frame) if fused else None,
+                lambda hits: self._finish(hits, pos, rot, keys, frame, False, None), excluded)
 
     def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
                 threads: int | None) -> Scan:
@@ -315,10 +312,10 @@ class Lidar(MountedSensor, RebuildOnLoad):
         return Scan(dist, geomid, normal, self.pattern, pos, rot)
 
     def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads,
-                     bodies: np.ndarray | None) -> Scan:
+                     excluded: list[tuple[int, ...]]) -> Scan:
         """The scan with MotionDistortion: each ray from the site's pose at its time, against the
-        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`); ``bodies``: as
-        :meth:`_bodies` gives them."""
+        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`); ``excluded``: as
+        :meth:`_excluded` gives them."""
         fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
                                                 lambda d: self.mount.pose(d)[1])
         ray = self._offset_of_ray
@@ -330,9 +327,9 @@ class Lidar(MountedSensor, RebuildOnLoad):
         pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
                                                        self.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
-        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, bodies, self.nray,
-                                              lambda i, body, poses: self.scene.cast(pnt[i], vec[i], bodyexclude=body,
-                                                                              poses=poses, time=fraction, threads=threads))
+        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, excluded, lambda i, poses:
+                                              self.scene.cast(pnt[i], vec[i], poses=poses, time=fraction,
+                                                              threads=threads))
         status = intensity = None
         if self.effects is not None:  # world-frame directions per ray, so no rotation
             dirs = vec.reshape(-1, 3).astype(self._directions.dtype)

@@ -117,6 +117,21 @@ def _pairs(text: str) -> dict:
     return {(int(k) if k.isdigit() else k): float(v) for k, v in items}
 
 
+def _name_or_id(text: str) -> str | int:
+    return int(text) if text.lstrip("-").isdigit() else text
+
+
+def _names(text: str) -> tuple[str | int, ...]:
+    names = tuple(_name_or_id(w) for w in _words(text))
+    if not names:
+        raise ValueError
+    return names
+
+
+def _bodies(text: str) -> str | int | tuple[str | int, ...]:
+    return text if text == "auto" else -1 if text == "-1" else _names(text)
+
+
 INT, FLOAT, BOOL = Parser(int, "an integer"), Parser(float, "a number"), Parser(_bool, "true or false")
 PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8")
 
@@ -156,8 +171,13 @@ KEYS: dict[str, Key] = {
     "geomgroup": Key(_BOTH, Parser(_groups, "geom groups 0-5, e.g. 0,1,2"), "every group",
                      "the geom groups the rays see"),
     "flg_static": Key(_BOTH, BOOL, "true", "see geoms welded to the world (mj_ray's flg_static)"),
-    "bodyexclude": Key(_BOTH, Parser(lambda t: int(t) if t.lstrip("-").isdigit() else t, "auto, -1 or a body"),
-                       "auto", "the body the rays skip: auto, -1 (none) or a body name or id"),
+    "bodyexclude": Key(_BOTH, Parser(_bodies, "auto, -1 or bodies (names or ids), e.g. base,arm"), "auto",
+                       "the bodies whose geoms the rays skip: auto (the geoms the sensor sits inside), -1 (none), "
+                       "or bodies"),
+    "subtree": Key(_BOTH, Parser(_name_or_id, "a body name or id"), "-", "a body whose geoms, and its descendants', "
+                   "the rays skip (a whole robot)"),
+    "geomexclude": Key(_BOTH, Parser(_names, "geoms (names or ids), e.g. lens,mount"), "-", "geoms the rays skip"),
+    "min_range": Key(_BOTH, FLOAT, "0", "hits nearer than this (metres) read as no return"),
     "seed": Key(_BOTH, INT, "the sensor's id", "the effects' random seed"),
     "precision": Key(_BOTH, _choice(("float32", "float64")), "float32", "the cast's precision"),
 }
@@ -339,13 +359,10 @@ class Declaration:
         where, obj = self.mount
         opt = self.options
         with _naming(self.name):
-            body = opt.get("bodyexclude", "auto")
-            if isinstance(body, str) and body != "auto":
-                body = mujoco.mj_name2id(model, _OBJ.mjOBJ_BODY, body)
-                if body < 0:
-                    raise ValueError(f"bodyexclude={opt['bodyexclude']}: the model has no such body")
             common = dict(pos=opt.get("pos"), quat=opt.get("quat"), geomgroup=opt.get("geomgroup"),
-                          flg_static=opt.get("flg_static", True), bodyexclude=body, effects=list(self.effects),
+                          flg_static=opt.get("flg_static", True), bodyexclude=opt.get("bodyexclude", "auto"),
+                          subtree=opt.get("subtree"), geomexclude=opt.get("geomexclude", ()),
+                          min_range=opt.get("min_range"), effects=list(self.effects),
                           seed=opt["seed"], precision=opt.get("precision", "float32"), device=device)
             if self.kind == "lidar":
                 return Lidar(model, pattern=_pattern(opt), alignment=opt.get("alignment", "site"), **{where: obj},
@@ -606,7 +623,7 @@ class AttachedSensors(Mapping):
         with self._lock:  # the sensors' frame counters are set per call
             step = step_of(self.model, data)
             for entries in groups.values():
-                parts = []  # (declaration, (frame, effects, finish)) of the sensors cast together
+                parts: dict[tuple, list] = {}  # by the geoms they skip: (declaration, (frame, effects, finish))
                 for d, sensor in entries:
                     try:
                         sensor.frame = step
@@ -616,24 +633,28 @@ class AttachedSensors(Mapping):
                                 sensor.render(data, world=world)
                             data.sensordata[d.adr:d.adr + d.dim] = values(d, result)
                         else:
-                            parts.append((d, part))
+                            parts.setdefault(part[3], []).append((d, part[:3]))
                     except Exception as err:  # noqa: BLE001 - the callback cannot raise: NaN and a warning
                         self._failed(d, data, err)
-                if not parts:
-                    continue
                 scene = entries[0][1].scene
-                try:
-                    hits = scene.cast_frames([frame for _, (frame, _, _) in parts],
-                                             effects=[effects for _, (_, effects, _) in parts], poses=scene.posed(data))
-                except Exception as err:  # noqa: BLE001
-                    for d, _ in parts:
-                        self._failed(d, data, err)
-                    continue
-                for (d, (_, _, finish)), h in zip(parts, hits):
-                    try:
-                        data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
-                    except Exception as err:  # noqa: BLE001
-                        self._failed(d, data, err)
+                for skip, cast in parts.items():
+                    self._cast_together(scene, data, skip, cast)
+
+    def _cast_together(self, scene, data: mujoco.MjData, skip: tuple[int, ...], parts: list) -> None:
+        """Cast the frames of sensors that skip the same geoms in one launch and write their values."""
+        try:
+            hits = scene.cast_frames([frame for _, (frame, _, _) in parts],
+                                     effects=[effects for _, (_, effects, _) in parts],
+                                     poses=scene.posed(data, geomexclude=skip))
+        except Exception as err:  # noqa: BLE001
+            for d, _ in parts:
+                self._failed(d, data, err)
+            return
+        for (d, (_, _, finish)), h in zip(parts, hits):
+            try:
+                data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
+            except Exception as err:  # noqa: BLE001
+                self._failed(d, data, err)
 
     def _failed(self, d: Declaration, data: mujoco.MjData, err: Exception) -> None:
         """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors."""

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from .guards import check_pose
-from .inside import auto_bodies, auto_body
+from .guards import check_pose, warn
+from .inside import auto_candidates, auto_geoms, exclusion
 from .scene import object_id
 
 # kind -> (object type, MjData position field, MjData orientation field)
@@ -86,20 +86,29 @@ class Mount:
 
 class MountedSensor:
     """What a Lidar and a DepthCamera share about where they sit: their ``mount``, the ``scene`` they
-    cast with, and ``bodyexclude`` ("auto": the candidate geoms ``_auto_geoms``, else None)."""
+    cast with, and what their rays skip (:meth:`excluded_geoms`): the geoms of ``_static`` always,
+    and with ``bodyexclude="auto"`` those among ``_auto_geoms`` that contain the sensor."""
 
     model: mujoco.MjModel
     mount: Mount
-    bodyexclude: int | str
+    name: str
+    _static: tuple[int, ...]
     _auto_geoms: np.ndarray | None
 
-    def excluded_body(self, data: mujoco.MjData) -> int:
-        """The body whose geoms this sensor's rays skip in ``data`` (-1: none): with
-        ``bodyexclude="auto"`` the body of the geoms containing the sensor's position (see the class doc)."""
-        if self._auto_geoms is None:
-            return self.bodyexclude
+    def _exclusion(self, bodyexclude, subtree, geomexclude) -> None:
+        """Set the exclusion from the constructor's arguments (see :func:`raysensor.inside.exclusion`),
+        once ``scene`` is built."""
+        auto, static = exclusion(self.model, bodyexclude, subtree, geomexclude)
+        self.bodyexclude = bodyexclude
+        self._static = tuple(int(g) for g in static)
+        self._auto_geoms = auto_candidates(self.scene) if auto else None
+        self._warned: set[int] = set()
+
+    def excluded_geoms(self, data: mujoco.MjData) -> np.ndarray:
+        """The geom ids (ascending) this sensor's rays skip in ``data``: those the exclusion names, and
+        with ``bodyexclude="auto"`` the geoms whose solid contains the sensor's position."""
         pos, _ = self._check_worlds([data])
-        return auto_body(self.model, data, pos[0], self._auto_geoms)
+        return np.array(self._excluded([data], pos)[0], dtype=np.int64)
 
     def _check_worlds(self, worlds: list[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
         """MjData of this sensor's model, with a mount pose that mj_forward filled: the mount's poses,
@@ -110,8 +119,18 @@ class MountedSensor:
             self.scene._check_data(d)
         return self.mount.poses(worlds)
 
-    def _bodies(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> np.ndarray | None:
-        """Each world's body that "auto" skips for the sensor at ``pos`` (W, 3), or None without "auto"."""
+    def _excluded(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> list[tuple[int, ...]]:
+        """Each world's geoms to skip for the sensor at ``pos`` (W, 3); the first time "auto" skips a
+        geom, a warning names it."""
         if self._auto_geoms is None:
-            return None
-        return auto_bodies(self.model, worlds, pos, self._auto_geoms)
+            return [self._static] * len(worlds)
+        out = []
+        for found in auto_geoms(self.model, worlds, pos, self._auto_geoms):
+            new = [int(g) for g in found if int(g) not in self._warned]
+            if new:
+                self._warned.update(new)
+                names = [self.model.geom(g).name or f"#{g}" for g in new]
+                warn(f"{type(self).__name__} {self.name!r} sits inside geom(s) {names}: bodyexclude='auto' skips "
+                     "them (pass bodyexclude=-1 to see them)")
+            out.append(tuple(sorted({*self._static, *map(int, found)})) if len(found) else self._static)
+        return out

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from .assets import TriangleSets
-from .guards import RebuildOnLoad, check_threads, warn
+from .guards import RebuildOnLoad, check_threads, same_model, warn
 from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, bounding_tree, launch_sliced, ray_kernel, tile_count
 from .effects import params_struct
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
@@ -230,7 +230,8 @@ class Scene(RebuildOnLoad):
     never hit, as in mj_ray; a warning names it once.
 
     A Scene pickles as its model and arguments and is rebuilt on load (it then needs an ``update``);
-    it accepts only MjData made from its own model (``data.model is scene.model``).
+    it accepts only MjData made from its own model or an equal copy of it (same sizes and structure,
+    as a pickled MjData's model is).
     """
 
     def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
@@ -281,9 +282,11 @@ class Scene(RebuildOnLoad):
         self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
         self._poses: Poses | None = None
 
-    def _table(self) -> _Table:
-        """The table for the model's visibility and groups as they are now."""
+    def _table(self, geomexclude: Sequence[int] = ()) -> _Table:
+        """The table for the model's visibility and groups as they are now, without the geoms
+        ``geomexclude`` (ids)."""
         mask = geom_mask(self.model, self.geomgroup, self.flg_static, self.bodyexclude)
+        mask[list(geomexclude)] = False
         key = mask.tobytes()
         table = self._tables.get(key)
         if table is None:
@@ -319,10 +322,10 @@ class Scene(RebuildOnLoad):
     def _check_data(self, data) -> None:
         if not isinstance(data, mujoco.MjData):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        if data.model is not self.model:
+        if not same_model(data.model, self.model):
             raise ValueError("data belongs to another model (data.model is not the MjModel this Scene or sensor "
-                             "was built with): make it with mujoco.MjData(model) from that model (after unpickling "
-                             "a Scene or sensor, from its .model)")
+                             "was built with, nor an equal copy of it): make it with mujoco.MjData(model) from that "
+                             "model (after unpickling a Scene or sensor, from its .model)")
 
     def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
                end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
@@ -331,16 +334,18 @@ class Scene(RebuildOnLoad):
         self._poses = self.posed(data, end)
 
     def posed(self, data: mujoco.MjData | Sequence[mujoco.MjData],
-              end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> Poses:
+              end: mujoco.MjData | Sequence[mujoco.MjData] | None = None, *,
+              geomexclude: Sequence[int] = ()) -> Poses:
         """The geoms' state from one MjData or a sequence (a batch of worlds), to pass as ``poses=`` to
         :meth:`cast` / :meth:`cast_frame` (what :meth:`update` stores for them).
 
         The caller has run ``mj_forward`` or ``mj_kinematics`` on each. With ``end`` (the same worlds at
         a later time), casts take each ray's ``time`` in [0, 1] between the two states: geoms move
         linearly from ``data``'s pose to ``end``'s and turn by slerp (motion distortion).
+        geomexclude: geom ids that this state's casts skip (a sensor's exclusion; trusted, not checked).
         """
         worlds, batched = self._worlds(data, "data")
-        table = self._table()
+        table = self._table(geomexclude)
         shape = self._shape(table)
         ids = table.ids
         xpos, xmat = _poses(worlds, ids)

@@ -112,7 +112,7 @@ def test_world_body_camera():
       <camera name="cam" pos="-1 0 1" xyaxes="0 -1 0 1 0 1" fovy="60" resolution="16 12"/></worldbody>
       <sensor><rangefinder camera="cam" data="dist"/></sensor></mujoco>""", qpos=[1, 0, 0.3, 1, 0, 0, 0])
     auto = rs.DepthCamera(model, "cam")
-    assert auto.bodyexclude == "auto" and auto.excluded_body(data) == -1
+    assert auto.bodyexclude == "auto" and len(auto.excluded_geoms(data)) == 0
     frame = auto.render(data)
     assert np.all(frame.geomid >= 0)  # the floor fills what the sphere does not
     rf = rs.DepthCamera(model, 0, bodyexclude=0).render(data)

@@ -65,8 +65,8 @@ def test_no_effects_is_the_bare_cast(model):
     assert scan.status is None and scan.intensity is None
     site = model.site("down").id
     lidar.scene.update(data)
-    bare = lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions,
-                                  bodyexclude=np.full(len(pattern.directions), lidar.excluded_body(data)))
+    assert len(lidar.excluded_geoms(data)) == 0
+    bare = lidar.scene.cast_frame(data.site_xpos[site], data.site_xmat[site], pattern.directions)
     hit = bare.geomid >= 0
     assert hit.any() and (~hit).any()
     np.testing.assert_array_equal(scan.range, np.where(hit, bare.dist, np.inf))

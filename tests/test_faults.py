@@ -227,7 +227,7 @@ def test_trackcom_camera_sees_the_torso():
     torso = model.body("torso").id
     for name in ("back", "side"):
         cam = rs.DepthCamera(model, name, 64, 48)
-        assert model.cam_bodyid[cam.camid] == torso and cam.excluded_body(data) == -1
+        assert model.cam_bodyid[cam.camid] == torso and len(cam.excluded_geoms(data)) == 0
         frame = cam.render(data)
         seen = set(np.unique(frame.geomid)) - {-1}
         assert model.geom("torso").id in seen and model.geom("head").id in seen, name
@@ -237,15 +237,14 @@ def test_camera_inside_a_geom_sees_out_of_it():
     model = humanoid_model()
     data = posed(model)
     cam = rs.DepthCamera(model, "egocentric", 32, 24)  # inside the head sphere
-    head = model.body("head").id
-    assert cam.excluded_body(data) == head
+    assert list(cam.excluded_geoms(data)) == [model.geom("head").id]
     frame = cam.render(data)
     assert not np.any(frame.geomid == model.geom("head").id)
     assert (frame.geomid >= 0).mean() > 0.3  # the floor
-    # the rays are mj_ray's with the head's body skipped
+    # the rays are mj_ray's with the head geom skipped
     rot = data.cam_xmat[cam.camid].reshape(3, 3)
     vec = cam.directions.reshape(-1, 3) @ rot.T
-    ref = mj_ray_reference(model, data, data.cam_xpos[cam.camid], vec, bodyexclude=head)
+    ref = mj_ray_reference(model, data, data.cam_xpos[cam.camid], vec, geomexclude=[model.geom("head").id])
     hits = rs.RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
                       frame.normal.reshape(-1, 3))
     assert compare(model, data, data.cam_xpos[cam.camid], vec, hits, ref).ok
@@ -261,7 +260,7 @@ def test_auto_follows_the_pose_and_batches_split_by_body():
     inside, outside = posed(model, [0.0]), posed(model, [2.0])
     pattern = rs.patterns.spinning(4, (-60, 20), 36)
     lidar = rs.Lidar(model, "s", pattern)
-    assert lidar.excluded_body(inside) == model.body("wall").id and lidar.excluded_body(outside) == -1
+    assert list(lidar.excluded_geoms(inside)) == [model.geom("shell").id] and len(lidar.excluded_geoms(outside)) == 0
     single = [lidar.scan(d) for d in (inside, outside)]
     batch = lidar.scan([inside, outside])
     for w in range(2):

@@ -51,5 +51,5 @@ def test_height_field_below_its_surface():
     assert g in geoms_containing(model, data, peak + [0, 0, 0.49])
     assert g not in geoms_containing(model, data, peak + [0, 0, 0.51])
     assert g in geoms_containing(model, data, [5.9, 1.4, -0.05])  # the base below a zero sample
-    assert g not in geoms_containing(model, data, [5.9, 1.4, 0.01])
+    assert g not in geoms_containing(model, data, [5.9, 1.4, 0.02])  # above the cell's triangle (0.0167)
     assert g not in geoms_containing(model, data, [6.1, 0, -0.05])  # outside the footprint

@@ -170,7 +170,7 @@ def test_alignment(model, alignment):
 def test_auto_bodyexclude_on_world_site_excludes_nothing(model):
     data = posed(model, [0, 0, 0])
     lidar = rs.Lidar(model, "world_site", [[0, 0, -1], [1, 0, -1]])
-    assert lidar.excluded_body(data) == -1
+    assert len(lidar.excluded_geoms(data)) == 0
     scan = lidar.scan(data)
     assert np.all(scan.geomid >= 0)  # world geoms (the floor) are hit
     assert rs.Lidar(model, model.site("lidar").id, [[1, 0, 0]]).site == model.site("lidar").id

@@ -471,7 +471,7 @@ BAD = [  # (user sensors, texts, the error's words)
     (user("l", 160), text("l", "lidar outputs=range,range"), "expected comma-separated outputs, each once"),
     (user("l", 160), text("l", "lidar pattern=vlp16 pattern=vlp16"), "pattern is given twice"),
     (user("l", 160), text("l", "lidar seed"), "seed needs a value"),
-    (user("l", 160), text("l", f"{V160} bodyexclude=nope"), "bodyexclude=nope: the model has no such body"),
+    (user("l", 160), text("l", f"{V160} bodyexclude=nope"), "bodyexclude: the model has no body named 'nope'"),
     (user("l", 160), text("l", f"{V160} quat=0,0,0,0"), "'l': quat must be a non-zero quaternion"),
 ]
 
