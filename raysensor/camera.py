@@ -12,7 +12,7 @@ from .cast import PRECISIONS
 from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
 from .inside import cast_excluding
-from .mount import Mount, MountedSensor
+from .mount import Mount, MountedSensor, _vector
 from .scene import Readings, Scene, object_id
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
@@ -131,12 +131,22 @@ def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tu
     if model.cam_projection[camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC:
         f = height / float(model.cam_fovy[camid])
         return f, f, width / 2, height / 2
-    sensor = model.cam_sensorsize[camid].astype(np.float64)
+    return lens_intrinsics(width, height, float(model.cam_fovy[camid]), model.cam_sensorsize[camid],
+                           model.cam_intrinsic[camid][:2], model.cam_intrinsic[camid][2:])
+
+
+def lens_intrinsics(width: int, height: int, fovy: float = 45.0, sensorsize=None, focal=None, principal=None
+                    ) -> tuple[float, float, float, float]:
+    """:func:`intrinsics` of a perspective camera given as MJCF gives one: ``fovy`` (degrees), or
+    ``sensorsize`` (x, y) with ``focal`` (x, y) and ``principal`` (x, y; default 0, 0), all in length
+    units (a non-zero ``sensorsize`` takes precedence over ``fovy``, as in MuJoCo)."""
+    sensor = np.zeros(2) if sensorsize is None else np.asarray(sensorsize, dtype=np.float64)
     if sensor[0] and sensor[1]:
-        focal_x, focal_y, px, py = model.cam_intrinsic[camid].astype(np.float64)
+        focal_x, focal_y = np.asarray(focal, dtype=np.float64)
+        px, py = np.zeros(2) if principal is None else np.asarray(principal, dtype=np.float64)
         return (focal_x / sensor[0] * width, focal_y / sensor[1] * height,
                 width / 2 - px / sensor[0] * width, height / 2 - py / sensor[1] * height)
-    f = 0.5 * height / np.tan(np.radians(model.cam_fovy[camid]) / 2)
+    f = 0.5 * height / np.tan(np.radians(fovy) / 2)
     return f, f, width / 2, height / 2
 
 
@@ -187,6 +197,26 @@ def resolution_size(resolution, width: int | None = None, height: int | None = N
     return width, height
 
 
+def _check_lens(fovy=None, sensorsize=None, focal=None, principal=None) -> dict:
+    """A camera's own intrinsics (see :class:`DepthCamera`), checked: the arguments of :func:`lens_intrinsics`."""
+    if sensorsize is None:
+        if focal is not None or principal is not None:
+            raise ValueError("focal and principal need sensorsize (x, y in length units)")
+        fovy = 45.0 if fovy is None else _check_real("fovy", fovy)
+        if not 0 < fovy < 180:
+            raise ValueError(f"fovy must be in (0, 180) degrees, got {fovy}")
+        return dict(fovy=fovy)
+    if fovy is not None:
+        raise ValueError("give fovy, or sensorsize with focal: not both")
+    if focal is None:
+        raise ValueError("sensorsize needs focal (x, y in length units)")
+    args = dict(sensorsize=_vector("sensorsize", sensorsize, 2), focal=_vector("focal", focal, 2),
+                principal=_vector("principal", (0, 0) if principal is None else principal, 2))
+    if not np.all(args["sensorsize"] > 0) or not np.all(args["focal"] > 0):
+        raise ValueError(f"sensorsize and focal must be positive, got {sensorsize} and {focal}")
+    return args
+
+
 def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = False) -> float | None:
     if value is None and allow_none:
         return None
@@ -233,10 +263,14 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
       With :class:`~raysensor.effects.BeamDivergence` (``supersample`` must be 1) each pixel casts the
       sub-rays of its cone and keeps the return the mode picks: range, depth and point of that sub-ray.
 
-    Mounting: the camera's own frame, or with ``body=`` (a name or id) that body's frame; ``pos``
+    Mounting: the camera's own frame, or with ``body=`` or ``site=`` (a name or id) that frame; ``pos``
       (metres) and ``quat`` (w, x, y, z) offset the camera in that frame (see
-      :class:`raysensor.mount.Mount`). The intrinsics and resolution stay the camera's; "the camera's
-      pose" below is the mounted frame.
+      :class:`raysensor.mount.Mount`), as MJCF places a child camera. With a model camera the
+      intrinsics and resolution are its own. Without one (``camera=None``, on a body or site) the camera
+      has its own, as MJCF gives a camera's: ``fovy`` (degrees, default 45), or ``sensorsize`` and
+      ``focal`` (x, y in length units) with ``principal`` (x, y; default 0, 0, an offset from the image
+      centre); the image is 320 x 240 unless ``width``/``height`` say otherwise. It looks along -z of
+      its frame, y up. "The camera's pose" below is the mounted frame.
 
     A camera pickles as its model and arguments (and :attr:`frame`) and is rebuilt on load; it renders
     MjData made from its own model or an equal copy of it (a pickled MjData's).
@@ -244,26 +278,46 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
 
     _pickled_state = ("frame",)
 
-    def __init__(self, model: mujoco.MjModel, camera: str | int, width: int | None = None,
+    def __init__(self, model: mujoco.MjModel, camera: str | int | None = None, width: int | None = None,
                  height: int | None = None, *, geomgroup=None, flg_static: bool = True,
                  bodyexclude="auto", subtree: str | int | None = None, geomexclude=(),
                  min_range: float | None = None, max_range: float | None = None,
                  no_hit: float = np.inf, supersample: int = 1, effects: Sequence = (), seed: int = 0,
-                 precision: str = "float32", device: str = "cpu", body: str | int | None = None, pos=None,
-                 quat=None) -> None:
+                 precision: str = "float32", device: str = "cpu", body: str | int | None = None,
+                 site: str | int | None = None, pos=None, quat=None, fovy: float | None = None, sensorsize=None,
+                 focal=None, principal=None) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
                                  flg_static=flg_static, bodyexclude=bodyexclude, subtree=subtree, geomexclude=geomexclude,
                                  min_range=min_range, max_range=max_range, no_hit=no_hit,
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
-                                 device=device, body=body, pos=pos, quat=quat)
-        self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
-        self.name = model.camera(self.camid).name or str(self.camid)
-        self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None else \
-            Mount(model, "body", body, pos, quat)
-        self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
-        self.width, self.height = image_size(model, self.camid, width, height)
+                                 device=device, body=body, site=site, pos=pos, quat=quat, fovy=fovy,
+                                 sensorsize=sensorsize, focal=focal, principal=principal)
+        if body is not None and site is not None:
+            raise ValueError("a DepthCamera mounts on a camera, body= or site=: give body= or site=, not both")
+        lens = {k: v for k, v in (("fovy", fovy), ("sensorsize", sensorsize), ("focal", focal),
+                                  ("principal", principal)) if v is not None}
+        if camera is None:
+            if body is None and site is None:
+                raise ValueError("a DepthCamera needs a model camera, or body= or site= with its own intrinsics "
+                                 "(fovy=, or sensorsize= and focal=)")
+            self.camid = None
+            self.mount = Mount(model, "body" if site is None else "site", site if body is None else body, pos, quat)
+            self.name = self.mount.name
+            self.orthographic = False
+            self.width, self.height = resolution_size((1, 1), width, height)
+            lens_args = _check_lens(**lens)
+        else:
+            if lens:
+                raise ValueError(f"{', '.join(lens)}: a model camera has its own intrinsics; these are for a camera "
+                                 "without one (camera=None, on body= or site=)")
+            self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
+            self.name = model.camera(self.camid).name or str(self.camid)
+            self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None and site is None else \
+                Mount(model, "body" if site is None else "site", site if body is None else body, pos, quat)
+            self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
+            self.width, self.height = image_size(model, self.camid, width, height)
         self.model = model
         self.scene = Scene(model, geomgroup, flg_static, precision=precision, device=device)
         self._exclusion(bodyexclude, subtree, geomexclude)
@@ -277,7 +331,8 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
         if supersample < 1:
             raise ValueError(f"supersample must be >= 1, got {supersample}")
         self.supersample = int(supersample)
-        self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
+        self.intrinsics = (intrinsics(model, self.camid, self.width, self.height) if self.camid is not None else
+                           lens_intrinsics(self.width, self.height, **lens_args))
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
         if self.motion is not None:

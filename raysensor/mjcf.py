@@ -46,7 +46,7 @@ _OBJ = mujoco.mjtObj
 # a declared sensor's objtype -> where it mounts (a body by its body frame, xpos/xmat, for body and xbody)
 MOUNTS = {int(_OBJ.mjOBJ_SITE): "site", int(_OBJ.mjOBJ_CAMERA): "camera", int(_OBJ.mjOBJ_BODY): "body",
           int(_OBJ.mjOBJ_XBODY): "body"}
-KIND_MOUNTS = {"lidar": ("site", "camera", "body"), "depth": ("camera",)}
+KIND_MOUNTS = {"lidar": ("site", "camera", "body"), "depth": ("camera", "site", "body")}
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1": patterns.os1, "spinning": patterns.spinning,
             "grid": patterns.grid}
 OUTPUT_DIMS = {"range": 1, "depth": 1, "geomid": 1, "normal": 3, "point": 3, "status": 1, "intensity": 1}
@@ -162,6 +162,11 @@ KEYS: dict[str, Key] = {
     "alignment": Key(("lidar",), _choice(("site", "yaw", "world")), "site", "the frame the pattern turns with"),
     "width": Key(("depth",), INT, "the camera's resolution, or 320", "image width in pixels"),
     "height": Key(("depth",), INT, "the camera's resolution, or 240", "image height in pixels"),
+    "fovy": Key(("depth",), FLOAT, "45", "on a site or body: the vertical field of view in degrees"),
+    "sensorsize": Key(("depth",), _floats(2), "-", "on a site or body: sensor size x,y (length units), with focal"),
+    "focal": Key(("depth",), _floats(2), "-", "on a site or body: focal length x,y (length units)"),
+    "principal": Key(("depth",), _floats(2), "0,0", "on a site or body: principal point offset x,y from the image "
+                     "centre (length units)"),
     "supersample": Key(("depth",), INT, "1", "k x k rays per pixel, the nearest kept"),
     "pos": Key(_BOTH, _floats(3), "0,0,0", "offset in the object's frame (metres)"),
     "quat": Key(_BOTH, _floats(4), "1,0,0,0", "orientation in the object's frame (w,x,y,z)"),
@@ -326,7 +331,8 @@ def _pattern(options: dict) -> patterns.Pattern:
 
 
 def _rays(kind: str, options: dict, effects: tuple, resolution) -> tuple[int, int]:
-    """(rays or pixels, returns per ray) of a declaration; ``resolution``: the camera's (a depth sensor)."""
+    """(rays or pixels, returns per ray) of a declaration; ``resolution``: the camera's (a depth sensor;
+    (1, 1), none declared, for one on a site or body)."""
     div = next((e for e in effects if isinstance(e, fx.BeamDivergence)), None)
     returns = div.max_returns if div is not None and div.mode == "all" else 1
     if kind == "lidar":
@@ -367,8 +373,11 @@ class Declaration:
             if self.kind == "lidar":
                 return Lidar(model, pattern=_pattern(opt), alignment=opt.get("alignment", "site"), **{where: obj},
                              **common)
-            return DepthCamera(model, obj, opt.get("width"), opt.get("height"), supersample=opt.get("supersample", 1),
-                               **common)
+            lens = {k: opt[k] for k in ("fovy", "sensorsize", "focal", "principal") if k in opt}
+            camera = obj if where == "camera" else None
+            mount = {} if where == "camera" else {where: obj}
+            return DepthCamera(model, camera, opt.get("width"), opt.get("height"), supersample=opt.get("supersample", 1),
+                               **mount, **lens, **common)
 
 
 def _texts(model: mujoco.MjModel) -> dict[str, str]:
@@ -395,8 +404,8 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     objtype = int(model.sensor_objtype[s])
     if MOUNTS.get(objtype) not in KIND_MOUNTS[kind]:
         what = mujoco.mjtObj(objtype).name.removeprefix("mjOBJ_").lower()
-        _fail(name, f"a {kind} mounts on objtype {' or '.join(map(repr, KIND_MOUNTS[kind]))}, not {what!r}"
-                    + (" (its intrinsics are the camera's)" if kind == "depth" else " (body: its body frame)"))
+        _fail(name, f"a {kind} mounts on objtype {' or '.join(map(repr, KIND_MOUNTS[kind]))}, not {what!r} "
+                    "(body: its body frame)")
     if model.sensor_datatype[s] != _REAL:
         _fail(name, "datatype must be 'real' (a miss reads -1)")
     if model.sensor_noise[s] > 0:
@@ -406,7 +415,12 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     options.setdefault("seed", s)
     obj = int(model.sensor_objid[s])
     with _naming(name):
-        nray, returns = _rays(kind, options, effects, model.cam_resolution[obj] if kind == "depth" else None)
+        on_camera = MOUNTS[objtype] == "camera"
+        lens = [k for k in ("fovy", "sensorsize", "focal", "principal") if k in options]
+        if kind == "depth" and on_camera and lens:
+            raise ValueError(f"{', '.join(lens)}: a depth sensor on a camera has the camera's intrinsics")
+        nray, returns = _rays(kind, options, effects,
+                              (model.cam_resolution[obj] if on_camera else (1, 1)) if kind == "depth" else None)
     per_ray = sum(OUTPUT_DIMS[o] for o in outputs)
     dim = nray * returns * per_ray
     if model.sensor_dim[s] != dim:
@@ -744,14 +758,14 @@ def _add(spec: mujoco.MjSpec, name: str, kind: str, mount: tuple[str, str], effe
     words = [kind] + [f"{k}={_format(v)}" for k, v in keys.items() if v is not None] + _effect_words(effects)
     text = " ".join(words)
     kind, options, parsed, outputs = parse(text, name)
-    resolution = None
-    if kind == "depth":
-        cam = spec.camera(objname)
-        if cam is None:
-            raise ValueError(f"raysensor sensor {name!r}: the spec has no camera {objname!r}")
-        resolution = cam.resolution
+    found = {"site": spec.site, "camera": spec.camera, "body": spec.body}[where](objname)
+    if found is None:
+        raise ValueError(f"raysensor sensor {name!r}: the spec has no {where} {objname!r}")
+    if spec.sensor(name) is not None or spec.text(PREFIX + name) is not None:
+        raise ValueError(f"raysensor sensor {name!r}: the spec has a sensor or text of that name already")
     with _naming(name):
-        nray, returns = _rays(kind, options, parsed, resolution)
+        nray, returns = _rays(kind, options, parsed, found.resolution if kind == "depth" and where == "camera"
+                              else (1, 1))
     objtype = {"site": _OBJ.mjOBJ_SITE, "camera": _OBJ.mjOBJ_CAMERA, "body": _OBJ.mjOBJ_BODY}[where]
     sensor = spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_USER, objtype=objtype, objname=objname,
                              needstage=STAGES[needstage], datatype=mujoco.mjtDataType.mjDATATYPE_REAL,
@@ -774,8 +788,15 @@ def add_lidar(spec: mujoco.MjSpec, name: str, *, site: str | None = None, body: 
     return _add(spec, name, "lidar", mounts[0], effects, noise, cutoff, needstage, keys)
 
 
-def add_depth_camera(spec: mujoco.MjSpec, name: str, *, camera: str, effects: Sequence = (), noise: float = 0.0,
-                     cutoff: float = 0.0, needstage: str = "pos", **keys) -> mujoco.MjsSensor:
+def add_depth_camera(spec: mujoco.MjSpec, name: str, *, camera: str | None = None, site: str | None = None,
+                     body: str | None = None, effects: Sequence = (), noise: float = 0.0, cutoff: float = 0.0,
+                     needstage: str = "pos", **keys) -> mujoco.MjsSensor:
     """Declare a depth camera on the spec's ``camera`` (its intrinsics; ``width``/``height`` default to
-    its resolution) with the ``dim`` it needs; otherwise as :func:`add_lidar`."""
-    return _add(spec, name, "depth", ("camera", camera), effects, noise, cutoff, needstage, keys)
+    its resolution), or on a ``site`` or ``body`` with intrinsics of its own (``fovy=``, or
+    ``sensorsize=`` and ``focal=``; 320 x 240 by default), with the ``dim`` it needs; otherwise as
+    :func:`add_lidar`."""
+    mounts = [(k, v) for k, v in (("camera", camera), ("site", site), ("body", body)) if v is not None]
+    if len(mounts) != 1:
+        raise ValueError(f"add_depth_camera: give one of camera=, site= or body=, got "
+                         f"{[k for k, _ in mounts] or 'none'}")
+    return _add(spec, name, "depth", mounts[0], effects, noise, cutoff, needstage, keys)

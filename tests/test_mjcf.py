@@ -442,7 +442,8 @@ BAD = [  # (user sensors, texts, the error's words)
     (user("l", 160, 'objtype="geom" objname="ball"'), text("l", "lidar"),
      "'l': a lidar mounts on objtype 'site' or 'camera' or 'body', not 'geom'"),
     (user("l", 160, ""), text("l", "lidar"), "not 'unknown'"),
-    (user("d", 48, LIDAR), text("d", "depth width=8 height=6"), "'d': a depth mounts on objtype 'camera', not 'site'"),
+    (user("d", 48, 'objtype="geom" objname="ball"'), text("d", "depth width=8 height=6"),
+     "'d': a depth mounts on objtype 'camera' or 'site' or 'body', not 'geom'"),
     (user("l", 160), text("m", "lidar"), "'m': the text 'raysensor:m' has no <user name='m'> sensor (the model's user "
      "sensors: ['l'])"),
     ('<rangefinder name="r" site="lidar"/>', text("r", "lidar"),
