@@ -132,6 +132,16 @@ def _bodies(text: str) -> str | int | tuple[str | int, ...]:
     return text if text == "auto" else -1 if text == "-1" else _names(text)
 
 
+def _interval(text: str) -> tuple[float, float]:
+    values = tuple(float(w) for w in _words(text))
+    if len(values) not in (1, 2):
+        raise ValueError
+    period, phase = values if len(values) == 2 else (values[0], 0.0)
+    if not (period > 0 and -period < phase <= 0):
+        raise ValueError
+    return period, phase
+
+
 INT, FLOAT, BOOL = Parser(int, "an integer"), Parser(float, "a number"), Parser(_bool, "true or false")
 PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8")
 
@@ -183,6 +193,9 @@ KEYS: dict[str, Key] = {
                    "the rays skip (a whole robot)"),
     "geomexclude": Key(_BOTH, Parser(_names, "geoms (names or ids), e.g. lens,mount"), "-", "geoms the rays skip"),
     "min_range": Key(_BOTH, FLOAT, "0", "hits nearer than this (metres) read as no return"),
+    "interval": Key(_BOTH, Parser(_interval, "period[,phase] in seconds, period > 0, -period < phase <= 0"), "-",
+                    "cast only every period seconds, holding the values between (MuJoCo's sensor interval; the "
+                    "sensor's own interval attribute, set with MjSpec, works too)"),
     "seed": Key(_BOTH, INT, "the sensor's id", "the effects' random seed"),
     "precision": Key(_BOTH, _choice(("float32", "float64")), "float32", "the cast's precision"),
 }
@@ -359,6 +372,7 @@ class Declaration:
     stage: int
     nray: int
     returns: int
+    interval: tuple[float, float] = (0.0, 0.0)  # (period, phase) in seconds; period 0: every call
 
     def make(self, model: mujoco.MjModel, device: str = "cpu") -> Lidar | DepthCamera:
         """The configured :class:`~raysensor.Lidar` or :class:`~raysensor.DepthCamera`."""
@@ -426,8 +440,14 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     if model.sensor_dim[s] != dim:
         rays = f"{nray} {'rays' if kind == 'lidar' else 'pixels'}" + (f" x {returns} returns" if returns > 1 else "")
         _fail(name, f"dim is {int(model.sensor_dim[s])}; it must be {dim} = {rays} x {per_ray} ({', '.join(outputs)})")
+    interval = options.pop("interval", (0.0, 0.0))
+    own = tuple(float(v) for v in getattr(model, "sensor_interval", np.zeros((model.nsensor, 2)))[s])
+    if own[0] > 0:
+        if interval[0] > 0:
+            _fail(name, "interval is given twice: by the sensor's interval attribute and by the text")
+        interval = own
     return Declaration(name, s, kind, text, (MOUNTS[objtype], obj), options, effects, outputs, int(model.sensor_adr[s]),
-                       dim, int(model.sensor_needstage[s]), nray, returns)
+                       dim, int(model.sensor_needstage[s]), nray, returns, interval)
 
 
 def declarations(model: mujoco.MjModel) -> dict[str, Declaration]:
@@ -581,7 +601,9 @@ class AttachedSensors(Mapping):
 
     Each sensor's random draws are keyed by its seed, the world (:meth:`set_world`; 0 by default) and
     the step (:func:`step_of`). ``errors`` holds, by sensor name, the last error a sensor raised inside
-    the callback (its slots then read NaN; a RuntimeWarning says so the first time).
+    the callback while it still fails (its slots then read NaN; a RuntimeWarning says so the first
+    time). A sensor with an interval casts only when it is due and holds its values between (see
+    :meth:`_due`).
     """
 
     def __init__(self, model: mujoco.MjModel, declared: dict[str, Declaration], device: str) -> None:
@@ -594,8 +616,10 @@ class AttachedSensors(Mapping):
             sensor = self._sensors[name]
             self._stages.setdefault(d.stage, {}).setdefault(_scene_key(sensor.scene), []).append((d, sensor))
         self._worlds: dict[int, tuple[weakref.ref, int]] = {}
+        self._rates: dict[int, tuple[weakref.ref, dict[str, list]]] = {}  # per MjData, see _due
         self._lock = threading.Lock()
         self.errors: dict[str, str] = {}
+        self._warned: set[str] = set()
 
     def __getitem__(self, name: str) -> Lidar | DepthCamera:
         if name not in self._sensors:
@@ -625,10 +649,11 @@ class AttachedSensors(Mapping):
         self._worlds[data._address] = (weakref.ref(data), int(index))
 
     def _fill(self, data: mujoco.MjData, stage: int) -> None:
-        """The callback's work for one stage: cast this stage's sensors and write their values. Sensors
-        that cast with the same filters are cast in one launch (:meth:`raysensor.Scene.cast_frames`),
-        each about its own origin, so each reads what it would alone; a sensor with MotionDistortion
-        or per-ray origins casts on its own."""
+        """The callback's work for one stage: cast this stage's sensors that are due (see
+        :meth:`_due`) and write their values; the others' held values are written back. Sensors that
+        cast with the same filters are cast in one launch (:meth:`raysensor.Scene.cast_frames`), each
+        about its own origin, so each reads what it would alone; a sensor with MotionDistortion or
+        per-ray origins casts on its own."""
         groups = self._stages.get(stage)
         if not groups:
             return
@@ -636,16 +661,22 @@ class AttachedSensors(Mapping):
         world = entry[1] if entry is not None and entry[0]() is data else 0
         with self._lock:  # the sensors' frame counters are set per call
             step = step_of(self.model, data)
+            held = []  # (declaration, rate state) of the due sensors with an interval
             for entries in groups.values():
                 parts: dict[tuple, list] = {}  # by the geoms they skip: (declaration, (frame, effects, finish))
                 for d, sensor in entries:
+                    if d.interval[0] > 0:
+                        rate = self._due(d, data)
+                        if rate is None:
+                            continue
+                        held.append((d, rate))
                     try:
                         sensor.frame = step
                         part = sensor.frame_cast(data, world)  # None: the frame counter left as set
                         if part is None:
                             result = sensor.scan(data, world=world) if d.kind == "lidar" else \
                                 sensor.render(data, world=world)
-                            data.sensordata[d.adr:d.adr + d.dim] = values(d, result)
+                            self._write(d, data, values(d, result))
                         else:
                             parts.setdefault(part[3], []).append((d, part[:3]))
                     except Exception as err:  # noqa: BLE001 - the callback cannot raise: NaN and a warning
@@ -653,6 +684,36 @@ class AttachedSensors(Mapping):
                 scene = entries[0][1].scene
                 for skip, cast in parts.items():
                     self._cast_together(scene, data, skip, cast)
+            for d, rate in held:
+                rate[1] = data.sensordata[d.adr:d.adr + d.dim].copy()
+
+    def _due(self, d: Declaration, data: mujoco.MjData) -> list | None:
+        """For a sensor with an interval (period, phase): its rate state ``[tick, held values, time]`` in
+        ``data`` when it is due, advanced by one period; else None, its held values written back.
+
+        MuJoCo's rule for its own sensors (4.1): the last tick starts at ``phase`` (``-period`` for phase
+        0, so the first cast is at time 0); a sensor is due when ``tick + period <= time``, and each due
+        call advances ``tick`` by exactly one period. Between ticks the values cast last are held (zeros
+        before the first). MuJoCo advances the tick in mj_step only; here a due mj_forward or mj_inverse
+        advances it too (the next mj_step at that time holds what it cast). Time going back (a reset)
+        starts the state anew, as mj_resetData does for MuJoCo's own."""
+        period, phase = d.interval
+        states = self._rates.get(data._address)
+        if states is None or states[0]() is not data:
+            states = self._rates[data._address] = (weakref.ref(data), {})
+        rate = states[1].get(d.name)
+        if rate is None or data.time < rate[2]:
+            rate = states[1][d.name] = [phase if phase < 0 else -period, np.zeros(d.dim), data.time]
+        rate[2] = data.time
+        if rate[0] + period <= data.time:
+            rate[0] += period
+            return rate
+        data.sensordata[d.adr:d.adr + d.dim] = rate[1]
+        return None
+
+    def _write(self, d: Declaration, data: mujoco.MjData, value: np.ndarray) -> None:
+        data.sensordata[d.adr:d.adr + d.dim] = value
+        self.errors.pop(d.name, None)  # recovered
 
     def _cast_together(self, scene, data: mujoco.MjData, skip: tuple[int, ...], parts: list) -> None:
         """Cast the frames of sensors that skip the same geoms in one launch and write their values."""
@@ -666,14 +727,16 @@ class AttachedSensors(Mapping):
             return
         for (d, (_, _, finish)), h in zip(parts, hits):
             try:
-                data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
+                self._write(d, data, values(d, finish(h)))
             except Exception as err:  # noqa: BLE001
                 self._failed(d, data, err)
 
     def _failed(self, d: Declaration, data: mujoco.MjData, err: Exception) -> None:
-        """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors."""
+        """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors
+        (until it reads values again)."""
         data.sensordata[d.adr:d.adr + d.dim] = np.nan
-        if d.name not in self.errors:
+        if d.name not in self._warned:
+            self._warned.add(d.name)
             _warn(f"raysensor sensor {d.name!r} failed at t={data.time:g}: {err}; its sensordata reads NaN")
         self.errors[d.name] = str(err)
 

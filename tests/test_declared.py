@@ -79,3 +79,16 @@ def test_spec_writers_refuse_up_front_and_leave_the_spec_as_it_was():
 def mjcf_world_xml():
     from test_mjcf import WORLD
     return WORLD.format(sensors="", texts="")
+
+
+def test_errors_forget_a_sensor_that_recovered():
+    model = world(user("l", 360), text("l", "lidar pattern=spinning channels=4 horizontal_samples=90"))
+    data = posed(model)
+    with rs.attach(model) as sensors:
+        data.qpos[:] = np.nan
+        with pytest.warns(RuntimeWarning, match="'l' failed"):
+            mujoco.mj_forward(model, data)
+        assert "l" in sensors.errors and np.all(np.isnan(data.sensor("l").data))
+        data.qpos[:] = 0
+        mujoco.mj_forward(model, data)
+        assert "l" not in sensors.errors and np.all(np.isfinite(data.sensor("l").data))
