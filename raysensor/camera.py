@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
+from .effects import cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
 from .inside import cast_excluding
 from .mount import Mount, MountedSensor, _vector
@@ -373,15 +373,19 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
             self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
-               threads: int | None = None) -> DepthFrame:
+               worlds: Sequence[int] | None = None, threads: int | None = None) -> DepthFrame:
         """Render one MjData -> (H, W) fields, or a sequence of B MjData -> (B, H, W) fields.
 
         The caller has run ``mj_forward`` or ``mj_kinematics``; camera poses are read from
         ``data.cam_xpos`` / ``data.cam_xmat``. All worlds and pixels are cast in one call.
         end: with MotionDistortion, the MjData (one per world) when the last row is read; required then.
         world: the world index (an int, or one per MjData) keying the effects' draws; default 0, or
-        0..B-1 for a batch. threads: as :meth:`Scene.cast`.
+        0..B-1 for a batch. worlds: in a batch, the indices of the MjData to render (say, the
+        environments that reset), in that order -> (len(worlds), H, W) fields, each as in the whole
+        batch. threads: as :meth:`Scene.cast`.
         """
+        if worlds is not None:
+            data, world, end = select_worlds(data, worlds, world, end)
         batched = not isinstance(data, mujoco.MjData)
         worlds = list(data) if batched else [data]
         if self.motion is None and end is not None:

@@ -358,6 +358,27 @@ def world_indices(world, nworld: int, batched: bool) -> np.ndarray:
     return keys.astype(np.int32)
 
 
+def select_worlds(data, worlds, world, end=None) -> tuple[list, np.ndarray, list | None]:
+    """A batch call's ``worlds=``: the MjData of ``data`` (a sequence) at the indices ``worlds``, in
+    that order, their effect keys (``world`` as given for the whole batch; default the indices
+    themselves, so a world draws as it does in the whole batch) and ``end`` cut alike."""
+    if not isinstance(data, Sequence) or isinstance(data, (str, bytes)):
+        raise TypeError(f"worlds= picks worlds of a sequence of MjData; data is a {type(data).__name__}")
+    idx = np.asarray(worlds)
+    if idx.ndim != 1 or not (np.issubdtype(idx.dtype, np.integer) or idx.size == 0) or idx.dtype == bool:
+        raise TypeError(f"worlds must be a sequence of int indices into data, got {worlds!r}")
+    if np.any(idx < 0) or np.any(idx >= len(data)):
+        raise ValueError(f"worlds must be indices in [0, {len(data) - 1}], got {worlds!r}")
+    if not idx.size:
+        raise ValueError("worlds must name at least one world")
+    keys = world_indices(world, len(data), True)[idx]
+    if end is not None:
+        if not isinstance(end, Sequence) or len(end) != len(data):
+            raise ValueError(f"end must be a sequence of {len(data)} MjData, as data, to pick worlds from")
+        end = [end[i] for i in idx]
+    return [data[i] for i in idx], keys, end
+
+
 def _check_effects(effects) -> dict[type, object]:
     if isinstance(effects, EFFECT_TYPES) or not isinstance(effects, Sequence):
         raise TypeError(f"effects must be a list of effects, got {type(effects).__name__}")

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
-from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
+from .effects import Status, cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, as_pattern
 from .guards import RebuildOnLoad
 from .inside import cast_excluding
@@ -206,14 +206,17 @@ class Lidar(MountedSensor, RebuildOnLoad):
         return len(self.pattern)
 
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
-             threads: int | None = None) -> Scan:
+             worlds: Sequence[int] | None = None, threads: int | None = None) -> Scan:
         """Cast the pattern from the site's pose in ``data`` (after ``mj_forward``/``mj_kinematics``);
         a sequence of MjData is one batched cast with a leading world axis.
 
         end: with MotionDistortion, the MjData (one per world) at the end of the sweep; required then.
         world: the world index (an int, or one per MjData) that keys the effects' random draws;
-        default 0, or 0..W-1 for a batch. threads: as :meth:`Scene.cast`.
+        default 0, or 0..W-1 for a batch. worlds: in a batch, the indices of the MjData to scan, in that
+        order -> (len(worlds), N), each as in the whole batch. threads: as :meth:`Scene.cast`.
         """
+        if worlds is not None:
+            data, world, end = select_worlds(data, worlds, world, end)
         batched = not isinstance(data, mujoco.MjData)
         if batched and not isinstance(data, Sequence):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")

@@ -36,7 +36,7 @@ import numpy as np
 
 from .camera import pixel_rays
 from .cast import PRECISIONS
-from .effects import RangeNoise, Status, check_seed, prepare, world_indices
+from .effects import RangeNoise, Status, check_seed, prepare, select_worlds, world_indices
 from .guards import RebuildOnLoad, check_pose
 from .scene import Scene, check_device, check_precision
 
@@ -177,9 +177,12 @@ class Rangefinders(RebuildOnLoad):
             check_pose(kind, mujoco.mj_id2name(self.model, objtype, int(obj)) or str(obj), pos[:, f],
                        mat[:, f].reshape(-1, 9))
 
-    def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None) -> np.ndarray:
+    def __call__(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, world=None,
+                 worlds: Sequence[int] | None = None) -> np.ndarray:
         """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size).
-        ``world``: the noise's world keys, as :meth:`raysensor.Lidar.scan`."""
+        ``world``: the noise's world keys, ``worlds``: the MjData to cast, as :meth:`raysensor.Lidar.scan`."""
+        if worlds is not None:
+            data, world, _ = select_worlds(data, worlds, world)
         batched = not isinstance(data, mujoco.MjData)
         if batched and not isinstance(data, Sequence):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")

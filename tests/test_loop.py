@@ -173,3 +173,29 @@ def test_bad_intervals_are_refused(text):
     model, _ = rated(attrs="", text=text)
     with pytest.raises(ValueError, match="interval"):
         rs.attach(model)
+
+
+# ---- worlds=: cast only some worlds of a batch ----------------------------------------------------
+
+def test_batch_calls_cast_only_the_worlds_asked_for():
+    """An RL loop refreshes the environments that reset: each picked world reads what it reads in
+    the whole batch, noise included."""
+    model = demo_model()
+    batch = [posed(model, model.qpos0 + 0.02 * k) for k in range(4)]
+    noise = [rs.effects.RangeNoise(0.01)]
+    cam = rs.DepthCamera(model, "depth", 32, 24, effects=noise)
+    lidar = rs.Lidar(model, "lidar", rs.patterns.spinning(4, (-10, 10), 90), effects=noise)
+    rf = rs.Rangefinders(model)
+    for sensor, call, field in ((cam, cam.render, "depth"), (lidar, lidar.scan, "range"), (rf, rf, None)):
+        whole = call(batch)
+        sensor.frame = 0  # the same frame's draws
+        part = call(batch, worlds=[3, 1])
+        whole, part = (whole, part) if field is None else (getattr(whole, field), getattr(part, field))
+        assert part.shape[0] == 2
+        np.testing.assert_array_equal(part, whole[[3, 1]])
+    with pytest.raises(ValueError, match="worlds must be indices in"):
+        cam.render(batch, worlds=[4])
+    with pytest.raises(TypeError, match="worlds must be a sequence of int"):
+        lidar.scan(batch, worlds=[0.5])
+    with pytest.raises(TypeError, match="worlds= picks worlds of a sequence"):
+        lidar.scan(batch[0], worlds=[0])
