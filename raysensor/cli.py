@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import sys
 import tempfile
@@ -19,7 +20,6 @@ from .check import check, compare, mj_ray_reference
 from .effects import Intensity
 from .io import save_depth_npy, save_depth_png, save_depth_preview, save_ply, save_scan_topview
 from .lidar import Lidar
-from .rangefinder import camera_rays
 from .models import demo_model
 from .mount import KINDS as MOUNT_KINDS
 from .scene import RayHits, Scene, _check_geomgroup, object_id
@@ -111,7 +111,7 @@ def render(args: argparse.Namespace) -> int:
         else:
             if args.camera is None:
                 raise ValueError("give --camera NAME, or --sensor NAME for a depth sensor the model declares")
-            camera = int(args.camera) if args.camera.isdigit() else args.camera
+            camera = _name_or_id(args.camera)
             cam_id = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
             width, height = image_size(model, cam_id, args.width, args.height)
             if width * height > MAX_PIXELS:
@@ -119,6 +119,8 @@ def render(args: argparse.Namespace) -> int:
             cam = DepthCamera(model, camera, width, height, **_filters(args))
         if not (np.isfinite(args.unit) and args.unit > 0):
             raise ValueError(f"--unit must be a positive number of length units, got {args.unit}")
+        if os.path.splitext(args.output)[1].lower() not in (".png", ".npy"):
+            raise ValueError(f"-o must name a .png (16-bit) or .npy (float32) file, got {args.output!r}")
     except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
     frame = cam.render(data)
@@ -152,6 +154,11 @@ def _declared(model: mujoco.MjModel, name: str, kind: str, command: str) -> Lida
     return declared[name].make(model)
 
 
+def _name_or_id(text: str) -> str | int:
+    """A --camera or --site: digits are an id, as MuJoCo numbers its objects; anything else a name."""
+    return int(text) if text.isdigit() else text
+
+
 def _only_sensor(args: argparse.Namespace, **options: str) -> None:
     """--sensor takes its configuration from the model: refuse the options (dest="--flag") that would set it."""
     given = [flag for dest, flag in options.items() if getattr(args, dest) not in (None, False)]
@@ -167,7 +174,7 @@ def _filters(args: argparse.Namespace) -> dict:
             groups = [int(g) for g in args.geomgroup.split(",") if g.strip()]
         except ValueError:
             raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}") from None
-        if any(not 0 <= g <= 5 for g in groups):
+        if not groups or any(not 0 <= g <= 5 for g in groups):
             raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}")
         geomgroup = _check_geomgroup([int(g in groups) for g in range(6)])
     return dict(geomgroup=geomgroup, flg_static=not args.no_static)
@@ -221,8 +228,8 @@ def scan(args: argparse.Namespace) -> int:
             if args.site is None:
                 raise ValueError("give --site NAME, or --sensor NAME for a lidar the model declares")
             pattern = args.pattern or "vlp16"
-            lidar = Lidar(model, args.site, PATTERNS[pattern](), effects=[Intensity()] if args.intensity else (),
-                          **_filters(args))
+            lidar = Lidar(model, _name_or_id(args.site), PATTERNS[pattern](),
+                          effects=[Intensity()] if args.intensity else (), **_filters(args))
             what = f"{pattern} ({lidar.nray} rays) from site {args.site!r}"
     except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
@@ -247,7 +254,9 @@ def sensors(args: argparse.Namespace) -> int:
     model, _ = _load(args.model)
     try:
         declared = mjcf.declarations(model)
-    except ValueError as err:
+        for d in declared.values():  # built as raysensor.attach builds them, so refused alike
+            d.make(model)
+    except (ValueError, TypeError) as err:
         raise _UserError(str(err)) from None
     if not declared:
         print(f"raysensor sensors: {args.model} declares no raysensor sensors (a <user> sensor and a "
@@ -269,42 +278,50 @@ def sensors(args: argparse.Namespace) -> int:
 
 
 def check_model(args: argparse.Namespace) -> int:
-    """``raysensor check MODEL``: random rays, every camera's pixel rays and every site rangefinder,
-    cast by raysensor and by mj_ray, judged by :func:`raysensor.check.compare`; exit 1 on a failure."""
+    """``raysensor check MODEL``: random rays, every camera's pixel rays (as ``render`` casts them: its
+    image size, scaled down to 32 columns, and its exclusion) and every site rangefinder, cast by
+    raysensor and by mj_ray, judged by :func:`raysensor.check.compare`; exit 1 on a failure."""
     if args.rays < 1:
         raise _UserError(f"--rays must be >= 1, got {args.rays}")
+    if args.seed < 0:
+        raise _UserError(f"--seed must be >= 0, got {args.seed}")
     model, data = _load(args.model)
     try:
         filters = _filters(args)
     except ValueError as err:
         raise _UserError(str(err)) from None
-    mujoco.mj_forward(model, data)
     rng = np.random.default_rng(args.seed)
     # the bounding region: geom centres (non-planes padded by their bounding radius), sites and cameras
     solid = model.geom_type != mujoco.mjtGeom.mjGEOM_PLANE
     pad = np.where(solid, model.geom_rbound, 0.0)[:, None]
     corners = np.concatenate([data.geom_xpos - pad, data.geom_xpos + pad, data.site_xpos, data.cam_xpos])
     lo, hi = corners.min(axis=0) - 0.5, corners.max(axis=0) + 0.5
-    groups = [("random rays", rng.uniform(lo, hi, (args.rays, 3)), rng.normal(size=(args.rays, 3)), -1)]
-    for cam in range(model.ncam):
-        width, height = (int(x) for x in model.cam_resolution[cam])
-        small = (max(1, min(width, 32)), max(1, round(min(width, 32) * height / max(width, 1))))
-        origins, dirs = camera_rays(model, cam, small)
-        R = data.cam_xmat[cam].reshape(3, 3)
-        groups.append((f"camera {model.camera(cam).name or cam!r} ({small[0]}x{small[1]} pixel rays)",
-                       data.cam_xpos[cam] + origins @ R.T, dirs @ R.T, int(model.cam_bodyid[cam])))
-    sites = [int(model.sensor_objid[s]) for s in range(model.nsensor)
-             if model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
-             and model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE]
-    for site in sites:
-        groups.append((f"site rangefinder on {model.site(site).name or site!r}", data.site_xpos[site][None],
-                       data.site_xmat[site].reshape(3, 3)[:, 2][None], int(model.site_bodyid[site])))
     print(f"raysensor check: {args.model}")
-    ok = True
-    for name, pnt, vec, body in groups:
-        result = check(model, data, pnt, vec, bodyexclude=body, **filters)
-        ok &= result.ok
+    results = [("random rays", check(model, data, rng.uniform(lo, hi, (args.rays, 3)), rng.normal(size=(args.rays, 3)),
+                                     **filters))]
+    for cam in range(model.ncam):
+        width, height = image_size(model, cam)
+        small = min(width, 32), max(1, round(min(width, 32) * height / width))
+        camera = DepthCamera(model, cam, *small, **filters)
+        rot = data.cam_xmat[cam].reshape(3, 3)
+        pnt = data.cam_xpos[cam] + camera.origins.reshape(-1, 3) @ rot.T
+        vec = camera.directions.reshape(-1, 3) @ rot.T
+        frame = camera.render(data)
+        hits = RayHits(np.where(frame.geomid >= 0, frame.range, -1).ravel(), frame.geomid.ravel(),
+                       frame.normal.reshape(-1, 3))
+        reference = mj_ray_reference(model, data, pnt, vec, geomexclude=camera.excluded_geoms(data), **filters)
+        results.append((f"camera {model.camera(cam).name or cam!r} ({small[0]}x{small[1]} pixel rays)",
+                        compare(model, data, pnt, vec, hits, reference)))
+    for s in range(model.nsensor):
+        if (model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
+                and model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE):
+            site = int(model.sensor_objid[s])
+            results.append((f"site rangefinder on {model.site(site).name or site!r}",
+                            check(model, data, data.site_xpos[site][None], data.site_xmat[site].reshape(3, 3)[:, 2][None],
+                                  bodyexclude=int(model.site_bodyid[site]), **filters)))
+    for name, result in results:
         print(f"  {name}: {result.summary()}")
+    ok = all(result.ok for _, result in results)
     print("  OK: every ray agrees with mj_ray within rounding" if ok else "  FAILED: disagreements beyond rounding")
     return 0 if ok else 1
 
@@ -336,8 +353,17 @@ def _init_warp() -> None:
                 print(line, file=sys.stderr)
 
 
+def _versions() -> str:
+    try:
+        own = importlib.metadata.version("raysensor")
+    except importlib.metadata.PackageNotFoundError:
+        own = "(not installed)"
+    return f"raysensor {own} (mujoco {mujoco.__version__}, warp-lang {wp.config.version}, numpy {np.__version__})"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="raysensor", description="Ray-cast sensors for MuJoCo models, on Warp.")
+    parser.add_argument("--version", action="version", version=_versions())
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="cast rays at a built-in scene, cross-check them against mj_ray, write pictures")
     p.add_argument("--out", default="raysensor-demo", help="directory for the files (default ./raysensor-demo)")

@@ -13,8 +13,14 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import warp as wp
 
 from . import cast
+
+# A library prints nothing on stdout: Warp's banner and its "Module ... loaded" lines are info messages.
+# Set wp.config.log_level = wp.LOG_INFO after importing raysensor to see them.
+if wp.config.log_level == wp.LOG_INFO:
+    wp.config.log_level = wp.LOG_WARNING
 
 # A fork()ed child inherits the cached thread pool without its worker threads: a split cast would wait
 # for ever. Forget the pool in the child; the first split cast there builds a new one.

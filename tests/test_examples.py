@@ -1,12 +1,15 @@
 """Every example runs to completion as a script (`python examples/NAME.py`)."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
+ROOT = Path(__file__).parent.parent
+EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}  # this checkout's raysensor, installed or not
 
 
 def test_there_are_examples():
@@ -16,7 +19,8 @@ def test_there_are_examples():
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(path, tmp_path):
-    done = subprocess.run([sys.executable, str(path)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    done = subprocess.run([sys.executable, str(path)], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env=ENV)
     assert done.returncode == 0, f"{path.name} exited {done.returncode}:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
     assert done.stdout.strip(), f"{path.name} printed nothing"
 
@@ -30,7 +34,7 @@ def test_regression_example_passes_on_a_humanoid(tmp_path):
     model.write_text(HUMANOID_XML)
     path = Path(__file__).parent.parent / "examples" / "regression_vs_mj_ray.py"
     done = subprocess.run([sys.executable, str(path), str(model)], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, env=ENV)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "3 passed, 0 failed" in done.stdout
 
@@ -42,7 +46,7 @@ def test_dm_control_style_example_sees_the_body_and_agrees_with_mj_ray(tmp_path)
 
     path = Path(__file__).parent.parent / "examples" / "dm_control_style_depth.py"
     done = subprocess.run([sys.executable, str(path), str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=120, env=ENV)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     body = float(re.search(r"([\d.]+)% on the runner's body", done.stdout).group(1))
     assert body > 1.0, done.stdout
@@ -80,7 +84,7 @@ def test_sensors_in_the_model_example_writes_its_images(tmp_path):
 
     path = Path(__file__).parent.parent / "examples" / "sensors_in_the_model.py"
     done = subprocess.run([sys.executable, str(path), str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=120, env=ENV)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "lidar 11520 rays on body 'base' with an offset" in done.stdout
     reports = re.findall(r"lidar (\d+)% returns, nearest ([\d.]+) m; depth camera nearest ([\d.]+) m", done.stdout)
