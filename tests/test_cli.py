@@ -78,3 +78,16 @@ rs.DepthCamera(model, "cam", 16, 12).render(data); rs.Lidar(model, body=0, patte
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout == ""
+
+
+def test_installed_versions_meet_the_declared_floors():
+    """The suite runs on what pyproject.toml declares as the oldest versions it supports."""
+    import re
+
+    import mujoco
+    import warp
+
+    declared = dict(re.findall(r'"([\w-]+)>=([\d.]+)"', (ROOT / "pyproject.toml").read_text()))
+    for name, version in (("mujoco", mujoco.__version__), ("warp-lang", warp.config.version)):
+        floor = tuple(int(x) for x in declared[name].split("."))
+        assert tuple(int(x) for x in version.split(".")[:len(floor)]) >= floor, (name, version)
