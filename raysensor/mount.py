@@ -129,7 +129,7 @@ class MountedSensor:
             new = [int(g) for g in found if int(g) not in self._warned]
             if new:
                 self._warned.update(new)
-                names = [self.model.geom(g).name or f"#{g}" for g in new]
+                names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}" for g in new]
                 warn(f"{type(self).__name__} {self.name!r} sits inside geom(s) {names}: bodyexclude='auto' skips "
                      "them (pass bodyexclude=-1 to see them)")
             out.append(tuple(sorted({*self._static, *map(int, found)})) if len(found) else self._static)
