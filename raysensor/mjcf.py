@@ -809,6 +809,27 @@ def _effect_words(effects: Sequence) -> list[str]:
     return words
 
 
+def _spinning_keys(pattern: patterns.Pattern) -> dict:
+    """The text's keys for a :class:`~raysensor.patterns.Pattern` made by ``spinning`` (or a preset): its
+    rings' elevations, samples and horizontal field of view, checked to rebuild it exactly."""
+    samples = int(np.count_nonzero(pattern.ring == pattern.ring[0]))
+    elevations = pattern.elevation[::samples].tolist()
+    az = pattern.azimuth[:samples]
+    fov = 360.0 if np.array_equal(az, -180.0 + 360.0 * np.arange(samples) / samples) else float(az[-1] - az[0])
+    keys = dict(pattern="spinning", elevations=elevations, horizontal_samples=samples)
+    if fov != 360.0:
+        keys["horizontal_fov"] = fov
+    try:
+        rebuilt = patterns.spinning(elevations=elevations, horizontal_samples=samples, horizontal_fov=fov)
+    except ValueError:
+        rebuilt = None
+    if rebuilt is None or len(rebuilt) != len(pattern) or not np.array_equal(rebuilt.directions, pattern.directions) \
+            or np.any(pattern.origins):
+        raise ValueError("pattern: the model file's text holds a preset or a spinning() pattern; this Pattern is "
+                         "neither (build the Lidar in Python to cast custom rays)")
+    return keys
+
+
 def _add(spec: mujoco.MjSpec, name: str, kind: str, mount: tuple[str, str], effects: Sequence, noise: float,
          cutoff: float, needstage: str, keys: dict) -> mujoco.MjsSensor:
     if not isinstance(spec, mujoco.MjSpec):
@@ -816,6 +837,11 @@ def _add(spec: mujoco.MjSpec, name: str, kind: str, mount: tuple[str, str], effe
     if needstage not in STAGES:
         raise ValueError(f"needstage must be one of {list(STAGES)}, got {needstage!r}")
     where, objname = mount
+    if isinstance(keys.get("pattern"), patterns.Pattern):
+        given = [k for k in PATTERN_KEYS if keys.get(k) is not None]
+        if given:
+            raise ValueError(f"pattern: a Pattern object carries its own rays; drop {', '.join(given)}")
+        keys = {**keys, **_spinning_keys(keys.pop("pattern"))}
     if "geomgroup" in keys and keys["geomgroup"] is not None:  # the Python API's 6 flags -> the text's groups
         keys["geomgroup"] = [g for g, on in enumerate(keys["geomgroup"]) if on]
     words = [kind] + [f"{k}={_format(v)}" for k, v in keys.items() if v is not None] + _effect_words(effects)
@@ -844,7 +870,8 @@ def add_lidar(spec: mujoco.MjSpec, name: str, *, site: str | None = None, body: 
     with the ``dim`` it needs, and its ``raysensor:NAME`` text. ``keys`` are the text's keys with
     Python values (``pattern="spinning", channels=16, vertical_fov=(-15, 15), pos=(0, 0, 0.3)``;
     ``geomgroup`` as the Python API's 6 flags); ``effects`` are :mod:`raysensor.effects` objects;
-    ``noise`` (range noise, metres) and ``cutoff`` are the sensor's attributes. Returns the sensor."""
+    ``noise`` (range noise, metres) and ``cutoff`` are the sensor's attributes; ``pattern`` may be a preset's
+    name or a :class:`~raysensor.patterns.Pattern` from ``spinning`` or a preset. Returns the sensor."""
     mounts = [(k, v) for k, v in (("site", site), ("body", body), ("camera", camera)) if v is not None]
     if len(mounts) != 1:
         raise ValueError(f"add_lidar: give one of site=, body= or camera=, got {[k for k, _ in mounts] or 'none'}")

@@ -92,3 +92,24 @@ def test_errors_forget_a_sensor_that_recovered():
         data.qpos[:] = 0
         mujoco.mj_forward(model, data)
         assert "l" not in sensors.errors and np.all(np.isfinite(data.sensor("l").data))
+
+
+@pytest.mark.parametrize("pattern", [rs.patterns.vlp16(90), rs.patterns.hdl32e(60), rs.patterns.os1(32, 64),
+                                     rs.patterns.spinning(5, (-40, 7.5), 33, 120.0),
+                                     rs.patterns.spinning(elevations=[-3.3, 0.1, 12.0], horizontal_samples=7)])
+def test_add_lidar_takes_a_pattern_object(pattern):
+    spec = mujoco.MjSpec.from_string(mjcf_world_xml())
+    rs.add_lidar(spec, "l", site="lidar", pattern=pattern)
+    model = spec.compile()
+    with rs.attach(model) as sensors:
+        np.testing.assert_array_equal(sensors["l"].pattern.directions, pattern.directions)
+
+
+def test_add_lidar_refuses_a_pattern_the_text_cannot_hold():
+    spec = mujoco.MjSpec.from_string(mjcf_world_xml())
+    for pattern in (rs.patterns.grid(), rs.patterns.from_directions([[1, 0, 0], [0, 1, 0.2]])):
+        with pytest.raises(ValueError, match="a preset or a spinning"):
+            rs.add_lidar(spec, "l", site="lidar", pattern=pattern)
+    with pytest.raises(ValueError, match="drop channels"):
+        rs.add_lidar(spec, "l", site="lidar", pattern=rs.patterns.vlp16(), channels=4)
+    assert spec.sensor("l") is None
