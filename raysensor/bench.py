@@ -838,10 +838,10 @@ def _rated(samples: int, width: int, height: int, repeat: int, by_hand: float) -
     bare_data = mujoco.MjData(bare)
     alone = best_times({"mj_forward": lambda: [mujoco.mj_forward(bare, bare_data) for _ in range(period)]},
                        repeat)["mj_forward"] / period
+    named = ((f"mj_step, sensors attached (per step over {period} steps)", stepped),
+             ("mj_forward between ticks, sensors attached", forwarded), ("mj_forward alone", alone))
     return [["interval 0.1 s", name, f"{t * 1e3:.3f}", f"{(t - by_hand) * 1e6:+.0f} us ({(t / by_hand - 1) * 100:+.1f}%)"]
-            for name, t in ((f"mj_step, sensors attached (per step over {period} steps)", stepped),
-                            ("mj_forward between ticks, sensors attached", forwarded),
-                            ("mj_forward alone", alone))]
+            for name, t in named]
 
 
 def _sensors_args(parser: argparse.ArgumentParser) -> None:

@@ -289,21 +289,22 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self._init_kwargs = dict(model=model, camera=camera, width=width, height=height, geomgroup=geomgroup,
-                                 flg_static=flg_static, bodyexclude=bodyexclude, subtree=subtree, geomexclude=geomexclude,
-                                 min_range=min_range, max_range=max_range, no_hit=no_hit,
+                                 flg_static=flg_static, bodyexclude=bodyexclude, subtree=subtree,
+                                 geomexclude=geomexclude, min_range=min_range, max_range=max_range, no_hit=no_hit,
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
                                  device=device, body=body, site=site, pos=pos, quat=quat, fovy=fovy,
                                  sensorsize=sensorsize, focal=focal, principal=principal)
         if body is not None and site is not None:
             raise ValueError("a DepthCamera mounts on a camera, body= or site=: give body= or site=, not both")
+        frame = ("body", body) if body is not None else ("site", site) if site is not None else None
         lens = {k: v for k, v in (("fovy", fovy), ("sensorsize", sensorsize), ("focal", focal),
                                   ("principal", principal)) if v is not None}
         if camera is None:
-            if body is None and site is None:
+            if frame is None:
                 raise ValueError("a DepthCamera needs a model camera, or body= or site= with its own intrinsics "
                                  "(fovy=, or sensorsize= and focal=)")
             self.camid = None
-            self.mount = Mount(model, "body" if site is None else "site", site if body is None else body, pos, quat)
+            self.mount = Mount(model, *frame, pos, quat)
             self.name = self.mount.name
             self.orthographic = False
             self.width, self.height = resolution_size((1, 1), width, height)
@@ -314,8 +315,7 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                                  "without one (camera=None, on body= or site=)")
             self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
             self.name = model.camera(self.camid).name or str(self.camid)
-            self.mount = Mount(model, "camera", self.camid, pos, quat) if body is None and site is None else \
-                Mount(model, "body" if site is None else "site", site if body is None else body, pos, quat)
+            self.mount = Mount(model, *(frame or ("camera", self.camid)), pos, quat)
             self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
             self.width, self.height = image_size(model, self.camid, width, height)
         self.model = model

@@ -316,8 +316,9 @@ def check_model(args: argparse.Namespace) -> int:
         if (model.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
                 and model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE):
             site = int(model.sensor_objid[s])
+            axis = data.site_xmat[site].reshape(3, 3)[:, 2]
             results.append((f"site rangefinder on {model.site(site).name or site!r}",
-                            check(model, data, data.site_xpos[site][None], data.site_xmat[site].reshape(3, 3)[:, 2][None],
+                            check(model, data, data.site_xpos[site][None], axis[None],
                                   bodyexclude=int(model.site_bodyid[site]), **filters)))
     for name, result in results:
         print(f"  {name}: {result.summary()}")

@@ -390,8 +390,8 @@ class Declaration:
             lens = {k: opt[k] for k in ("fovy", "sensorsize", "focal", "principal") if k in opt}
             camera = obj if where == "camera" else None
             mount = {} if where == "camera" else {where: obj}
-            return DepthCamera(model, camera, opt.get("width"), opt.get("height"), supersample=opt.get("supersample", 1),
-                               **mount, **lens, **common)
+            return DepthCamera(model, camera, opt.get("width"), opt.get("height"),
+                               supersample=opt.get("supersample", 1), **mount, **lens, **common)
 
 
 def _texts(model: mujoco.MjModel) -> dict[str, str]:
