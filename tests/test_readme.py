@@ -1,4 +1,5 @@
-"""The README's tour runs as it stands (issue 17: its last block failed on models without sensors)."""
+"""The README's Python blocks run as shown, in order as one script, on the demo scene it names
+(issue 17: the tour's last block failed on any model without declared sensors)."""
 
 import re
 from pathlib import Path
@@ -6,19 +7,13 @@ from pathlib import Path
 README = (Path(__file__).parent.parent / "README.md").read_text()
 
 
-def block(after: str) -> str:
-    """The first ```python block after the heading ``after``."""
-    return re.search(r"```python\n(.*?)```", README[README.index(after):], re.S).group(1)
-
-
-def test_tour_runs():
+def test_python_blocks_run_in_order():
     namespace = {}
-    exec(compile(block("## A short tour"), "README tour", "exec"), namespace)
-    ranges = namespace["data"].sensor("front_lidar").data
-    assert ranges.shape == (5760,) and (ranges > 0).any()
-    assert not namespace["sensors"].attached
-
-
-def test_loop_and_model_file_snippets_run():
-    for heading in ("### Rates, exclusion and body-mounted cameras", "### Rates and mounts in the model file"):
-        exec(compile(block(heading), heading, "exec"), {})
+    blocks = list(re.finditer(r"```python\n(.*?)```", README, re.S))
+    assert len(blocks) >= 9
+    for k, block in enumerate(blocks):
+        line = README[:block.start()].count("\n") + 2
+        exec(compile(block.group(1), f"README.md:{line}", "exec"), namespace)
+        if k == 0:  # the tour
+            ranges = namespace["data"].sensor("front_lidar").data
+            assert ranges.shape == (5760,) and (ranges > 0).any() and not namespace["sensors"].attached
