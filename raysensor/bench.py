@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 from .camera import DepthCamera
-from .check import IN_BAND, compare, mj_ray_reference
+from .check import IN_BAND, compare, mj_ray_reference, without_geoms
 from .hard_cases import hard_cases
 from .models import capsule_robots_model, mesh_robots_model, spheres_model, spheres_xml, terrain_model
 from .scene import Scene
@@ -133,7 +133,7 @@ def _supersample_rows(model, data, cam, width, height) -> list[Row]:
         # the fine grid's rays, reordered so that a pixel's k * k sub-rays are contiguous
         pnt, vec = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3)
                     for a in pixel_rays(model, data, cam, width * k, height * k))
-        ref = mj_ray_reference(model, data, pnt, vec, bodyexclude=camera.excluded_body(data))
+        ref = mj_ray_reference(model, data, pnt, vec, geomexclude=camera.excluded_geoms(data))
         cos = vec @ -data.cam_xmat[camera.camid].reshape(3, 3)[:, 2]  # depth = range * cos
         depth = np.where(ref.geomid >= 0, ref.dist * cos, np.inf).reshape(-1, k * k).min(axis=1)
         ours = frame.depth.ravel()
@@ -516,7 +516,7 @@ def _robot_table(scenes: list[RobotScene], width: int, height: int, repeat: int)
     import os
 
     threads = os.cpu_count() or 1
-    print(f"Robot models: float32, {width}x{height} DepthCamera (bodyexclude='auto'; mj_multiRay skips the same body); "
+    print(f"Robot models: float32, {width}x{height} DepthCamera (bodyexclude='auto'; mj_multiRay skips the same geoms); "
           f"raysensor uses {threads} threads, mj_multiRay 1; Warp's mesh_query_ray (one wp.Mesh of every "
           f"triangle in the world frame, planes as 2 triangles) as one launch on 1 thread and split over "
           f"{threads}; Mrays/s best / median of {repeat} alternating rounds")
@@ -528,9 +528,9 @@ def _robot_table(scenes: list[RobotScene], width: int, height: int, repeat: int)
         cam = DepthCamera(model, sc.camera, width, height)
         pnt, vec = pixel_rays(model, data, sc.camera, width, height)
         single_origin = np.allclose(pnt, pnt[0])
-        body = cam.excluded_body(data)
         fns = {"raysensor": lambda: cam.render(data).depth}
-        peer, peer_geomid = multiray(model, data, pnt[0], vec, body) if single_origin else (None, None)
+        peer, peer_geomid = multiray(without_geoms(model, cam.excluded_geoms(data)), data, pnt[0], vec) \
+            if single_origin else (None, None)
         if peer is not None:
             fns["mj_multiRay"] = peer
         warp1 = warp_mesh_peer(model, data, pnt[0], vec, 1) if single_origin else None
@@ -916,14 +916,55 @@ def sensors(args: argparse.Namespace) -> int:
                                 "mj_step + the sensors by hand": stepped("hand", True),
                                 "mj_step, sensors attached": stepped("attached")}, repeat)
         by_hand_time = times["mj_step + the sensors by hand"]
+        bare_by_hand = by_hand_time if not effects else bare_by_hand
         for name, t in times.items():
             rows.append([variant, name, f"{t / steps * 1e3:.3f}",
                          f"{(t - by_hand_time) / steps * 1e6:+.0f} us ({(t / by_hand_time - 1) * 100:+.1f}%)"])
+    rows += _rated(samples, width, height, repeat, bare_by_hand / steps)
     print(f"raysensor bench sensors: the demo scene with a declared VLP-16 lidar (16 x {samples} rays, on the robot "
           f"body) and a {width} x {height} depth camera; {steps} mj_step per timing, best of {repeat} interleaved "
-          "rounds\n")
+          "rounds; with interval=0.1 (10 Hz), mj_step over whole periods and mj_forward between ticks\n")
     print(format_table(["sensors", "per step", "ms", "vs by hand"], rows))
     return 0
+
+
+def _rated(samples: int, width: int, height: int, repeat: int, by_hand: float) -> list[list[str]]:
+    """Rows of :func:`sensors` for the same sensors (no effects) at ``interval=0.1``: ``mj_step`` per
+    step over whole periods (one cast each), and ``mj_forward`` between ticks (none), against
+    ``by_hand`` (seconds per step of mj_step + the sensors without effects, every step); and
+    ``mj_forward`` of the model without sensors."""
+    from . import mjcf
+    from .models import DEMO_XML
+
+    spec = mujoco.MjSpec.from_string(DEMO_XML)
+    mjcf.add_lidar(spec, "lidar", body="robot", pos=(0, 0, 0.3), pattern="vlp16", horizontal_samples=samples,
+                   interval=(0.1, 0))
+    mjcf.add_depth_camera(spec, "depth", camera="depth", width=width, height=height, interval=(0.1, 0))
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    data.qvel[0] = 0.5
+    period = max(1, round(0.1 / model.opt.timestep))
+
+    def step() -> None:
+        for _ in range(period):
+            mujoco.mj_step(model, data)
+
+    def forward() -> None:
+        for _ in range(period):
+            mujoco.mj_forward(model, data)
+
+    with mjcf.attach(model):
+        stepped = best_times({"mj_step": step}, repeat)["mj_step"] / period
+        mujoco.mj_forward(model, data)  # the tick that is due now, if any
+        forwarded = best_times({"mj_forward": forward}, repeat)["mj_forward"] / period
+    bare = mujoco.MjModel.from_xml_string(DEMO_XML)
+    bare_data = mujoco.MjData(bare)
+    alone = best_times({"mj_forward": lambda: [mujoco.mj_forward(bare, bare_data) for _ in range(period)]},
+                       repeat)["mj_forward"] / period
+    named = ((f"mj_step, sensors attached (per step over {period} steps)", stepped),
+             ("mj_forward between ticks, sensors attached", forwarded), ("mj_forward alone", alone))
+    return [["interval 0.1 s", name, f"{t * 1e3:.3f}", f"{(t - by_hand) * 1e6:+.0f} us ({(t / by_hand - 1) * 100:+.1f}%)"]
+            for name, t in named]
 
 
 def _sensors_args(parser: argparse.ArgumentParser) -> None:

@@ -46,7 +46,7 @@ _OBJ = mujoco.mjtObj
 # a declared sensor's objtype -> where it mounts (a body by its body frame, xpos/xmat, for body and xbody)
 MOUNTS = {int(_OBJ.mjOBJ_SITE): "site", int(_OBJ.mjOBJ_CAMERA): "camera", int(_OBJ.mjOBJ_BODY): "body",
           int(_OBJ.mjOBJ_XBODY): "body"}
-KIND_MOUNTS = {"lidar": ("site", "camera", "body"), "depth": ("camera",)}
+KIND_MOUNTS = {"lidar": ("site", "camera", "body"), "depth": ("camera", "site", "body")}
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1": patterns.os1, "spinning": patterns.spinning,
             "grid": patterns.grid}
 OUTPUT_DIMS = {"range": 1, "depth": 1, "geomid": 1, "normal": 3, "point": 3, "status": 1, "intensity": 1}
@@ -117,6 +117,31 @@ def _pairs(text: str) -> dict:
     return {(int(k) if k.isdigit() else k): float(v) for k, v in items}
 
 
+def _name_or_id(text: str) -> str | int:
+    return int(text) if text.lstrip("-").isdigit() else text
+
+
+def _names(text: str) -> tuple[str | int, ...]:
+    names = tuple(_name_or_id(w) for w in _words(text))
+    if not names:
+        raise ValueError
+    return names
+
+
+def _bodies(text: str) -> str | int | tuple[str | int, ...]:
+    return text if text == "auto" else -1 if text == "-1" else _names(text)
+
+
+def _interval(text: str) -> tuple[float, float]:
+    values = tuple(float(w) for w in _words(text))
+    if len(values) not in (1, 2):
+        raise ValueError
+    period, phase = values if len(values) == 2 else (values[0], 0.0)
+    if not (period > 0 and -period < phase <= 0):
+        raise ValueError
+    return period, phase
+
+
 INT, FLOAT, BOOL = Parser(int, "an integer"), Parser(float, "a number"), Parser(_bool, "true or false")
 PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8")
 
@@ -147,6 +172,11 @@ KEYS: dict[str, Key] = {
     "alignment": Key(("lidar",), _choice(("site", "yaw", "world")), "site", "the frame the pattern turns with"),
     "width": Key(("depth",), INT, "the camera's resolution, or 320", "image width in pixels"),
     "height": Key(("depth",), INT, "the camera's resolution, or 240", "image height in pixels"),
+    "fovy": Key(("depth",), FLOAT, "45", "on a site or body: the vertical field of view in degrees"),
+    "sensorsize": Key(("depth",), _floats(2), "-", "on a site or body: sensor size x,y (length units), with focal"),
+    "focal": Key(("depth",), _floats(2), "-", "on a site or body: focal length x,y (length units)"),
+    "principal": Key(("depth",), _floats(2), "0,0", "on a site or body: principal point offset x,y from the image "
+                     "centre (length units)"),
     "supersample": Key(("depth",), INT, "1", "k x k rays per pixel, the nearest kept"),
     "pos": Key(_BOTH, _floats(3), "0,0,0", "offset in the object's frame (metres)"),
     "quat": Key(_BOTH, _floats(4), "1,0,0,0", "orientation in the object's frame (w,x,y,z)"),
@@ -156,8 +186,16 @@ KEYS: dict[str, Key] = {
     "geomgroup": Key(_BOTH, Parser(_groups, "geom groups 0-5, e.g. 0,1,2"), "every group",
                      "the geom groups the rays see"),
     "flg_static": Key(_BOTH, BOOL, "true", "see geoms welded to the world (mj_ray's flg_static)"),
-    "bodyexclude": Key(_BOTH, Parser(lambda t: int(t) if t.lstrip("-").isdigit() else t, "auto, -1 or a body"),
-                       "auto", "the body the rays skip: auto, -1 (none) or a body name or id"),
+    "bodyexclude": Key(_BOTH, Parser(_bodies, "auto, -1 or bodies (names or ids), e.g. base,arm"), "auto",
+                       "the bodies whose geoms the rays skip: auto (the geoms the sensor sits inside), -1 (none), "
+                       "or bodies"),
+    "subtree": Key(_BOTH, Parser(_name_or_id, "a body name or id"), "-", "a body whose geoms, and its descendants', "
+                   "the rays skip (a whole robot)"),
+    "geomexclude": Key(_BOTH, Parser(_names, "geoms (names or ids), e.g. lens,mount"), "-", "geoms the rays skip"),
+    "min_range": Key(_BOTH, FLOAT, "0", "hits nearer than this (metres) read as no return"),
+    "interval": Key(_BOTH, Parser(_interval, "period[,phase] in seconds, period > 0, -period < phase <= 0"), "-",
+                    "cast only every period seconds, holding the values between (MuJoCo's sensor interval; the "
+                    "sensor's own interval attribute, set with MjSpec, works too)"),
     "seed": Key(_BOTH, INT, "the sensor's id", "the effects' random seed"),
     "precision": Key(_BOTH, _choice(("float32", "float64")), "float32", "the cast's precision"),
 }
@@ -306,7 +344,8 @@ def _pattern(options: dict) -> patterns.Pattern:
 
 
 def _rays(kind: str, options: dict, effects: tuple, resolution) -> tuple[int, int]:
-    """(rays or pixels, returns per ray) of a declaration; ``resolution``: the camera's (a depth sensor)."""
+    """(rays or pixels, returns per ray) of a declaration; ``resolution``: the camera's (a depth sensor;
+    (1, 1), none declared, for one on a site or body)."""
     div = next((e for e in effects if isinstance(e, fx.BeamDivergence)), None)
     returns = div.max_returns if div is not None and div.mode == "all" else 1
     if kind == "lidar":
@@ -333,25 +372,26 @@ class Declaration:
     stage: int
     nray: int
     returns: int
+    interval: tuple[float, float] = (0.0, 0.0)  # (period, phase) in seconds; period 0: every call
 
     def make(self, model: mujoco.MjModel, device: str = "cpu") -> Lidar | DepthCamera:
         """The configured :class:`~raysensor.Lidar` or :class:`~raysensor.DepthCamera`."""
         where, obj = self.mount
         opt = self.options
         with _naming(self.name):
-            body = opt.get("bodyexclude", "auto")
-            if isinstance(body, str) and body != "auto":
-                body = mujoco.mj_name2id(model, _OBJ.mjOBJ_BODY, body)
-                if body < 0:
-                    raise ValueError(f"bodyexclude={opt['bodyexclude']}: the model has no such body")
             common = dict(pos=opt.get("pos"), quat=opt.get("quat"), geomgroup=opt.get("geomgroup"),
-                          flg_static=opt.get("flg_static", True), bodyexclude=body, effects=list(self.effects),
+                          flg_static=opt.get("flg_static", True), bodyexclude=opt.get("bodyexclude", "auto"),
+                          subtree=opt.get("subtree"), geomexclude=opt.get("geomexclude", ()),
+                          min_range=opt.get("min_range"), effects=list(self.effects),
                           seed=opt["seed"], precision=opt.get("precision", "float32"), device=device)
             if self.kind == "lidar":
                 return Lidar(model, pattern=_pattern(opt), alignment=opt.get("alignment", "site"), **{where: obj},
                              **common)
-            return DepthCamera(model, obj, opt.get("width"), opt.get("height"), supersample=opt.get("supersample", 1),
-                               **common)
+            lens = {k: opt[k] for k in ("fovy", "sensorsize", "focal", "principal") if k in opt}
+            camera = obj if where == "camera" else None
+            mount = {} if where == "camera" else {where: obj}
+            return DepthCamera(model, camera, opt.get("width"), opt.get("height"),
+                               supersample=opt.get("supersample", 1), **mount, **lens, **common)
 
 
 def _texts(model: mujoco.MjModel) -> dict[str, str]:
@@ -378,8 +418,8 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     objtype = int(model.sensor_objtype[s])
     if MOUNTS.get(objtype) not in KIND_MOUNTS[kind]:
         what = mujoco.mjtObj(objtype).name.removeprefix("mjOBJ_").lower()
-        _fail(name, f"a {kind} mounts on objtype {' or '.join(map(repr, KIND_MOUNTS[kind]))}, not {what!r}"
-                    + (" (its intrinsics are the camera's)" if kind == "depth" else " (body: its body frame)"))
+        _fail(name, f"a {kind} mounts on objtype {' or '.join(map(repr, KIND_MOUNTS[kind]))}, not {what!r} "
+                    "(body: its body frame)")
     if model.sensor_datatype[s] != _REAL:
         _fail(name, "datatype must be 'real' (a miss reads -1)")
     if model.sensor_noise[s] > 0:
@@ -389,14 +429,25 @@ def _declare(model: mujoco.MjModel, name: str, text: str) -> Declaration:
     options.setdefault("seed", s)
     obj = int(model.sensor_objid[s])
     with _naming(name):
-        nray, returns = _rays(kind, options, effects, model.cam_resolution[obj] if kind == "depth" else None)
+        on_camera = MOUNTS[objtype] == "camera"
+        lens = [k for k in ("fovy", "sensorsize", "focal", "principal") if k in options]
+        if kind == "depth" and on_camera and lens:
+            raise ValueError(f"{', '.join(lens)}: a depth sensor on a camera has the camera's intrinsics")
+        nray, returns = _rays(kind, options, effects,
+                              (model.cam_resolution[obj] if on_camera else (1, 1)) if kind == "depth" else None)
     per_ray = sum(OUTPUT_DIMS[o] for o in outputs)
     dim = nray * returns * per_ray
     if model.sensor_dim[s] != dim:
         rays = f"{nray} {'rays' if kind == 'lidar' else 'pixels'}" + (f" x {returns} returns" if returns > 1 else "")
         _fail(name, f"dim is {int(model.sensor_dim[s])}; it must be {dim} = {rays} x {per_ray} ({', '.join(outputs)})")
+    interval = options.pop("interval", (0.0, 0.0))
+    own = tuple(float(v) for v in getattr(model, "sensor_interval", np.zeros((model.nsensor, 2)))[s])
+    if own[0] > 0:
+        if interval[0] > 0:
+            _fail(name, "interval is given twice: by the sensor's interval attribute and by the text")
+        interval = own
     return Declaration(name, s, kind, text, (MOUNTS[objtype], obj), options, effects, outputs, int(model.sensor_adr[s]),
-                       dim, int(model.sensor_needstage[s]), nray, returns)
+                       dim, int(model.sensor_needstage[s]), nray, returns, interval)
 
 
 def declarations(model: mujoco.MjModel) -> dict[str, Declaration]:
@@ -550,7 +601,9 @@ class AttachedSensors(Mapping):
 
     Each sensor's random draws are keyed by its seed, the world (:meth:`set_world`; 0 by default) and
     the step (:func:`step_of`). ``errors`` holds, by sensor name, the last error a sensor raised inside
-    the callback (its slots then read NaN; a RuntimeWarning says so the first time).
+    the callback while it still fails (its slots then read NaN; a RuntimeWarning says so the first
+    time). A sensor with an interval casts only when it is due and holds its values between (see
+    :meth:`_due`).
     """
 
     def __init__(self, model: mujoco.MjModel, declared: dict[str, Declaration], device: str) -> None:
@@ -563,8 +616,10 @@ class AttachedSensors(Mapping):
             sensor = self._sensors[name]
             self._stages.setdefault(d.stage, {}).setdefault(_scene_key(sensor.scene), []).append((d, sensor))
         self._worlds: dict[int, tuple[weakref.ref, int]] = {}
+        self._rates: dict[int, tuple[weakref.ref, dict[str, list]]] = {}  # per MjData, see _due
         self._lock = threading.Lock()
         self.errors: dict[str, str] = {}
+        self._warned: set[str] = set()
 
     def __getitem__(self, name: str) -> Lidar | DepthCamera:
         if name not in self._sensors:
@@ -594,10 +649,11 @@ class AttachedSensors(Mapping):
         self._worlds[data._address] = (weakref.ref(data), int(index))
 
     def _fill(self, data: mujoco.MjData, stage: int) -> None:
-        """The callback's work for one stage: cast this stage's sensors and write their values. Sensors
-        that cast with the same filters are cast in one launch (:meth:`raysensor.Scene.cast_frames`),
-        each about its own origin, so each reads what it would alone; a sensor with MotionDistortion
-        or per-ray origins casts on its own."""
+        """The callback's work for one stage: cast this stage's sensors that are due (see
+        :meth:`_due`) and write their values; the others' held values are written back. Sensors that
+        cast with the same filters are cast in one launch (:meth:`raysensor.Scene.cast_frames`), each
+        about its own origin, so each reads what it would alone; a sensor with MotionDistortion or
+        per-ray origins casts on its own."""
         groups = self._stages.get(stage)
         if not groups:
             return
@@ -605,40 +661,82 @@ class AttachedSensors(Mapping):
         world = entry[1] if entry is not None and entry[0]() is data else 0
         with self._lock:  # the sensors' frame counters are set per call
             step = step_of(self.model, data)
+            held = []  # (declaration, rate state) of the due sensors with an interval
             for entries in groups.values():
-                parts = []  # (declaration, (frame, effects, finish)) of the sensors cast together
+                parts: dict[tuple, list] = {}  # by the geoms they skip: (declaration, (frame, effects, finish))
                 for d, sensor in entries:
+                    if d.interval[0] > 0:
+                        rate = self._due(d, data)
+                        if rate is None:
+                            continue
+                        held.append((d, rate))
                     try:
                         sensor.frame = step
                         part = sensor.frame_cast(data, world)  # None: the frame counter left as set
                         if part is None:
                             result = sensor.scan(data, world=world) if d.kind == "lidar" else \
                                 sensor.render(data, world=world)
-                            data.sensordata[d.adr:d.adr + d.dim] = values(d, result)
+                            self._write(d, data, values(d, result))
                         else:
-                            parts.append((d, part))
+                            parts.setdefault(part[3], []).append((d, part[:3]))
                     except Exception as err:  # noqa: BLE001 - the callback cannot raise: NaN and a warning
                         self._failed(d, data, err)
-                if not parts:
-                    continue
                 scene = entries[0][1].scene
-                try:
-                    hits = scene.cast_frames([frame for _, (frame, _, _) in parts],
-                                             effects=[effects for _, (_, effects, _) in parts], poses=scene.posed(data))
-                except Exception as err:  # noqa: BLE001
-                    for d, _ in parts:
-                        self._failed(d, data, err)
-                    continue
-                for (d, (_, _, finish)), h in zip(parts, hits):
-                    try:
-                        data.sensordata[d.adr:d.adr + d.dim] = values(d, finish(h))
-                    except Exception as err:  # noqa: BLE001
-                        self._failed(d, data, err)
+                for skip, cast in parts.items():
+                    self._cast_together(scene, data, skip, cast)
+            for d, rate in held:
+                rate[1] = data.sensordata[d.adr:d.adr + d.dim].copy()
+
+    def _due(self, d: Declaration, data: mujoco.MjData) -> list | None:
+        """For a sensor with an interval (period, phase): its rate state ``[tick, held values, time]`` in
+        ``data`` when it is due, advanced by one period; else None, its held values written back.
+
+        MuJoCo's rule for its own sensors (4.1): the last tick starts at ``phase`` (``-period`` for phase
+        0, so the first cast is at time 0); a sensor is due when ``tick + period <= time``, and each due
+        call advances ``tick`` by exactly one period. Between ticks the values cast last are held (zeros
+        before the first). MuJoCo advances the tick in mj_step only; here a due mj_forward or mj_inverse
+        advances it too (the next mj_step at that time holds what it cast). Time going back (a reset)
+        starts the state anew, as mj_resetData does for MuJoCo's own."""
+        period, phase = d.interval
+        states = self._rates.get(data._address)
+        if states is None or states[0]() is not data:
+            states = self._rates[data._address] = (weakref.ref(data), {})
+        rate = states[1].get(d.name)
+        if rate is None or data.time < rate[2]:
+            rate = states[1][d.name] = [phase if phase < 0 else -period, np.zeros(d.dim), data.time]
+        rate[2] = data.time
+        if rate[0] + period <= data.time:
+            rate[0] += period
+            return rate
+        data.sensordata[d.adr:d.adr + d.dim] = rate[1]
+        return None
+
+    def _write(self, d: Declaration, data: mujoco.MjData, value: np.ndarray) -> None:
+        data.sensordata[d.adr:d.adr + d.dim] = value
+        self.errors.pop(d.name, None)  # recovered
+
+    def _cast_together(self, scene, data: mujoco.MjData, skip: tuple[int, ...], parts: list) -> None:
+        """Cast the frames of sensors that skip the same geoms in one launch and write their values."""
+        try:
+            hits = scene.cast_frames([frame for _, (frame, _, _) in parts],
+                                     effects=[effects for _, (_, effects, _) in parts],
+                                     poses=scene.posed(data, geomexclude=skip))
+        except Exception as err:  # noqa: BLE001
+            for d, _ in parts:
+                self._failed(d, data, err)
+            return
+        for (d, (_, _, finish)), h in zip(parts, hits):
+            try:
+                self._write(d, data, values(d, finish(h)))
+            except Exception as err:  # noqa: BLE001
+                self._failed(d, data, err)
 
     def _failed(self, d: Declaration, data: mujoco.MjData, err: Exception) -> None:
-        """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors."""
+        """A sensor that failed in the callback reads NaN, warns once and leaves its message in errors
+        (until it reads values again)."""
         data.sensordata[d.adr:d.adr + d.dim] = np.nan
-        if d.name not in self.errors:
+        if d.name not in self._warned:
+            self._warned.add(d.name)
             _warn(f"raysensor sensor {d.name!r} failed at t={data.time:g}: {err}; its sensordata reads NaN")
         self.errors[d.name] = str(err)
 
@@ -711,6 +809,27 @@ def _effect_words(effects: Sequence) -> list[str]:
     return words
 
 
+def _spinning_keys(pattern: patterns.Pattern) -> dict:
+    """The text's keys for a :class:`~raysensor.patterns.Pattern` made by ``spinning`` (or a preset): its
+    rings' elevations, samples and horizontal field of view, checked to rebuild it exactly."""
+    samples = int(np.count_nonzero(pattern.ring == pattern.ring[0]))
+    elevations = pattern.elevation[::samples].tolist()
+    az = pattern.azimuth[:samples]
+    fov = 360.0 if np.array_equal(az, -180.0 + 360.0 * np.arange(samples) / samples) else float(az[-1] - az[0])
+    keys = dict(pattern="spinning", elevations=elevations, horizontal_samples=samples)
+    if fov != 360.0:
+        keys["horizontal_fov"] = fov
+    try:
+        rebuilt = patterns.spinning(elevations=elevations, horizontal_samples=samples, horizontal_fov=fov)
+    except ValueError:
+        rebuilt = None
+    if rebuilt is None or len(rebuilt) != len(pattern) or not np.array_equal(rebuilt.directions, pattern.directions) \
+            or np.any(pattern.origins):
+        raise ValueError("pattern: the model file's text holds a preset or a spinning() pattern; this Pattern is "
+                         "neither (build the Lidar in Python to cast custom rays)")
+    return keys
+
+
 def _add(spec: mujoco.MjSpec, name: str, kind: str, mount: tuple[str, str], effects: Sequence, noise: float,
          cutoff: float, needstage: str, keys: dict) -> mujoco.MjsSensor:
     if not isinstance(spec, mujoco.MjSpec):
@@ -718,19 +837,24 @@ def _add(spec: mujoco.MjSpec, name: str, kind: str, mount: tuple[str, str], effe
     if needstage not in STAGES:
         raise ValueError(f"needstage must be one of {list(STAGES)}, got {needstage!r}")
     where, objname = mount
+    if isinstance(keys.get("pattern"), patterns.Pattern):
+        given = [k for k in PATTERN_KEYS if keys.get(k) is not None]
+        if given:
+            raise ValueError(f"pattern: a Pattern object carries its own rays; drop {', '.join(given)}")
+        keys = {**keys, **_spinning_keys(keys.pop("pattern"))}
     if "geomgroup" in keys and keys["geomgroup"] is not None:  # the Python API's 6 flags -> the text's groups
         keys["geomgroup"] = [g for g, on in enumerate(keys["geomgroup"]) if on]
     words = [kind] + [f"{k}={_format(v)}" for k, v in keys.items() if v is not None] + _effect_words(effects)
     text = " ".join(words)
     kind, options, parsed, outputs = parse(text, name)
-    resolution = None
-    if kind == "depth":
-        cam = spec.camera(objname)
-        if cam is None:
-            raise ValueError(f"raysensor sensor {name!r}: the spec has no camera {objname!r}")
-        resolution = cam.resolution
+    found = {"site": spec.site, "camera": spec.camera, "body": spec.body}[where](objname)
+    if found is None:
+        raise ValueError(f"raysensor sensor {name!r}: the spec has no {where} {objname!r}")
+    if spec.sensor(name) is not None or spec.text(PREFIX + name) is not None:
+        raise ValueError(f"raysensor sensor {name!r}: the spec has a sensor or text of that name already")
     with _naming(name):
-        nray, returns = _rays(kind, options, parsed, resolution)
+        nray, returns = _rays(kind, options, parsed, found.resolution if kind == "depth" and where == "camera"
+                              else (1, 1))
     objtype = {"site": _OBJ.mjOBJ_SITE, "camera": _OBJ.mjOBJ_CAMERA, "body": _OBJ.mjOBJ_BODY}[where]
     sensor = spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_USER, objtype=objtype, objname=objname,
                              needstage=STAGES[needstage], datatype=mujoco.mjtDataType.mjDATATYPE_REAL,
@@ -746,15 +870,23 @@ def add_lidar(spec: mujoco.MjSpec, name: str, *, site: str | None = None, body: 
     with the ``dim`` it needs, and its ``raysensor:NAME`` text. ``keys`` are the text's keys with
     Python values (``pattern="spinning", channels=16, vertical_fov=(-15, 15), pos=(0, 0, 0.3)``;
     ``geomgroup`` as the Python API's 6 flags); ``effects`` are :mod:`raysensor.effects` objects;
-    ``noise`` (range noise, metres) and ``cutoff`` are the sensor's attributes. Returns the sensor."""
+    ``noise`` (range noise, metres) and ``cutoff`` are the sensor's attributes; ``pattern`` may be a preset's
+    name or a :class:`~raysensor.patterns.Pattern` from ``spinning`` or a preset. Returns the sensor."""
     mounts = [(k, v) for k, v in (("site", site), ("body", body), ("camera", camera)) if v is not None]
     if len(mounts) != 1:
         raise ValueError(f"add_lidar: give one of site=, body= or camera=, got {[k for k, _ in mounts] or 'none'}")
     return _add(spec, name, "lidar", mounts[0], effects, noise, cutoff, needstage, keys)
 
 
-def add_depth_camera(spec: mujoco.MjSpec, name: str, *, camera: str, effects: Sequence = (), noise: float = 0.0,
-                     cutoff: float = 0.0, needstage: str = "pos", **keys) -> mujoco.MjsSensor:
+def add_depth_camera(spec: mujoco.MjSpec, name: str, *, camera: str | None = None, site: str | None = None,
+                     body: str | None = None, effects: Sequence = (), noise: float = 0.0, cutoff: float = 0.0,
+                     needstage: str = "pos", **keys) -> mujoco.MjsSensor:
     """Declare a depth camera on the spec's ``camera`` (its intrinsics; ``width``/``height`` default to
-    its resolution) with the ``dim`` it needs; otherwise as :func:`add_lidar`."""
-    return _add(spec, name, "depth", ("camera", camera), effects, noise, cutoff, needstage, keys)
+    its resolution), or on a ``site`` or ``body`` with intrinsics of its own (``fovy=``, or
+    ``sensorsize=`` and ``focal=``; 320 x 240 by default), with the ``dim`` it needs; otherwise as
+    :func:`add_lidar`."""
+    mounts = [(k, v) for k, v in (("camera", camera), ("site", site), ("body", body)) if v is not None]
+    if len(mounts) != 1:
+        raise ValueError(f"add_depth_camera: give one of camera=, site= or body=, got "
+                         f"{[k for k, _ in mounts] or 'none'}")
+    return _add(spec, name, "depth", mounts[0], effects, noise, cutoff, needstage, keys)

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from .assets import TriangleSets
-from .guards import RebuildOnLoad, check_threads, warn
+from .guards import RebuildOnLoad, check_threads, same_model, warn
 from .cast import (BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, morton_order, ray_kernel,
                    refit_tree, tile_count)
 from .effects import params_struct
@@ -230,7 +230,8 @@ class Scene(RebuildOnLoad):
     never hit, as in mj_ray; a warning names it once.
 
     A Scene pickles as its model and arguments and is rebuilt on load (it then needs an ``update``);
-    it accepts only MjData made from its own model (``data.model is scene.model``).
+    it accepts only MjData made from its own model or an equal copy of it (same sizes and structure,
+    as a pickled MjData's model is).
     """
 
     def __init__(self, model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1,
@@ -253,9 +254,9 @@ class Scene(RebuildOnLoad):
         self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._scalar, self.device)
         self._tables: dict[bytes, _Table] = {}
         self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
-        self._tree_cache = None  # (table, leaf order, key, tree): the culling tree and the poses it fits
+        self._tree_cache: dict = {}  # table -> (leaf order, key, tree): its culling tree and the poses it fits
         self._nonfinite_warned: set[int] = set()
-        self._shape_cache: _Shape | None = None  # see _shape
+        self._shape_cache: dict = {}  # table -> _Shape (see _shape)
         table = self._table()
         if table.skipped:
             what = ", ".join(f"{n} {t}" for t, n in table.skipped.items())
@@ -281,9 +282,11 @@ class Scene(RebuildOnLoad):
         self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
         self._poses: Poses | None = None
 
-    def _table(self) -> _Table:
-        """The table for the model's visibility and groups as they are now."""
+    def _table(self, geomexclude: Sequence[int] = ()) -> _Table:
+        """The table for the model's visibility and groups as they are now, without the geoms
+        ``geomexclude`` (ids)."""
         mask = geom_mask(self.model, self.geomgroup, self.flg_static, self.bodyexclude)
+        mask[list(geomexclude)] = False
         key = mask.tobytes()
         table = self._tables.get(key)
         if table is None:
@@ -319,10 +322,10 @@ class Scene(RebuildOnLoad):
     def _check_data(self, data) -> None:
         if not isinstance(data, mujoco.MjData):
             raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        if data.model is not self.model:
+        if not same_model(data.model, self.model):
             raise ValueError("data belongs to another model (data.model is not the MjModel this Scene or sensor "
-                             "was built with): make it with mujoco.MjData(model) from that model (after unpickling "
-                             "a Scene or sensor, from its .model)")
+                             "was built with, nor an equal copy of it): make it with mujoco.MjData(model) from that "
+                             "model (after unpickling a Scene or sensor, from its .model)")
 
     def update(self, data: mujoco.MjData | Sequence[mujoco.MjData],
                end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> None:
@@ -331,16 +334,18 @@ class Scene(RebuildOnLoad):
         self._poses = self.posed(data, end)
 
     def posed(self, data: mujoco.MjData | Sequence[mujoco.MjData],
-              end: mujoco.MjData | Sequence[mujoco.MjData] | None = None) -> Poses:
+              end: mujoco.MjData | Sequence[mujoco.MjData] | None = None, *,
+              geomexclude: Sequence[int] = ()) -> Poses:
         """The geoms' state from one MjData or a sequence (a batch of worlds), to pass as ``poses=`` to
         :meth:`cast` / :meth:`cast_frame` (what :meth:`update` stores for them).
 
         The caller has run ``mj_forward`` or ``mj_kinematics`` on each. With ``end`` (the same worlds at
         a later time), casts take each ray's ``time`` in [0, 1] between the two states: geoms move
         linearly from ``data``'s pose to ``end``'s and turn by slerp (motion distortion).
+        geomexclude: geom ids that this state's casts skip (a sensor's exclusion; trusted, not checked).
         """
         worlds, batched = self._worlds(data, "data")
-        table = self._table()
+        table = self._table(geomexclude)
         shape = self._shape(table)
         ids = table.ids
         xpos, xmat = _poses(worlds, ids)
@@ -365,8 +370,8 @@ class Scene(RebuildOnLoad):
     def _shape(self, table: "_Table") -> "_Shape":
         """What the cast needs of the model's geom sizes and triangle sets, rebuilt when they change."""
         self._sets.refresh()
-        model, assets, cached = self.model, self._sets.assets(), self._shape_cache
-        if (cached is not None and cached.table is table and cached.assets is assets
+        model, assets, cached = self.model, self._sets.assets(), self._shape_cache.get(table)
+        if (cached is not None and cached.assets is assets
                 and np.array_equal(cached.geom_size, model.geom_size)
                 and np.array_equal(cached.geom_rbound, model.geom_rbound)):
             return cached
@@ -384,11 +389,10 @@ class Scene(RebuildOnLoad):
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         dev, s, dt = self.device, self._scalar, self._np_dtype
-        self._shape_cache = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
-                                   wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
-                                   wp.array(cut.astype(dt), dtype=s, device=dev),
-                                   bool((cut >= 0).any()))
-        return self._shape_cache
+        shape = self._shape_cache[table] = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
+                                                  wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
+                                                  wp.array(cut.astype(dt), dtype=s, device=dev), bool((cut >= 0).any()))
+        return shape
 
     def _warn_nonfinite(self, geoms: np.ndarray) -> None:
         new = [int(g) for g in geoms if int(g) not in self._nonfinite_warned]
@@ -410,12 +414,12 @@ class Scene(RebuildOnLoad):
         pos = xpos[:, k0:]
         move = None if xpos_end is None else xpos_end[:, k0:] - pos
         key = (rbound, pos, move, finite)  # rbound: _shape's array, the same object while sizes are
-        cached = self._tree_cache
-        fresh = cached is None or cached[0] is not table or len(cached[1]) != nw
-        if not fresh and cached[2][0] is rbound and all(
+        cached = self._tree_cache.get(table)
+        fresh = cached is None or len(cached[0]) != nw
+        if not fresh and cached[1][0] is rbound and all(
                 (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
-                for a, b in zip(cached[2][1:], key[1:])):
-            return cached[3]
+                for a, b in zip(cached[1][1:], key[1:])):
+            return cached[2]
         # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
         # a geom with a non-finite pose is left out of the tree (radius -inf)
         radius = np.broadcast_to(rbound[k0:], pos.shape[:2])
@@ -425,10 +429,10 @@ class Scene(RebuildOnLoad):
         if finite is not None:
             ok = finite[:, k0:]
             radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
-        order = morton_order(centre) if fresh else cached[1]
+        order = morton_order(centre) if fresh else cached[0]
         member_pos, member_radius, node_pos, node_radius = refit_tree(order, centre, radius)
         tree = (order + np.int32(k0), node_pos, node_radius, member_pos, member_radius)
-        self._tree_cache = (table, order, key, tree)
+        self._tree_cache[table] = (order, key, tree)
         return tree
 
     def cast(self, pnt, vec, *, bodyexclude=None, time=None, threads: int | None = None,
