@@ -226,6 +226,8 @@ class MotionDistortion:
 
     rotation_rate (Lidar, Hz > 0): the pattern spins counter-clockwise about the site's z at this rate,
     starting at its first ray's azimuth: a ray's time is its azimuth offset / (360 deg x rate).
+    Neither (Lidar): each ray's time is the pattern's own (``Pattern.time``, as a
+    :class:`~raysensor.patterns.ScanSequence`'s frames have).
     readout_time (DepthCamera, seconds >= 0): a rolling shutter reads the rows top to bottom over this
     time: row r's time is r / height x readout_time.
     """
@@ -234,11 +236,12 @@ class MotionDistortion:
     readout_time: float | None = None
 
     def __post_init__(self) -> None:
-        if (self.rotation_rate is None) == (self.readout_time is None):
-            raise ValueError("MotionDistortion takes one of rotation_rate (a lidar) or readout_time (a camera)")
+        if self.rotation_rate is not None and self.readout_time is not None:
+            raise ValueError("MotionDistortion takes one of rotation_rate (a lidar) or readout_time (a camera), "
+                             "or neither (a lidar whose pattern has per-ray time)")
         if self.rotation_rate is not None:
             _validate(self, rotation_rate=dict(low=0.0, strict_low=True))
-        else:
+        elif self.readout_time is not None:
             _validate(self, readout_time=dict(low=0.0))
 
 

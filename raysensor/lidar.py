@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import cached_property
 
 import mujoco
 import numpy as np
 
 from .cast import PRECISIONS
+from . import cloud
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
-from .patterns import Pattern, as_pattern
+from .patterns import Pattern, ScanSequence, as_pattern
 from .guards import RebuildOnLoad
 from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
 from .mount import Mount, MountedSensor
@@ -18,6 +20,21 @@ from .scene import Readings, Scene
 
 
 ALIGNMENTS = ("site", "yaw", "world")
+
+
+@dataclass(frozen=True, eq=False)
+class _Rays:
+    """One frame's cast rays: the pattern's, or with BeamDivergence each beam's sub-rays (beam-major),
+    site frame; ``offsets`` / ``offset_of_ray``: with MotionDistortion, the distinct ray times (s) and
+    each ray's index into them."""
+
+    pattern: Pattern
+    rays: np.ndarray
+    origins: np.ndarray
+    directions: np.ndarray  # rays in the kernel's precision
+    shared_origin: bool
+    offsets: np.ndarray | None
+    offset_of_ray: np.ndarray | None
 
 
 class Scan:
@@ -40,12 +57,15 @@ class Scan:
     time: with MotionDistortion each ray's time in seconds (``data.time`` + its offset in the sweep),
       else None; then ``points`` are in the site frame at that time (as a spinning lidar reports
       them) and ``points_world`` use the site's pose at that time.
+    bodyid, matid, group: int32 labels of each return's geom (MuJoCo's geom_bodyid, geom_matid,
+      geom_group), -1 where there is no return.
     range (without effects), points and points_world are computed on first access.
     """
 
     def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pattern: Pattern,
                  site_xpos: np.ndarray, site_xmat: np.ndarray, status: np.ndarray | None = None,
-                 intensity: np.ndarray | None = None, multi: bool = False, time: np.ndarray | None = None) -> None:
+                 intensity: np.ndarray | None = None, multi: bool = False, time: np.ndarray | None = None,
+                 model: mujoco.MjModel | None = None) -> None:
         # dist: the effects' readings, or without effects (status None) the cast's own array, whose
         # entries where geomid is -1 become +inf (in place) on first access to range
         self._dist, self.geomid, self.normal, self.pattern = dist, geomid, normal, pattern
@@ -53,6 +73,7 @@ class Scan:
         self._pos, self._rot = site_xpos, site_xmat  # (..., 3), (..., 3, 3) of the scanned poses
         self.time = time  # with motion, the poses are per ray: (..., N, 3), (..., N, 3, 3)
         self._multi = multi  # a trailing axis of returns per beam (BeamDivergence mode "all")
+        self.model = model
 
     @cached_property
     def range(self) -> np.ndarray:
@@ -90,6 +111,43 @@ class Scan:
     @property
     def ring(self) -> np.ndarray:
         return self.pattern.ring
+
+    @property
+    def bodyid(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "bodyid")
+
+    @property
+    def matid(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "matid")
+
+    @property
+    def group(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "group")
+
+    def cloud(self, frame: str = "sensor", misses: str = "drop", labels=(), world: int | None = None) -> np.ndarray:
+        """The returns as a (M,) numpy structured array with a ROS PointCloud2's Velodyne/Ouster fields:
+        x, y, z (float32, metres; ``frame`` "sensor": :attr:`points`, "world": :attr:`points_world`),
+        intensity (float32; 0 without the Intensity effect), ring (uint16), time (float32, seconds from
+        the scan's first ray: MotionDistortion's or the pattern's per-ray time, else 0), then the int32
+        ``labels`` asked for (geomid, bodyid, matid, group). ``misses="drop"`` keeps returns only;
+        ``"nan"`` keeps every ray, NaN x, y, z where there is none. A batch's scan needs ``world``."""
+        labels = cloud.check_options(frame, misses, labels)
+        batched = self.geomid.ndim == (3 if self._multi else 2)
+        if batched == (world is None):
+            raise ValueError("world: a batch's scan needs the world index of its cloud; a single scan takes none")
+
+        def one(a):
+            return a if a is None or not batched else a[world]
+
+        extra = (lambda a: a[:, None]) if self._multi else (lambda a: a)  # per beam -> per return
+        time = self.pattern.time
+        if self.time is not None:
+            time = one(self.time)
+            time = time - time.min()
+        ring = extra(self.pattern.ring)
+        xyz = one(self.points if frame == "sensor" else self.points_world)
+        return cloud.structured(xyz, one(self.intensity), ring, None if time is None else extra(time), one(self.hit),
+                                {n: one(getattr(self, n)) for n in labels}, misses)
 
     @property
     def azimuth(self) -> np.ndarray:
@@ -171,6 +229,7 @@ class Lidar(MountedSensor, RebuildOnLoad):
         self.site = self.mount.id if kind == "site" else None
         if pattern is None:
             raise TypeError("Lidar needs a pattern: a raysensor.patterns.Pattern or an (N, 3) array of directions")
+        self.sequence = pattern if isinstance(pattern, ScanSequence) else None  # a new pattern each frame
         self.pattern = as_pattern(pattern)
         self.min_range = _range_limit("min_range", min_range)
         self.max_range = _range_limit("max_range", max_range)
@@ -184,23 +243,37 @@ class Lidar(MountedSensor, RebuildOnLoad):
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
         if self.motion is not None:
-            if self.motion.rotation_rate is None:
-                raise ValueError("a Lidar's MotionDistortion takes rotation_rate (Hz), not readout_time")
+            if self.motion.readout_time is not None:
+                raise ValueError("a Lidar's MotionDistortion takes rotation_rate (Hz) or the pattern's time, "
+                                 "not readout_time")
+            if self.motion.rotation_rate is None and self.pattern.time is None:
+                raise ValueError("MotionDistortion() without rotation_rate needs a pattern with per-ray time "
+                                 "(a raysensor.patterns.ScanSequence)")
             if alignment != "site" or (self.effects is not None and self.effects.divergence is not None):
                 raise ValueError("MotionDistortion works with alignment='site' and without BeamDivergence")
-            # seconds after the sweep starts: the azimuth turned from the first ray, counter-clockwise
-            turned = np.mod(self.pattern.azimuth - self.pattern.azimuth[0], 360.0)
-            self._offsets, self._offset_of_ray = np.unique(turned / 360.0 / self.motion.rotation_rate,
-                                                           return_inverse=True)
         if self.effects is not None and (min_range is not None or max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
         self.frame = 0
+        self._precision = precision
+        self._fixed = self._prepare_rays(self.pattern)
+
+    def _prepare_rays(self, pattern: Pattern) -> _Rays:
         div = None if self.effects is None else self.effects.divergence
-        # the cast's site-frame rays: the pattern's, or with BeamDivergence each beam's sub-rays (beam-major)
-        self._rays = self.pattern.directions if div is None else cone_rays(self.pattern.directions, div)
-        self._origins = self.pattern.origins if div is None else np.repeat(self.pattern.origins, div.subrays, axis=0)
-        self._directions = self._rays.astype(PRECISIONS[precision][1])  # in the kernel's precision, converted once
-        self._shared_origin = not np.any(self.pattern.origins)
+        rays = pattern.directions if div is None else cone_rays(pattern.directions, div)
+        origins = pattern.origins if div is None else np.repeat(pattern.origins, div.subrays, axis=0)
+        offsets = offset_of_ray = None
+        if self.motion is not None:  # seconds after the sweep starts
+            if self.motion.rotation_rate is None:
+                time = pattern.time
+            else:  # the azimuth turned from the first ray, counter-clockwise
+                time = np.mod(pattern.azimuth - pattern.azimuth[0], 360.0) / 360.0 / self.motion.rotation_rate
+            offsets, offset_of_ray = np.unique(time, return_inverse=True)
+        return _Rays(pattern, rays, origins, rays.astype(PRECISIONS[self._precision][1]), not np.any(pattern.origins),
+                     offsets, offset_of_ray)
+
+    def _rays_at(self, frame: int) -> _Rays:
+        """The rays of scan number ``frame``: a ScanSequence's frame, else the fixed pattern's."""
+        return self._fixed if self.sequence is None else self._prepare_rays(self.sequence.frame(frame))
 
     @property
     def nray(self) -> int:
@@ -226,29 +299,30 @@ class Lidar(MountedSensor, RebuildOnLoad):
             return self._scan_moving(worlds, batched, end, world, threads, self._bodies(worlds, pos))
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
+        r = self._rays_at(frame)
         bodies = self._bodies(worlds, pos)
         rot = self._aligned(rot)
-        nray = len(self._rays)
-        if self._shared_origin and self.effects is not None and self.effects.divergence is None:
+        nray = len(r.rays)
+        if r.shared_origin and self.effects is not None and self.effects.divergence is None:
             # the effects applied in the cast kernel, as each ray is written
             rng, geomid, normal, status, intensity = cast_excluding(
                 self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses: self.scene.cast_frame_readings(
-                    pos[i], rot[i], self._directions, self.effects, keys[i], frame, bodyexclude=body, poses=poses,
+                    pos[i], rot[i], r.directions, self.effects, keys[i], frame, bodyexclude=body, poses=poses,
                     threads=threads))
             if not batched:
                 pos, rot = pos[0], rot[0]
-            return Scan(rng, geomid, normal, self.pattern, pos, rot, status,
-                        intensity if self.effects.intensity else None)
-        if self._shared_origin:  # rotated in the kernel
+            return Scan(rng, geomid, normal, r.pattern, pos, rot, status,
+                        intensity if self.effects.intensity else None, model=self.model)
+        if r.shared_origin:  # rotated in the kernel
             hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
-                                  self.scene.cast_frame(pos[i], rot[i], self._directions, bodyexclude=body, poses=poses,
+                                  self.scene.cast_frame(pos[i], rot[i], r.directions, bodyexclude=body, poses=poses,
                                                         threads=threads))
         else:
             rot_t = np.swapaxes(rot, -1, -2)
-            pnt, vec = pos[..., None, :] + self._origins @ rot_t, self._rays @ rot_t
+            pnt, vec = pos[..., None, :] + r.origins @ rot_t, r.rays @ rot_t
             hits = cast_excluding(self.scene, worlds, None, batched, bodies, nray, lambda i, body, poses:
                                   self.scene.cast(pnt[i], vec[i], bodyexclude=body, poses=poses, threads=threads))
-        return self._finish(hits, pos, rot, keys, frame, batched, threads)
+        return self._finish(hits, r, pos, rot, keys, frame, batched, threads)
 
     def _aligned(self, rot: np.ndarray) -> np.ndarray:
         """The pattern's frames (W, 3, 3) for the mount's orientations ``rot`` (see ``alignment``)."""
@@ -266,76 +340,78 @@ class Lidar(MountedSensor, RebuildOnLoad):
         tuple, ``effects`` what the cast applies for it (or None) and ``finish(hits)`` makes the
         :class:`Scan` from its hits (as :meth:`scan` would, the frame counter advanced here); None
         where this lidar casts on its own (MotionDistortion, or a pattern with origins of its own)."""
-        if self.motion is not None or not self._shared_origin:
+        if self.motion is not None or not self._fixed.shared_origin:
             return None
         pos, rot = self._check_worlds([data])
         keys = world_indices(world, 1, False)
         frame, self.frame = self.frame, self.frame + 1
+        r = self._rays_at(frame)
         bodies = self._bodies([data], pos)
         rot = self._aligned(rot)
         body = -1 if bodies is None else int(bodies[0])
         fused = self.effects is not None and self.effects.divergence is None
-        return ((pos[0], rot[0], self._directions, body, None), (self.effects, keys[0], frame) if fused else None,
-                lambda hits: self._finish(hits, pos, rot, keys, frame, False, None))
+        return ((pos[0], rot[0], r.directions, body, None), (self.effects, keys[0], frame) if fused else None,
+                lambda hits: self._finish(hits, r, pos, rot, keys, frame, False, None))
 
-    def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
+    def _finish(self, hits, r: _Rays, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
                 threads: int | None) -> Scan:
         """The Scan of a cast's hits: RayHits (not yet through this lidar's effects or range limits),
         or Readings (the effects applied in the cast)."""
         if not batched:
             pos, rot = pos[0], rot[0]
         if isinstance(hits, Readings):
-            return Scan(hits.range, hits.geomid, hits.normal, self.pattern, pos, rot, hits.status,
-                        hits.intensity if self.effects.intensity else None)
+            return Scan(hits.range, hits.geomid, hits.normal, r.pattern, pos, rot, hits.status,
+                        hits.intensity if self.effects.intensity else None, model=self.model)
         dist, geomid, normal = hits
         if self.effects is not None:
-            vec, vec_wstride = self._directions, 0
+            vec, vec_wstride = r.directions, 0
             div = self.effects.divergence
             if div is not None:  # each beam's returns: the sub-ray hits its mode picks
                 N, S, W = self.nray, div.subrays, len(keys)
                 pick, found = self.effects.pick_returns(dist.reshape(W, -1), geomid.reshape(W, -1),
-                                                        normal.reshape(W, -1, 3), self._directions,
+                                                        normal.reshape(W, -1, 3), r.directions,
                                                         rot.reshape(-1, 3, 3), threads)
                 shape = (*dist.shape[:-1], N, *([] if div.returns is None else [div.returns]))
                 dist, geomid = np.take(dist, pick).reshape(shape), np.take(geomid, pick).reshape(shape)
                 normal = np.take(normal.reshape(-1, 3), pick, axis=0).reshape(*shape, 3)
                 lost = ~found.reshape(shape)
                 geomid[lost], normal[lost] = -1, 0
-                vec, vec_wstride = np.take(self._directions, pick.ravel() % (N * S), axis=0), pick.size // W
+                vec, vec_wstride = np.take(r.directions, pick.ravel() % (N * S), axis=0), pick.size // W
             rng, status, intensity = self.effects.apply(dist, geomid, normal, vec, vec_wstride,
                                                         rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
-            return Scan(rng, geomid, normal, self.pattern, pos, rot, status, intensity,
-                        multi=div is not None and div.returns is not None)
+            return Scan(rng, geomid, normal, r.pattern, pos, rot, status, intensity,
+                        multi=div is not None and div.returns is not None, model=self.model)
         # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)
         if self.min_range is not None or self.max_range is not None:
             lo = 0.0 if self.min_range is None else self.min_range
             hi = np.inf if self.max_range is None else self.max_range
             lost = (dist < lo) | (dist > hi)
             geomid[lost], normal[lost] = -1, 0
-        return Scan(dist, geomid, normal, self.pattern, pos, rot)
+        return Scan(dist, geomid, normal, r.pattern, pos, rot, model=self.model)
 
     def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads,
                      bodies: np.ndarray | None) -> Scan:
         """The scan with MotionDistortion: each ray from the site's pose at its time, against the
         geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`); ``bodies``: as
         :meth:`_bodies` gives them."""
-        fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
+        r = self._rays_at(self.frame)
+        fraction, pos, rot, times = sweep_poses(worlds, end, r.offsets, lambda d: self.mount.pose(d)[0],
                                                 lambda d: self.mount.pose(d)[1])
-        ray = self._offset_of_ray
+        ray = r.offset_of_ray
         fraction, pos, rot, times = fraction[ray], pos[:, ray], rot[:, ray], times[:, ray]  # per ray
         ends = [end] if isinstance(end, mujoco.MjData) else list(end)
         self._check_worlds(ends)
         keys = world_indices(world, len(worlds), batched)
         frame, self.frame = self.frame, self.frame + 1
-        pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, self.pattern.origins[:, None],
-                                                       self.pattern.directions[:, None]))  # a group per ray
+        pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, r.pattern.origins[:, None],
+                                                       r.pattern.directions[:, None]))  # a group per ray
         one = slice(None) if batched else 0
         dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, bodies, self.nray,
                                               lambda i, body, poses: self.scene.cast(pnt[i], vec[i], bodyexclude=body,
                                                                               poses=poses, time=fraction, threads=threads))
         status = intensity = None
         if self.effects is not None:  # world-frame directions per ray, so no rotation
-            dirs = vec.reshape(-1, 3).astype(self._directions.dtype)
+            dirs = vec.reshape(-1, 3).astype(r.directions.dtype)
             dist, status, intensity = self.effects.apply(dist, geomid, normal, dirs, self.nray, np.eye(3)[None], 0,
                                                          keys, frame, threads=threads)
         elif self.min_range is not None or self.max_range is not None:
@@ -343,4 +419,5 @@ class Lidar(MountedSensor, RebuildOnLoad):
             hi = np.inf if self.max_range is None else self.max_range
             lost = (dist < lo) | (dist > hi)
             geomid[lost], normal[lost] = -1, 0
-        return Scan(dist, geomid, normal, self.pattern, pos[one], rot[one], status, intensity, time=times[one])
+        return Scan(dist, geomid, normal, r.pattern, pos[one], rot[one], status, intensity, time=times[one],
+                    model=self.model)

@@ -6,12 +6,19 @@ The site frame is x forward, y left, z up. Angles are in degrees: azimuth is mea
 Ray order of :func:`spinning` and its presets is channel-major: ray ``ring * samples + k`` is ring
 ``ring`` at the k-th azimuth, so ``scan.range.reshape(channels, samples)`` is a range image whose
 row 0 is ring 0 (the lowest beam, as Velodyne's ROS driver numbers rings).
+
+Non-repetitive patterns (:func:`rosette`, :func:`mid360_style`, :func:`livox`, :func:`from_csv`) are
+:class:`ScanSequence` objects: frame k is ``sequence.frame(k)``, a :class:`Pattern` whose rays continue
+where frame k - 1 stopped, each with its time in seconds from the frame's start.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
+from os import PathLike
 
 import numpy as np
 
@@ -22,7 +29,9 @@ class Pattern:
 
     directions: (N, 3) unit vectors. origins: (N, 3) ray origins in metres (zeros for a spinning
     lidar, where every ray starts at the site). ring, azimuth, elevation: (N,) per ray — ring index
-    (int32; row of the grid for :func:`grid`), azimuth and elevation of the direction in degrees.
+    (int32; row of the grid for :func:`grid`, laser for a Livox pattern), azimuth and elevation of the
+    direction in degrees. time: (N,) seconds from the frame's start (a :class:`ScanSequence`'s frames),
+    else None.
     """
 
     directions: np.ndarray
@@ -30,6 +39,7 @@ class Pattern:
     ring: np.ndarray
     azimuth: np.ndarray
     elevation: np.ndarray
+    time: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.directions)
@@ -157,6 +167,197 @@ def grid(resolution: float = 0.1, size: tuple[float, float] = (1.6, 1.0),
                    np.repeat(base.azimuth, n), np.repeat(base.elevation, n))
 
 
+
+
+# A scan's sampler: sample indices (int64, from 0 at the scan's start) -> (time s, azimuth deg, elevation deg, ring)
+Sampler = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class ScanSequence:
+    """A non-repetitive scan split into frames of ``rays_per_frame`` consecutive samples: frame k holds
+    samples ``[k n, (k + 1) n)``, so each frame continues where the last stopped.
+
+    frame_period: seconds per frame. period: seconds after which the whole scan repeats (None where it
+    does not repeat exactly). A :class:`raysensor.Lidar` casts ``frame(lidar.frame)`` on each scan.
+    """
+
+    name: str
+    rays_per_frame: int
+    frame_period: float
+    period: float | None
+    sample: Sampler
+
+    def __len__(self) -> int:
+        return self.rays_per_frame
+
+    def frame(self, k: int) -> Pattern:
+        """Frame ``k`` (>= 0): its rays, each with its time in seconds from the frame's first ray."""
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)):
+            raise TypeError(f"frame must be an int, got {type(k).__name__}")
+        if k < 0:
+            raise ValueError(f"frame must be >= 0, got {k}")
+        time, az, el, ring = self.sample(int(k) * self.rays_per_frame + np.arange(self.rays_per_frame, dtype=np.int64))
+        az = np.mod(az + 180.0, 360.0) - 180.0
+        d = _directions(az, el)
+        return Pattern(d, np.zeros_like(d), ring.astype(np.int32), az, el, time - time[0])
+
+
+def _positive_real(name: str, value) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value}")
+    return float(value)
+
+
+def _rate(name: str, value) -> Fraction:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number of revolutions per second, got {type(value).__name__}")
+    if not (math.isfinite(value) and value != 0):
+        raise ValueError(f"{name} must be finite and non-zero (Hz), got {value}")
+    return Fraction(float(value)).limit_denominator(1000)
+
+
+def _common_period(*rates: Fraction) -> float:
+    """Seconds after which turns at all of ``rates`` (Hz, rationals) are whole again: 1 / gcd(rates)."""
+    den = math.lcm(*(r.denominator for r in rates))
+    return den / math.gcd(*(int(r * den) for r in rates))
+
+
+def _frame_size(points_per_second: float, frame_rate: float) -> int:
+    n = points_per_second / frame_rate
+    if abs(n - round(n)) > 1e-6 * n or round(n) < 1:
+        raise ValueError(f"points_per_second / frame_rate must be a whole number of rays per frame, got {n}")
+    return int(round(n))
+
+
+def rosette(fov: float | tuple[float, float] = 38.4, points_per_second: float = 100_000, frame_rate: float = 10.0,
+            prism_rates: tuple[float, float] = (121.7, -75.2), *, name: str = "rosette") -> ScanSequence:
+    """A two-prism (Risley) rosette scan, as in Livox Mid-40/Mid-70/Avia/Horizon/Tele-15, to first order:
+    the beam's offset from the optical axis (+x) is the sum of two equal vectors turning at
+    ``prism_rates = (f1, f2)`` (Hz; opposite signs counter-rotate), sample j at ``t = j / points_per_second``::
+
+        azimuth   = h / 4 * (cos(2 pi f1 t) + cos(2 pi f2 t))
+        elevation = v / 4 * (sin(2 pi f1 t) + sin(2 pi f2 t))
+
+    degrees, ``fov = (h, v)`` full angles (one number: a circular field of view); frames of
+    ``points_per_second / frame_rate`` rays. The pattern repeats after ``1 / gcd(f1, f2)`` seconds (the
+    rates read as fractions with denominators up to 1000): ``period``. Livox does not publish its prism
+    rates; the default's is 10 s. ring is 0 (one beam).
+    """
+    h, v = (float(fov), float(fov)) if np.ndim(fov) == 0 else tuple(float(x) for x in fov)
+    if not (0 < h < 180 and 0 < v < 180):
+        raise ValueError(f"fov must be one angle or (horizontal, vertical) in (0, 180) degrees, got {fov!r}")
+    rate = _positive_real("points_per_second", points_per_second)
+    frame_rate = _positive_real("frame_rate", frame_rate)
+    if np.shape(prism_rates) != (2,):
+        raise ValueError(f"prism_rates must be two rates in Hz, got {prism_rates!r}")
+    f1, f2 = (_rate(f"prism_rates[{i}]", r) for i, r in enumerate(prism_rates))
+    if f1 == f2:
+        raise ValueError(f"prism_rates must differ, got {prism_rates!r}")
+
+    def sample(j: np.ndarray):
+        t = j / rate
+        # the phases from whole turns of each rate's fraction: exact for any j (no float64 loss at long times)
+        a1 = 2 * np.pi * np.mod(j * f1.numerator, f1.denominator * rate) / (f1.denominator * rate)
+        a2 = 2 * np.pi * np.mod(j * f2.numerator, f2.denominator * rate) / (f2.denominator * rate)
+        return t, h / 4 * (np.cos(a1) + np.cos(a2)), v / 4 * (np.sin(a1) + np.sin(a2)), np.zeros(len(j), np.int32)
+
+    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(f1, f2), sample)
+
+
+def mid360_style(points_per_second: float = 200_000, frame_rate: float = 10.0,
+                 elevation_range: tuple[float, float] = (-7.0, 52.0), lasers: int = 4, spin_rate: float = 10.0,
+                 nod_rate: float = 173.3, *, name: str = "mid360") -> ScanSequence:
+    """A Mid-360-style 360-degree non-repetitive scan: ``lasers`` beams spaced evenly in azimuth on a
+    head turning counter-clockwise about +z at ``spin_rate`` Hz, each beam's elevation swept over
+    ``elevation_range`` (degrees) as a sine at ``nod_rate`` Hz, laser l a phase 2 pi l / lasers later.
+    Sample j is laser ``j % lasers`` at ``t = j / points_per_second``::
+
+        azimuth   = 360 (spin_rate t + l / lasers)
+        elevation = mid + half * sin(2 pi nod_rate t + 2 pi l / lasers)
+
+    ring is the laser. The scan repeats after ``1 / gcd(spin_rate, nod_rate)`` seconds (10 s by default).
+    This is a model of the pattern's kind (Livox publishes its own Mid-360 file: use :func:`from_csv`).
+    """
+    rate = _positive_real("points_per_second", points_per_second)
+    frame_rate = _positive_real("frame_rate", frame_rate)
+    lo, hi = (float(x) for x in elevation_range)
+    if not (-90 <= lo < hi <= 90):
+        raise ValueError(f"elevation_range must be (lowest, highest) in [-90, 90] degrees, got {elevation_range!r}")
+    lasers = _positive_int("lasers", lasers)
+    spin, nod = _rate("spin_rate", spin_rate), _rate("nod_rate", nod_rate)
+
+    def sample(j: np.ndarray):
+        t, laser = j / rate, (j % lasers).astype(np.int32)
+        turns_spin = np.mod(j * spin.numerator, spin.denominator * rate) / (spin.denominator * rate)
+        turns_nod = np.mod(j * nod.numerator, nod.denominator * rate) / (nod.denominator * rate)
+        az = 360.0 * (turns_spin + laser / lasers)
+        el = (lo + hi) / 2 + (hi - lo) / 2 * np.sin(2 * np.pi * (turns_nod + laser / lasers))
+        return t, az, el, laser
+
+    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(spin, nod), sample)
+
+
+# Livox's published field of view (degrees, horizontal x vertical) and point rate (points/s, first return);
+# sources in the README (Lidar and patterns)
+LIVOX = {
+    "mid40": dict(fov=38.4, points_per_second=100_000),
+    "mid70": dict(fov=70.4, points_per_second=100_000),
+    "avia": dict(fov=(70.4, 77.2), points_per_second=240_000),
+    "horizon": dict(fov=(81.7, 25.1), points_per_second=240_000),
+    "tele15": dict(fov=(14.5, 16.2), points_per_second=240_000),
+    "mid360": dict(points_per_second=200_000, elevation_range=(-7.0, 52.0)),
+}
+
+
+def livox(name: str = "mid360", frame_rate: float = 10.0) -> ScanSequence:
+    """A Livox preset by name (``LIVOX``: mid40, mid70, avia, horizon, tele15 as :func:`rosette`, mid360 as
+    :func:`mid360_style`) with its published field of view and point rate, in frames of ``frame_rate`` Hz."""
+    if name not in LIVOX:
+        raise ValueError(f"name must be one of {list(LIVOX)}, got {name!r}")
+    make = mid360_style if name == "mid360" else rosette
+    return make(**LIVOX[name], frame_rate=frame_rate, name=name)
+
+
+def from_csv(path: str | PathLike, frame_rate: float = 10.0, rays_per_frame: int | None = None) -> ScanSequence:
+    """A scan from a file of rows ``time, azimuth, zenith`` (seconds, degrees, degrees; a header line
+    is skipped), as the scan-pattern files Livox publishes for its simulators: azimuth counter-clockwise
+    about +z from +x, zenith from +z (elevation = 90 - zenith). Frames take the rows in order and wrap
+    to the first row after the last, the times of a later pass shifted by the file's duration
+    (its last time minus its first, plus one mean step). rays_per_frame: default the rows per
+    ``1 / frame_rate`` seconds of the file."""
+    frame_rate = _positive_real("frame_rate", frame_rate)
+    try:
+        rows = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+    except ValueError:  # a header line
+        rows = np.loadtxt(path, delimiter=",", ndmin=2, skiprows=1, comments="#")
+    if rows.shape[1] != 3 or len(rows) < 2:
+        raise ValueError(f"{path}: expected at least 2 rows of 3 columns (time, azimuth, zenith), got shape {rows.shape}")
+    time, az, zenith = rows.T
+    if not np.all(np.isfinite(rows)):
+        raise ValueError(f"{path}: every value must be finite")
+    if np.any(np.diff(time) < 0) or time[-1] <= time[0]:
+        raise ValueError(f"{path}: the time column must increase")
+    m = len(rows)
+    step = (time[-1] - time[0]) / (m - 1)
+    duration = time[-1] - time[0] + step
+    n = int(round(m / (duration * frame_rate))) if rays_per_frame is None else _positive_int("rays_per_frame",
+                                                                                             rays_per_frame)
+    if n < 1:
+        raise ValueError(f"{path}: the file holds less than one ray per frame at {frame_rate} Hz")
+
+    def sample(j: np.ndarray):
+        row = j % m
+        return time[row] + (j // m) * duration, az[row], 90.0 - zenith[row], np.zeros(len(j), np.int32)
+
+    return ScanSequence(str(path), n, n * step, duration, sample)
+
+
 def as_pattern(pattern) -> Pattern:
-    """A :class:`Pattern` as is; an (N, 3) array of directions via :func:`from_directions`."""
+    """A :class:`Pattern` as is; a :class:`ScanSequence`'s first frame; an (N, 3) array of directions via
+    :func:`from_directions`."""
+    if isinstance(pattern, ScanSequence):
+        return pattern.frame(0)
     return pattern if isinstance(pattern, Pattern) else from_directions(pattern)

@@ -663,7 +663,7 @@ def test_effects_in_the_cast_kernel_equal_the_effects_pass(model, chosen):
     effects = fx.prepare(model, chosen, seed=4)
     for sensor, pos, rot, rays, width in (
             (lidar, [d.site_xpos[lidar.site] for d in worlds], [d.site_xmat[lidar.site] for d in worlds],
-             lidar._directions, None),
+             lidar._fixed.directions, None),
             (cam, [d.cam_xpos[cam.camid] for d in worlds], [d.cam_xmat[cam.camid] for d in worlds],
              cam._cast_rays, 40)):
         sensor.frame = 5

@@ -299,3 +299,74 @@ def test_cli_bad_input_exits_2(model_file, tmp_path, capsys, argv, words):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- Livox sequences, clouds and labels
+
+
+def test_a_sequence_lidar_casts_the_next_frame_on_each_scan(model):
+    seq = patterns.rosette(fov=60.0, points_per_second=20_000, frame_rate=10.0)
+    lidar = rs.Lidar(model, "lidar", seq)
+    data = posed(model, [0.2, 0.3, 0.1])
+    scans = [lidar.scan(data) for _ in range(3)]
+    for k, scan in enumerate(scans):
+        np.testing.assert_array_equal(scan.pattern.directions, seq.frame(k).directions)
+        ref = mj_ray_reference(model, data, data.site_xpos[lidar.site],
+                               seq.frame(k).directions @ data.site_xmat[lidar.site].reshape(3, 3).T)
+        np.testing.assert_array_equal(scan.geomid, ref.geomid)
+    lidar.frame = 1  # replay
+    np.testing.assert_array_equal(lidar.scan(data).range, scans[1].range)
+
+
+def test_motion_distortion_takes_a_sequences_per_ray_time(model):
+    from raysensor import effects as fx
+    seq = patterns.livox("mid360")
+    lidar = rs.Lidar(model, "lidar", seq, effects=[fx.MotionDistortion()])
+    start, end = posed(model, [0.0, 0.0, 0.0]), posed(model, [0.5, 0.0, 0.0])
+    end.time = start.time + 0.1
+    scan = lidar.scan(start, end=end)
+    np.testing.assert_allclose(scan.time, start.time + seq.frame(0).time)
+    # the site moves 0.5 m along x over the sweep: each ray leaves from where the site is at its time
+    origin = scan.points_world - scan.range[:, None] * (scan.pattern.directions @ start.site_xmat[lidar.site]
+                                                         .reshape(3, 3).T)
+    hit = scan.hit
+    expected_x = start.site_xpos[lidar.site][0] + 0.5 * seq.frame(0).time / 0.1
+    assert np.all(np.abs(origin[hit, 0] - expected_x[hit]) <= 1e-5 * (1 + scan.range[hit]))  # float32 ranges
+    with pytest.raises(ValueError, match="needs a pattern with per-ray time"):
+        rs.Lidar(model, "lidar", patterns.vlp16(), effects=[fx.MotionDistortion()])
+    cloud = scan.cloud()
+    np.testing.assert_allclose(cloud["time"], seq.frame(0).time[hit], atol=1e-6)
+
+
+def test_cloud_fields_and_values_against_the_scan(model):
+    from raysensor import effects as fx
+    lidar = rs.Lidar(model, "lidar", patterns.spinning(8, (-30, 10), 90), effects=[fx.Intensity()])
+    data = posed(model, [0.2, 0.3, 0.1])
+    scan = lidar.scan(data)
+    cloud = scan.cloud(labels=("geomid", "bodyid", "matid", "group"))
+    assert cloud.dtype.names == ("x", "y", "z", "intensity", "ring", "time", "geomid", "bodyid", "matid", "group")
+    assert [cloud.dtype[n] for n in ("x", "intensity", "ring", "time", "geomid")] == \
+        [np.dtype("<f4"), np.dtype("<f4"), np.dtype("<u2"), np.dtype("<f4"), np.dtype("<i4")]
+    hit = scan.hit
+    assert 0 < len(cloud) == hit.sum() < len(hit)
+    xyz = np.stack([cloud["x"], cloud["y"], cloud["z"]], 1)
+    # the sensor-frame points are range x direction
+    np.testing.assert_allclose(xyz, scan.range[hit, None] * lidar.pattern.directions[hit], rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(cloud["ring"], scan.ring[hit])
+    np.testing.assert_array_equal(cloud["intensity"], scan.intensity[hit])
+    assert np.all(cloud["intensity"] > 0) and np.all(cloud["time"] == 0)
+    np.testing.assert_array_equal(cloud["geomid"], scan.geomid[hit])
+    np.testing.assert_array_equal(cloud["bodyid"], model.geom_bodyid[scan.geomid[hit]])
+    np.testing.assert_array_equal(scan.bodyid[~hit], -1)
+    np.testing.assert_array_equal(cloud["group"], model.geom_group[scan.geomid[hit]])
+    world = scan.cloud(frame="world", misses="nan")
+    assert len(world) == len(hit) and np.all(np.isnan(world["x"][~hit]))
+    np.testing.assert_allclose(world["z"][hit], scan.points_world[hit, 2], rtol=1e-6)
+    batch = lidar.scan([data, posed(model, [0.0, 0.0, 0.0])])
+    np.testing.assert_array_equal(batch.cloud(world=0)["x"], cloud["x"])
+    with pytest.raises(ValueError, match="world"):
+        batch.cloud()
+    with pytest.raises(ValueError, match="frame must be one of"):
+        scan.cloud(frame="site")
+    with pytest.raises(ValueError, match="labels must be"):
+        scan.cloud(labels=("colour",))
