@@ -8,8 +8,9 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from . import cloud
 from .cast import PRECISIONS
-from .effects import cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
+from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
 from .inside import auto_candidates, cast_excluding, check_auto_bodyexclude
 from .mount import Mount, MountedSensor
@@ -32,6 +33,8 @@ class DepthFrame:
     intensity: per-pixel return intensity with the Intensity effect (0 where not HIT), else None.
     time: with MotionDistortion (a rolling shutter) each pixel's time in seconds (``data.time`` + its
       row's offset), else None; points then use the camera's pose at that time.
+    bodyid, matid, group: int32 labels of each pixel's geom (MuJoCo's geom_bodyid, geom_matid,
+      geom_group), -1 where nothing is hit.
 
     With BeamDivergence(mode="all") every field has a trailing axis of ``max_returns`` returns.
     depth, range and points are computed on first access (range in place in the cast's own array);
@@ -43,7 +46,7 @@ class DepthFrame:
     def __init__(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: np.ndarray, cos: np.ndarray,
                  starts: np.ndarray | None, pos: np.ndarray, rot: np.ndarray, no_hit: float, batched: bool,
                  status: np.ndarray | None = None, intensity: np.ndarray | None = None,
-                 time: np.ndarray | None = None) -> None:
+                 time: np.ndarray | None = None, model: mujoco.MjModel | None = None) -> None:
         # Per world (B, H, W): dist (the cast's, -1 where geomid is -1; or with status the effects'
         # readings), geomid, normal (..., 3), status, intensity. rays/starts: camera-frame unit ray and
         # origin of each pixel's chosen ray, (H, W, 3) shared by the worlds or (B, H, W, 3); starts None
@@ -53,6 +56,8 @@ class DepthFrame:
         self._rays, self._cos, self._starts, self._pos, self._rot, self._no_hit = rays, cos, starts, pos, rot, no_hit
         self._one = (lambda a: a) if batched else (lambda a: None if a is None else a[0])
         self._time = time
+        self._batched = batched
+        self.model = model
 
     def __iter__(self):
         return (getattr(self, name) for name in self._fields)
@@ -82,6 +87,49 @@ class DepthFrame:
     @property
     def time(self) -> np.ndarray | None:
         return self._one(self._time)
+
+    @property
+    def bodyid(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "bodyid")
+
+    @property
+    def matid(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "matid")
+
+    @property
+    def group(self) -> np.ndarray:
+        return cloud.label(self.model, self.geomid, "group")
+
+    @property
+    def hit(self) -> np.ndarray:
+        """True where the pixel has a return."""
+        return self._one(self._geomid >= 0 if self._status is None else self._status == Status.HIT)
+
+    def cloud(self, frame: str = "sensor", misses: str = "drop", labels=(), world: int | None = None) -> np.ndarray:
+        """The pixels as a (M,) structured array with a ROS PointCloud2's fields, rows from the top
+        (see :meth:`raysensor.lidar.Scan.cloud`): x, y, z float32 in the camera frame of ``cam_xmat``
+        (x right, y up, looking along -z; ``frame="sensor"``) or the world frame; intensity; ring
+        (uint16) the pixel's row; time (float32) the rolling shutter's row time from the first row, else
+        0; the int32 ``labels`` asked for. ``misses``: "drop" or "nan". A batch's frame needs ``world``."""
+        labels = cloud.check_options(frame, misses, labels)
+        if self._batched == (world is None):
+            raise ValueError("world: a batch's frame needs the world index of its cloud; a single frame takes none")
+        b = 0 if world is None else world
+        hit = (self._geomid >= 0 if self._status is None else self._status == Status.HIT)[b]
+        rng = self._range[b]
+        if frame == "world":
+            xyz = self.points if world is None else self.points[b]
+        else:
+            rays = self._rays if self._rays.ndim == hit.ndim + 1 else self._rays[b]
+            xyz = np.where(hit[..., None], rng[..., None], np.nan) * rays
+            if self._starts is not None:
+                xyz = xyz + (self._starts if self._starts.ndim == hit.ndim + 1 else self._starts[b])
+        rows = np.arange(hit.shape[0], dtype=np.uint16).reshape(-1, *([1] * (hit.ndim - 1)))
+        time = None if self._time is None else self._time[b] - self._time[b].min()
+        intensity = None if self._intensity is None else self._intensity[b]
+        return cloud.structured(xyz, intensity, rows, time, hit,
+                                {n: cloud.label(self.model, self._geomid[b], n) if n != "geomid" else self._geomid[b]
+                                 for n in labels}, misses)
 
     @cached_property
     def _range(self) -> np.ndarray:
@@ -434,4 +482,4 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                           cos, None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
                           None if status is None else status.reshape(shape),
                           None if intensity is None else intensity.reshape(shape),
-                          None if times is None else times.reshape(shape))
+                          None if times is None else times.reshape(shape), model=self.model)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
@@ -17,7 +18,7 @@ from . import bench, mjcf, patterns
 from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
-from .io import save_depth_npy, save_depth_png, save_depth_preview, save_ply, save_scan_topview
+from .io import save_depth_npy, save_depth_png, save_depth_preview, save_pcd, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
@@ -189,7 +190,8 @@ class _writing:
 
 
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1-64": lambda: patterns.os1(64),
-            "os1-128": lambda: patterns.os1(128)}
+            "os1-128": lambda: patterns.os1(128),
+            **{name: functools.partial(patterns.livox, name) for name in patterns.LIVOX}}
 
 
 class _UserError(Exception):
@@ -209,7 +211,8 @@ def _load(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
 def scan(args: argparse.Namespace) -> int:
     """``raysensor scan MODEL --site NAME --pattern P -o scan.ply``: one scan after mj_forward, as a PLY
     of the returns (x y z range [intensity] ring geomid) in the site frame, or with ``--frame world`` in
-    the world frame; ``--intensity`` turns on the Intensity effect and writes its column."""
+    the world frame; ``--intensity`` turns on the Intensity effect and writes its column. An output
+    ending in ``.pcd`` is a binary PCD of :meth:`Scan.cloud` (x y z intensity ring time geomid)."""
     model, data = _load(args.model)
     try:
         if args.sensor is not None:
@@ -233,8 +236,11 @@ def scan(args: argparse.Namespace) -> int:
     if result.intensity is not None:
         columns["intensity"] = result.intensity[hit].astype(np.float32)
     with _writing(args.output):
-        save_ply(args.output, points[hit], **columns, ring=result.ring[hit].astype(np.uint16),
-                 geomid=result.geomid[hit].astype(np.int32))
+        if args.output.lower().endswith(".pcd"):
+            save_pcd(args.output, result.cloud("world" if args.frame == "world" else "sensor", labels=("geomid",)))
+        else:
+            save_ply(args.output, points[hit], **columns, ring=result.ring[hit].astype(np.uint16),
+                     geomid=result.geomid[hit].astype(np.int32))
     print(f"raysensor scan: {what}: {int(hit.sum())} returns ({hit.mean():.1%}), nearest "
           f"{np.min(result.range[hit], initial=np.inf):.3f}; wrote {args.output} "
           f"({args.frame} frame{', with intensity' if result.intensity is not None else ''})")
@@ -356,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--unit", type=float, default=0.001,
                    help="the PNG's length units per count (default 0.001: millimetres for a model in metres)")
     _add_filters(p)
-    p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY point cloud")
+    p = sub.add_parser("scan", help="scan a model from a site with a lidar preset and write a PLY or PCD point cloud")
     p.add_argument("model", help="MJCF model file")
     p.add_argument("--site", default=None, help="site name the lidar sits on")
     p.add_argument("--sensor", default=None, help="a lidar the model declares (instead of --site, --pattern, "
@@ -364,7 +370,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pattern", default=None, choices=sorted(PATTERNS), help="scan pattern preset (default vlp16)")
     p.add_argument("--frame", default="site", choices=["site", "world"], help="frame of the points (default site)")
     p.add_argument("--intensity", action="store_true", help="turn on the Intensity effect and write its column")
-    p.add_argument("-o", "--output", default="scan.ply", help="PLY file to write (default scan.ply)")
+    p.add_argument("-o", "--output", default="scan.ply",
+                   help="point cloud to write: .ply, or .pcd (binary PCD with ring and time) (default scan.ply)")
     _add_filters(p)
     p = sub.add_parser("check", help="cross-check raysensor against mj_ray on a model; exit 1 on a disagreement")
     p.add_argument("model", help="MJCF model file")

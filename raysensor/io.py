@@ -1,5 +1,5 @@
 """Writers for sensor outputs: 16-bit depth PNGs, lossless float32 depth ``.npy``, colour previews,
-PLY point clouds, scan top views.
+PLY and PCD point clouds, scan top views.
 
 PNGs are written with zlib and struct only (no image library needed).
 """
@@ -149,6 +149,47 @@ def save_ply(path: str | PathLike, points, **fields) -> None:
     with open(path, "wb") as f:
         f.write(("\n".join(header + ["end_header"]) + "\n").encode("ascii"))
         f.write(table.tobytes())
+
+
+_PCD_TYPES = {"f": "F", "u": "U", "i": "I"}
+
+
+def save_pcd(path: str | PathLike, cloud, *, binary: bool = True) -> None:
+    """Write a PCD v0.7 point cloud (PCL's format): ``cloud`` is a structured array (as
+    :meth:`raysensor.lidar.Scan.cloud` returns; every field a float, int or unsigned scalar) or an
+    (N, 3) array of x, y, z. ``binary=True`` writes the packed little-endian records (``DATA binary``),
+    else one text line per point (``DATA ascii``; NaN as ``nan``). WIDTH is N and HEIGHT 1."""
+    arr = np.asarray(cloud)
+    if arr.dtype.names is None:
+        if arr.ndim != 2 or arr.shape[1] != 3 or not np.issubdtype(arr.dtype, np.number):
+            raise ValueError(f"cloud must be a structured array or a numeric (N, 3) array, got shape {arr.shape} "
+                             f"dtype {arr.dtype}")
+        xyz = arr.astype("<f4")
+        arr = np.empty(len(xyz), [("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+        arr["x"], arr["y"], arr["z"] = xyz.T
+    if arr.ndim != 1:
+        raise ValueError(f"cloud must be one-dimensional (N,), got shape {arr.shape}")
+    fields = [(n, arr.dtype[n]) for n in arr.dtype.names]
+    for name, dt in fields:
+        if dt.kind not in _PCD_TYPES or dt.shape or not name.isidentifier():
+            raise TypeError(f"cloud field {name!r} must be a named float, int or unsigned scalar, got {dt}")
+    header = ["# .PCD v0.7 - Point Cloud Data file format", "VERSION 0.7",
+              "FIELDS " + " ".join(n for n, _ in fields), "SIZE " + " ".join(str(dt.itemsize) for _, dt in fields),
+              "TYPE " + " ".join(_PCD_TYPES[dt.kind] for _, dt in fields), "COUNT " + " ".join("1" for _ in fields),
+              f"WIDTH {len(arr)}", "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0", f"POINTS {len(arr)}",
+              f"DATA {'binary' if binary else 'ascii'}"]
+    with open(path, "wb") as f:
+        f.write(("\n".join(header) + "\n").encode("ascii"))
+        if binary:
+            packed = np.empty(len(arr), [(n, dt.newbyteorder("<")) for n, dt in fields])  # no padding
+            for n, _ in fields:
+                packed[n] = arr[n]
+            f.write(packed.tobytes())
+        else:
+            formats = ["%.9g" if dt.kind == "f" else "%d" for _, dt in fields]
+            columns = [arr[n].astype(np.float64 if dt.kind == "f" else np.int64) for n, dt in fields]
+            lines = (" ".join(fmt % v for fmt, v in zip(formats, row)) for row in zip(*columns))
+            f.write(("\n".join(lines) + "\n").encode("ascii"))
 
 
 def save_scan_topview(path: str | PathLike, points_xy, *, values=None, origin=(0.0, 0.0),

@@ -150,3 +150,63 @@ def test_bad_input(tmp_path):
         io.save_scan_topview(tmp_path / "x.png", np.zeros(4))
     with pytest.raises(ValueError, match="values has 2 entries for 4 points"):
         io.save_scan_topview(tmp_path / "x.png", np.zeros((4, 2)), values=[1, 2])
+
+
+def read_pcd(path):
+    """A strict minimal PCD v0.7 reader (ascii or binary, COUNT 1, HEIGHT 1): header checked line by line."""
+    blob = Path(path).read_bytes()
+    lines, pos = [], 0
+    while not (lines and lines[-1].startswith("DATA")):
+        end = blob.index(b"\n", pos)
+        line = blob[pos:end].decode("ascii")
+        pos = end + 1
+        if not line.startswith("#"):
+            lines.append(line)
+    head = dict(line.split(" ", 1) for line in lines)
+    assert list(head) == ["VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS",
+                          "DATA"]
+    assert head["VERSION"] == "0.7" and head["HEIGHT"] == "1" and head["WIDTH"] == head["POINTS"]
+    names, sizes, types = head["FIELDS"].split(), head["SIZE"].split(), head["TYPE"].split()
+    assert set(head["COUNT"].split()) == {"1"} and len(names) == len(sizes) == len(types)
+    dtype = np.dtype([(n, {"F": "<f", "U": "<u", "I": "<i"}[t] + s) for n, s, t in zip(names, sizes, types)])
+    count = int(head["POINTS"])
+    if head["DATA"] == "binary":
+        assert len(blob) - pos == count * dtype.itemsize
+        return np.frombuffer(blob[pos:], dtype)
+    assert head["DATA"] == "ascii"
+    rows = blob[pos:].decode("ascii").split("\n")
+    assert rows[-1] == "" and len(rows) == count + 1
+    out = np.empty(count, dtype)
+    for i, row in enumerate(rows[:-1]):
+        out[i] = tuple(float(v) if dtype[k].kind == "f" else int(v) for k, v in enumerate(row.split(" ")))
+    return out
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_pcd_read_back(tmp_path, binary):
+    rng = np.random.default_rng(3)
+    cloud = np.empty(50, [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("ring", "<u2"),
+                          ("time", "<f4"), ("geomid", "<i4")])
+    for name in ("x", "y", "z", "intensity", "time"):
+        cloud[name] = rng.normal(size=50) * 100
+    cloud["x"][3] = np.nan  # a kept miss
+    cloud["ring"] = rng.integers(0, 65535, 50)
+    cloud["geomid"] = rng.integers(-1, 1000, 50)
+    path = tmp_path / "cloud.pcd"
+    io.save_pcd(path, cloud, binary=binary)
+    back = read_pcd(path)
+    assert back.dtype.names == cloud.dtype.names and back.dtype == cloud.dtype
+    for name in cloud.dtype.names:
+        np.testing.assert_array_equal(back[name], cloud[name])  # %.9g round-trips float32 exactly
+    xyz = rng.normal(size=(7, 3))
+    io.save_pcd(path, xyz, binary=binary)
+    back = read_pcd(path)
+    assert back.dtype.names == ("x", "y", "z")
+    np.testing.assert_array_equal(np.stack([back["x"], back["y"], back["z"]], 1), xyz.astype(np.float32))
+
+
+def test_pcd_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="structured array or a numeric"):
+        io.save_pcd(tmp_path / "a.pcd", np.zeros((4, 2)))
+    with pytest.raises(TypeError, match="field 'name'"):
+        io.save_pcd(tmp_path / "a.pcd", np.zeros(3, [("x", "<f4"), ("name", "U4")]))

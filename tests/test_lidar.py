@@ -370,3 +370,15 @@ def test_cloud_fields_and_values_against_the_scan(model):
         scan.cloud(frame="site")
     with pytest.raises(ValueError, match="labels must be"):
         scan.cloud(labels=("colour",))
+
+
+def test_cli_scan_writes_a_pcd_with_ring_and_time(model_file, tmp_path, capsys):
+    from test_io import read_pcd
+    out = tmp_path / "scan.pcd"
+    assert cli.main(["scan", model_file, "--site", "lidar", "--pattern", "avia", "-o", str(out)]) == 0
+    cloud = read_pcd(out)
+    assert cloud.dtype.names == ("x", "y", "z", "intensity", "ring", "time", "geomid")
+    model = mujoco.MjModel.from_xml_path(model_file)
+    scan = rs.Lidar(model, "lidar", patterns.livox("avia")).scan(posed(model, np.zeros(model.nq)))
+    np.testing.assert_array_equal(cloud, scan.cloud(labels=("geomid",)))
+    assert cloud["time"].max() > 0.09  # the pattern's per-ray time over its 0.1 s frame
