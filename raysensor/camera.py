@@ -323,7 +323,8 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
         self.model = model
         self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
         self.motion, effects = split_motion(effects)
-        self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        self.effects = prepare(model, effects, seed, precision=precision, device=device,
+                               camera=None if self.orthographic else (*self.intrinsics, self.width))
         if self.motion is not None:
             if self.motion.readout_time is None:
                 raise ValueError("a DepthCamera's MotionDistortion takes readout_time (seconds), not rotation_rate")
@@ -478,6 +479,10 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                 threads=threads)
         image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
         cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)
+        if status is not None:
+            self.effects.drop_shadow(dist.reshape(shape), status.reshape(shape), geomid.reshape(shape),
+                                     normal.reshape(*shape, 3), None if intensity is None else intensity.reshape(shape),
+                                     cos)
         return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),
                           cos, None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
                           None if status is None else status.reshape(shape),

@@ -14,13 +14,16 @@ ray direction; n: the surface normal; g: the geom hit):
 2. :class:`Intensity`: ``I = reflectivity[g] * |n . u| * exp(-attenuation * d) [/ d^2]`` (true d);
 3. :class:`Dropout`, then :class:`IntensityDropout` -> status ``DROPPED``;
 4. :class:`RangeNoise`: ``d += bias + sigma(d) * z``, ``sigma(d) = s0 + s1 d + s2 d^2``, z ~ N(0, 1):
-   the point moves along its ray;
+   the point moves along its ray; :class:`StereoDepth`: the depth ``z = d cos`` (cos: the pixel ray's
+   to the optical axis) gets ``z^2 subpixel / (f baseline) * z'``, z' ~ N(0, 1), along the ray;
 5. :class:`Quantization`: ``d = resolution * round(d / resolution)`` (halves away from zero);
 6. :class:`RangeLimits` on the measured d: ``d > max_range`` -> ``BEYOND_MAX``, ``d < min_range`` ->
-   ``TOO_NEAR``;
+   ``TOO_NEAR``; StereoDepth's on the measured depth ``d cos``;
 7. the reading is d where the status is ``HIT``, else the status's fill (:class:`RangeLimits`; the
-   defaults +inf / +inf / -inf / NaN are used when no RangeLimits is given); geomid -1, normal 0
-   and intensity 0 where the status is not ``HIT``.
+   defaults +inf / +inf / -inf / NaN are used when no RangeLimits is given; StereoDepth's invalid
+   value for all); geomid -1, normal 0 and intensity 0 where the status is not ``HIT``;
+8. StereoDepth's edge dropout (done by the camera, on the image): pixels the second imager cannot
+   see -> ``DROPPED``.
 
 Reproducibility: every draw is keyed by (seed, world index, ray index, frame counter) through
 ``wp.rand_init`` and a separate stream per effect, so the numbers do not depend on the batch size,
@@ -171,6 +174,63 @@ class Intensity:
             raise TypeError(f"Intensity.falloff must be a bool, got {type(self.falloff).__name__}")
 
 
+# Intel RealSense D400 Series datasheet (document 337029): stereo baseline (m) and Min-Z at the
+# depth imagers' full resolution (m); max_depth: no hard limit is published (the error grows as z^2), 10 m used
+STEREO_PRESETS = {
+    "d415": dict(baseline=0.055, min_depth=0.45, max_depth=10.0),
+    "d435": dict(baseline=0.050, min_depth=0.28, max_depth=10.0),
+    "d455": dict(baseline=0.095, min_depth=0.52, max_depth=10.0),
+}
+
+
+@dataclass(frozen=True)
+class StereoDepth:
+    """A stereo depth camera's errors (DepthCamera only, perspective). Disparity-domain noise: the depth
+    z (metres, along the optical axis) becomes ``z + sigma_z * n``, n ~ N(0, 1), with
+    ``sigma_z = z^2 * subpixel / (f * baseline)``, f the camera's focal length fx in pixels (its
+    resolution and fovy), baseline in metres, subpixel the RMS disparity error in pixels (0.08: Intel's
+    figure for a well-textured scene); the point moves along its ray. Measured depths outside
+    ``[min_depth, max_depth]`` (metres) and every pixel without a valid reading (no hit, dropped) read
+    ``invalid`` in depth and range (0 as RealSense reports it, NaN or -1). ``edge_dropout``: pixels the
+    second imager, ``baseline`` to the camera's right (+x), cannot see read invalid too: the band left of
+    a nearer surface, as wide in pixels as the disparity step ``f * baseline * (1/z_near - 1/z_far)``.
+    ``StereoDepth.preset("d435")`` takes a camera's figures (:data:`STEREO_PRESETS`)."""
+
+    baseline: float
+    subpixel: float = 0.08
+    min_depth: float = 0.0
+    max_depth: float = math.inf
+    invalid: float = 0.0
+    edge_dropout: bool = False
+
+    def __post_init__(self) -> None:
+        _validate(self, baseline=dict(low=0.0, strict_low=True), subpixel=dict(low=0.0), min_depth=dict(low=0.0),
+                  max_depth=dict(low=0.0, allow_inf=True), invalid=dict(allow_inf=True, allow_nan=True))
+        if self.min_depth > self.max_depth:
+            raise ValueError(f"StereoDepth.min_depth ({self.min_depth}) must not exceed max_depth ({self.max_depth})")
+        if not isinstance(self.edge_dropout, (bool, np.bool_)):
+            raise TypeError(f"StereoDepth.edge_dropout must be a bool, got {type(self.edge_dropout).__name__}")
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "StereoDepth":
+        """A camera of :data:`STEREO_PRESETS` (d415, d435, d455), any field overridden by keyword."""
+        if name not in STEREO_PRESETS:
+            raise ValueError(f"StereoDepth.preset: name must be one of {list(STEREO_PRESETS)}, got {name!r}")
+        return cls(**{**STEREO_PRESETS[name], **overrides})
+
+
+def stereo_shadow(depth: np.ndarray, hit: np.ndarray, focal_baseline: float) -> np.ndarray:
+    """(..., H, W) bool: the hit pixels a second imager ``focal_baseline / f`` metres to the camera's
+    right cannot see: a pixel k columns to the right has a disparity (``focal_baseline / depth``,
+    pixels) larger by k or more, so it hides this one from that imager."""
+    disparity = np.where(hit, focal_baseline / np.where(hit, depth, 1.0), 0.0)
+    shadow = np.zeros(hit.shape, bool)
+    span = int(np.ceil(disparity.max() - disparity[hit].min())) if hit.any() else 0
+    for k in range(1, min(span, hit.shape[-1] - 1) + 1):
+        shadow[..., :-k] |= disparity[..., k:] - disparity[..., :-k] >= k
+    return shadow & hit
+
+
 RETURN_MODES = ("first", "last", "strongest", "all")
 
 
@@ -319,9 +379,10 @@ def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:
     return np.ascontiguousarray(sub.transpose(1, 0, 2)).reshape(-1, 3)
 
 
-EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity, BeamDivergence)
+EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity, BeamDivergence,
+                StereoDepth)
 # one random stream per drawing effect, so turning one effect on does not change another's numbers
-_STREAM_DROPOUT, _STREAM_INTENSITY_DROPOUT, _STREAM_NOISE = 1, 2, 3
+_STREAM_DROPOUT, _STREAM_INTENSITY_DROPOUT, _STREAM_NOISE, _STREAM_STEREO = 1, 2, 3, 4
 
 
 def reflectivity(model: mujoco.MjModel, overrides=()) -> np.ndarray:
@@ -376,6 +437,8 @@ def _check_effects(effects) -> dict[type, object]:
         raise ValueError("effects: IntensityDropout needs the Intensity effect in the same list")
     if BeamDivergence in chosen and chosen[BeamDivergence].mode == "strongest" and Intensity not in chosen:
         raise ValueError("effects: BeamDivergence(mode='strongest') needs the Intensity effect in the same list")
+    if StereoDepth in chosen and RangeLimits in chosen:
+        raise ValueError("effects: StereoDepth sets its own depth limits and invalid value; leave out RangeLimits")
     return chosen
 
 
@@ -406,27 +469,37 @@ def params_struct(precision: str):
         fill_beyond: scalar
         fill_near: scalar
         fill_dropped: scalar
+        stereo_k: scalar  # StereoDepth: subpixel / (fx baseline), 1/m
+        min_depth: scalar
+        max_depth: scalar
+        cam_width: int  # the camera's pixel rays, for each ray's cosine to the optical axis
+        cam_cx: scalar
+        cam_cy: scalar
+        cam_inv_fx: scalar
+        cam_inv_fy: scalar
 
     return Params
 
 
 @functools.cache
 def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, dropout: bool, intensity_dropout: bool,
-                 intensity: bool, falloff: bool, masked: bool = False):
+                 intensity: bool, falloff: bool, stereo: bool = False, masked: bool = False):
     """One ray's effects, for one combination (the code of every effect that is off is not compiled
     in; with ``masked``, ``p.mask`` says which of those apply, so that one kernel serves sensors with
     different effects): ``f(p, d, geom, normal, u, key, ray, refl, refl_first) -> (range, status, intensity)`` for the cast's
     distance ``d`` along the unit ray (-1 on a miss), its geom id and normal, the world-frame
     direction ``u`` (read by Intensity only), the world's key (:func:`draw_key` of the seed, the key's
     world index and frame counter: the same for all of a world's rays), the ray's index, and each
-    geom's reflectivity at ``refl[refl_first + geom]``.
+    geom's reflectivity at ``refl[refl_first + geom]``. StereoDepth reads a camera's ray index as its
+    pixel, row-major, for the pixel ray's cosine to the optical axis.
     The one place of the effects' numerics: the effects kernel and the cast kernel both call it."""
     scalar = PRECISIONS[precision][0]
     vec3 = wp.types.vector(3, scalar)
     Params = params_struct(precision)
     zero, one = scalar(0.0), scalar(1.0)
     hit, no_return, beyond, near, dropped = (wp.uint8(int(s)) for s in Status)
-    random = noise or dropout or intensity_dropout
+    random = noise or dropout or intensity_dropout or stereo
+    half = scalar(0.5)
 
     @wp.func
     def on(p: Params, bit: int) -> bool:
@@ -466,6 +539,16 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
             if s == hit and on(p, 1):
                 state = wp.rand_init(wp.int32(key), wp.static(_STREAM_NOISE))
                 d = d + p.bias + (p.s0 + (p.s1 + p.s2 * d) * d) * scalar(wp.randn(state))
+        cosine = one  # of the pixel's ray to the optical axis: depth = d * cosine
+        if wp.static(stereo):
+            if s == hit and on(p, 7):
+                row = ray // p.cam_width
+                x = (scalar(ray - row * p.cam_width) + half - p.cam_cx) * p.cam_inv_fx
+                y = (scalar(row) + half - p.cam_cy) * p.cam_inv_fy
+                cosine = one / wp.sqrt(one + x * x + y * y)
+                z = d * cosine
+                state = wp.rand_init(wp.int32(key), wp.static(_STREAM_STEREO))
+                d = (z + p.stereo_k * z * z * scalar(wp.randn(state))) / cosine
         if wp.static(quantize):
             if on(p, 2):
                 d = p.resolution * wp.round(d / p.resolution)
@@ -474,6 +557,12 @@ def effects_func(precision: str, limits: bool, noise: bool, quantize: bool, drop
                 if d > p.max_range:
                     s = beyond
                 elif d < p.min_range:
+                    s = near
+        if wp.static(stereo):
+            if s == hit and on(p, 7):
+                if d * cosine > p.max_depth:
+                    s = beyond
+                elif d * cosine < p.min_depth:
                     s = near
         r = d
         if s == no_return:
@@ -554,11 +643,12 @@ def effects_kernel(precision: str, *flags: bool) -> wp.Kernel:
 
 
 def prepare(model: mujoco.MjModel, effects, seed: int = 0, *, precision: str = "float32",
-            device: str = "cpu") -> "Effects | None":
-    """A sensor's :class:`Effects`, or None for an empty list (the sensor then runs the bare cast)."""
+            device: str = "cpu", camera: tuple | None = None) -> "Effects | None":
+    """A sensor's :class:`Effects`, or None for an empty list (the sensor then runs the bare cast).
+    camera: a perspective camera's ``(fx, fy, cx, cy, width)`` in pixels (for StereoDepth)."""
     _check_effects(effects)
     check_seed(seed)
-    return Effects(model, effects, seed, precision=precision, device=device) if len(effects) else None
+    return Effects(model, effects, seed, precision=precision, device=device, camera=camera) if len(effects) else None
 
 
 class Effects:
@@ -569,7 +659,7 @@ class Effects:
     """
 
     def __init__(self, model: mujoco.MjModel, effects, seed: int = 0, *, precision: str = "float32",
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", camera: tuple | None = None) -> None:
         self.chosen = _check_effects(effects)
         self.seed = check_seed(seed)
         self.precision = precision
@@ -591,10 +681,20 @@ class Effects:
         p.min_range, p.max_range = lim.min_range, lim.max_range
         p.fill_no_return, p.fill_beyond = lim.no_return, lim.beyond_max
         p.fill_near, p.fill_dropped = lim.too_near, lim.dropped
+        self.stereo = c.get(StereoDepth)
+        if self.stereo is not None:
+            if camera is None:
+                raise ValueError("StereoDepth is for a perspective DepthCamera (its focal length in pixels)")
+            fx, fy, cx, cy, width = camera
+            self._focal = fx
+            st = self.stereo
+            p.stereo_k, p.min_depth, p.max_depth = st.subpixel / (fx * st.baseline), st.min_depth, st.max_depth
+            p.cam_width, p.cam_cx, p.cam_cy, p.cam_inv_fx, p.cam_inv_fy = int(width), cx, cy, 1.0 / fx, 1.0 / fy
+            p.fill_no_return = p.fill_beyond = p.fill_near = p.fill_dropped = st.invalid
         p.seed = self.seed
         # which effects are compiled in (effects_func's flags)
         self.flags = (RangeLimits in c, RangeNoise in c, Quantization in c, Dropout in c, IntensityDropout in c,
-                      inten is not None, bool(inten and inten.falloff))
+                      inten is not None, bool(inten and inten.falloff), self.stereo is not None)
         p.mask = sum(1 << k for k, on in enumerate(self.flags) if on)
         self.kernel = effects_kernel(precision, *self.flags)
         self.kernel.module.load(self.device, 1 if self.device.is_cpu else None)
@@ -606,6 +706,17 @@ class Effects:
     @property
     def intensity(self) -> bool:
         return Intensity in self.chosen
+
+    def drop_shadow(self, rng: np.ndarray, status: np.ndarray, geomid: np.ndarray, normal: np.ndarray,
+                    intensity: np.ndarray | None, cos: np.ndarray) -> None:
+        """StereoDepth's edge dropout on a camera's readings (..., H, W), in place: the pixels
+        :func:`stereo_shadow` finds read DROPPED, the invalid value, geomid -1, normal 0, intensity 0."""
+        if self.stereo is None or not self.stereo.edge_dropout:
+            return
+        lost = stereo_shadow(rng * cos, status == Status.HIT, self._focal * self.stereo.baseline)
+        rng[lost], status[lost], geomid[lost], normal[lost] = self.stereo.invalid, Status.DROPPED, -1, 0
+        if intensity is not None:
+            intensity[lost] = 0
 
     def kernel_inputs(self, worlds: np.ndarray, frame: int) -> tuple:
         """The cast kernel's effect arguments (fx, fx_world, fx_refl, fx_frame) for a cast keyed by

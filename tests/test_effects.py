@@ -681,3 +681,122 @@ def test_effects_in_the_cast_kernel_equal_the_effects_pass(model, chosen):
         if intensity is not None:
             np.testing.assert_array_equal(got.intensity, intensity.reshape(shape))
         assert np.any(status != Status.HIT) and np.any(status == Status.HIT)
+
+
+# ---------------------------------------------------------------- StereoDepth
+
+STEREO_XML = """<mujoco><worldbody>
+  <geom name="wall" type="plane" size="0 0 1" pos="0 0 -{z}"/>
+  <geom name="box" type="box" size="0.2 0.2 0.2" pos="0 0 -1"/>
+  <body name="probe" pos="0 0 0"><joint type="slide" axis="0 0 1"/><geom type="sphere" size="0.01" pos="9 9 9"/></body>
+  <camera name="c" pos="0 0 0" fovy="58" resolution="320 240"/>
+  <camera name="ortho" pos="0 0 0" fovy="1" projection="orthographic" resolution="8 6"/>
+</worldbody></mujoco>"""
+
+
+def stereo_scene(z, box=True):
+    xml = STEREO_XML.format(z=z)
+    if not box:
+        xml = xml.replace('<geom name="box"', '<geom name="box" rgba="0 0 0 0"')
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+@pytest.mark.parametrize("z", [1.0, 2.5, 6.0])
+def test_stereo_noise_std_follows_the_disparity_formula(z):
+    """sigma_z = z^2 subpixel / (fx baseline) over 76800 pixels of a wall facing the camera: the sample
+    std's relative standard error is 1/sqrt(2N) = 0.26%, so 2% is a ~8-sigma tolerance; the mean within
+    5 standard errors; corners and centre alike (the noise is in depth, not along the ray)."""
+    model, data = stereo_scene(z, box=False)
+    stereo = fx.StereoDepth(baseline=0.05, subpixel=0.1)
+    cam = rs.DepthCamera(model, "c", effects=[stereo], seed=3)
+    frame = cam.render(data)
+    fx_pixels = cam.intrinsics[0]
+    sigma = z**2 * 0.1 / (fx_pixels * 0.05)
+    depth = frame.depth.astype(np.float64)
+    assert np.all(frame.status == Status.HIT)
+    assert abs(depth.std() / sigma - 1) < 0.02, (depth.std(), sigma)
+    assert abs(depth.mean() - z) < 5 * sigma / np.sqrt(depth.size)
+    centre, corners = depth[80:160, 107:213], np.concatenate([depth[:60, :80].ravel(), depth[-60:, -80:].ravel()])
+    for part in (centre, corners):
+        assert abs(part.std() / sigma - 1) < 0.05
+    # each point stays on its pixel's ray: range / depth is the ray's secant
+    np.testing.assert_allclose(frame.range / frame.depth, 1 / -cam.directions[..., 2], rtol=1e-5)
+    again = rs.DepthCamera(model, "c", effects=[stereo], seed=3).render(data)
+    np.testing.assert_array_equal(again.depth, frame.depth)  # keyed by seed, world, pixel, frame
+
+
+def test_stereo_limits_and_invalid_values():
+    model, data = stereo_scene(2.0, box=False)
+    near = rs.DepthCamera(model, "c", effects=[fx.StereoDepth.preset("d435")]).render(data)  # min 0.28 m
+    assert np.all(near.status == Status.HIT) and np.all(near.depth > 1.5)
+    too_near = rs.DepthCamera(model, "c", effects=[fx.StereoDepth.preset("d435", min_depth=3.0, invalid=np.nan)])
+    frame = too_near.render(data)
+    assert np.all(frame.status == Status.TOO_NEAR) and np.all(np.isnan(frame.depth)) and np.all(frame.geomid == -1)
+    far = rs.DepthCamera(model, "c", effects=[fx.StereoDepth.preset("d455", max_depth=1.5, invalid=-1.0)]).render(data)
+    assert np.all(far.status == Status.BEYOND_MAX) and np.all(far.depth == -1) and np.all(far.range == -1)
+    # a miss reads the invalid value too: the wall moved behind the camera
+    sky = mujoco.MjModel.from_xml_string(STEREO_XML.format(z=2.0).replace('pos="0 0 -2.0"', 'pos="0 0 5"'))
+    sky_data = mujoco.MjData(sky)
+    mujoco.mj_forward(sky, sky_data)
+    empty = rs.DepthCamera(sky, "c", effects=[fx.StereoDepth(0.05)]).render(sky_data)
+    miss = empty.status == Status.NO_RETURN
+    assert miss.mean() > 0.8 and np.all(empty.depth[miss] == 0)  # all but the box
+    assert fx.StereoDepth.preset("d415").baseline == 0.055 and fx.StereoDepth.preset("d455").min_depth == 0.52
+
+
+def test_stereo_edge_dropout_is_the_second_imagers_occlusion_band():
+    """The 0.4 m box 0.8 m away in front of a wall 2 m away: the band left of the box is as wide as the
+    disparity step fx b (1/0.8 - 1/2) pixels; nothing else drops."""
+    model, data = stereo_scene(2.0)
+    stereo = fx.StereoDepth(0.05, subpixel=0.0, edge_dropout=True)
+    cam = rs.DepthCamera(model, "c", effects=[stereo])
+    frame = cam.render(data)
+    box = model.geom("box").id
+    step = cam.intrinsics[0] * 0.05 * (1 / 0.8 - 1 / 2.0)
+    dropped = frame.status == Status.DROPPED
+    rows = np.flatnonzero(np.any(frame.geomid == box, axis=1))
+    for r in rows[2:-2]:
+        box_cols = np.flatnonzero(frame.geomid[r] == box)
+        band = np.flatnonzero(dropped[r])
+        assert band.max() == box_cols[0] - 1 and abs(len(band) - step) <= 1.0, (r, len(band), step)
+    assert not dropped[np.setdiff1d(np.arange(frame.geomid.shape[0]), rows)].any()
+    assert np.all(frame.depth[dropped] == 0) and np.all(frame.geomid[dropped] == -1)
+    plain = rs.DepthCamera(model, "c", effects=[fx.StereoDepth(0.05, subpixel=0.0)]).render(data)
+    assert not np.any(plain.status == Status.DROPPED)
+
+
+def test_stereo_in_the_cast_kernel_equals_the_effects_pass():
+    model, data = stereo_scene(2.0)
+    chosen = [fx.StereoDepth(0.05, 0.2, min_depth=0.9, max_depth=1.9), fx.Dropout(0.1), fx.Intensity()]
+    cam = rs.DepthCamera(model, "c", 80, 60, effects=chosen, seed=2)
+    cam.frame = 4
+    got = cam.render(data)
+    effects = fx.prepare(model, chosen, seed=2, camera=(*cam.intrinsics, 80))
+    rot = data.cam_xmat[cam.camid].reshape(1, 3, 3)
+    bare = cam.scene.cast_frame(data.cam_xpos[cam.camid], rot[0], cam._cast_rays, poses=cam.scene.posed(data),
+                                image_width=80)
+    rng, status, _ = effects.apply(bare.dist, bare.geomid, bare.normal, cam._cast_rays, 0, rot, 1, np.array([0]), 4)
+    np.testing.assert_array_equal(got.range.ravel(), rng)
+    np.testing.assert_array_equal(got.status.ravel(), status)
+    assert {Status.HIT, Status.TOO_NEAR, Status.DROPPED} <= set(np.unique(status).tolist())
+
+
+def test_stereo_bad_input():
+    model, data = stereo_scene(2.0)
+    with pytest.raises(ValueError, match="StereoDepth is for a perspective DepthCamera"):
+        rs.DepthCamera(model, "ortho", effects=[fx.StereoDepth(0.05)])
+    with pytest.raises(ValueError, match="StereoDepth is for a perspective DepthCamera"):
+        rs.Lidar(model, body="probe", pattern=patterns.vlp16(), effects=[fx.StereoDepth(0.05)])
+    with pytest.raises(ValueError, match="leave out RangeLimits"):
+        rs.DepthCamera(model, "c", effects=[fx.StereoDepth(0.05), fx.RangeLimits()])
+    with pytest.raises(ValueError, match="StereoDepth.baseline must be >"):
+        fx.StereoDepth(0.0)
+    with pytest.raises(ValueError, match="min_depth .* must not exceed"):
+        fx.StereoDepth(0.05, min_depth=2.0, max_depth=1.0)
+    with pytest.raises(ValueError, match="name must be one of"):
+        fx.StereoDepth.preset("kinect")
+    with pytest.raises(TypeError, match="edge_dropout must be a bool"):
+        fx.StereoDepth(0.05, edge_dropout="yes")
