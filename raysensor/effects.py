@@ -34,7 +34,7 @@ with ``fuse_fp=False`` as the cast is, so CUDA should give the same bits, untest
 import functools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
 import mujoco
@@ -150,19 +150,22 @@ class Intensity:
     """Return intensity ``reflectivity[g] * |n . u| * exp(-attenuation * d)``, times ``1 / d^2`` with
     ``falloff`` (d in metres; then d = 0 reads inf). Dimensionless without falloff (1/m^2 with it).
 
-    reflectivity: {geom name or id: value >= 0} overrides; every other geom's reflectivity is the mean
-      of the r, g, b of its material's rgba if it has a material, else of its own rgba (the same
-      choice mj_ray makes for visibility). attenuation: 1/metre, >= 0 (CARLA's atmosphere term).
+    reflectivity: ``"material"`` (the default): each geom's reflectivity is the mean of the r, g, b of
+      its material's rgba if it has a material, else of its own rgba (the same choice mj_ray makes for
+      visibility); or {geom name or id: value >= 0}: those geoms' values, the material's for the rest.
+      attenuation: 1/metre, >= 0 (CARLA's atmosphere term).
     """
 
-    reflectivity: Mapping[str | int, float] = field(default_factory=dict)
+    reflectivity: str | Mapping[str | int, float] = "material"
     attenuation: float = 0.0
     falloff: bool = False
 
     def __post_init__(self) -> None:
+        if isinstance(self.reflectivity, str) and self.reflectivity == "material":
+            object.__setattr__(self, "reflectivity", {})
         if not isinstance(self.reflectivity, Mapping):
-            raise TypeError(f"Intensity.reflectivity must be a mapping {{geom name or id: value}}, "
-                            f"got {type(self.reflectivity).__name__}")
+            raise TypeError(f"Intensity.reflectivity must be \"material\" or a mapping {{geom name or id: value}}, "
+                            f"got {self.reflectivity!r}")
         values = {}
         for key, value in self.reflectivity.items():
             if isinstance(key, (bool, np.bool_)) or not isinstance(key, (str, int, np.integer)):

@@ -111,6 +111,8 @@ def _outputs(text: str) -> tuple[str, ...]:
 
 
 def _pairs(text: str) -> dict:
+    if text == "material":
+        return {}
     items = [w.rsplit(":", 1) for w in _words(text)]
     if not items or any(len(i) != 2 for i in items):
         raise ValueError
@@ -118,7 +120,7 @@ def _pairs(text: str) -> dict:
 
 
 INT, FLOAT, BOOL = Parser(int, "an integer"), Parser(float, "a number"), Parser(_bool, "true or false")
-PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8")
+PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8, or material")
 
 
 @dataclass(frozen=True)
@@ -181,8 +183,10 @@ def effect_params(effect: type) -> dict[str, tuple[Parser, object]]:
         default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         if effect is fx.RangeLimits and f.name in _FILLS:
             default = -1.0
-        parser = PAIRS if typing.get_origin(f.type) is Mapping else {bool: BOOL, int: INT, float: FLOAT}.get(
-            f.type, Parser(str, "a word"))
+        mapping = Mapping in (typing.get_origin(f.type), *map(typing.get_origin, typing.get_args(f.type)))
+        parser = PAIRS if mapping else {bool: BOOL, int: INT, float: FLOAT}.get(f.type, Parser(str, "a word"))
+        if mapping and default == "material":  # Intensity's: the same as no overrides
+            default = {}
         params[f.name] = (parser, default)
     return params
 

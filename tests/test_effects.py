@@ -800,3 +800,30 @@ def test_stereo_bad_input():
         fx.StereoDepth.preset("kinect")
     with pytest.raises(TypeError, match="edge_dropout must be a bool"):
         fx.StereoDepth(0.05, edge_dropout="yes")
+
+
+def test_material_intensity_on_a_plane_at_known_angles():
+    """I = rho * cos(incidence) * exp(-a d) on a floor seen from 2 m at elevations -5 to -85 degrees:
+    cos(incidence) = sin|elevation|, d = 2 / sin|elevation|; rho the mean rgb of the floor's material
+    (its own rgba ignored), of a plain geom's rgba, or the per-geom override."""
+    xml = """<mujoco><asset><material name="paint" rgba=".2 .5 .8 1"/></asset><worldbody>
+      <geom name="floor" type="plane" size="0 0 1" material="paint" rgba="1 1 1 1"/>
+      <geom name="plain" type="plane" size="0 0 1" pos="0 0 4" zaxis="0 0 -1" rgba=".9 .3 .6 1"/>
+      <site name="s" pos="0 0 2"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    elevation = np.linspace(-85, -5, 33)
+    pattern = patterns.spinning(elevations=list(elevation) + list(-elevation), horizontal_samples=4)
+    el = np.radians(np.abs(pattern.elevation))
+    d = 2 / np.sin(el)
+    a = 0.05
+    scan = rs.Lidar(model, "s", pattern, effects=[fx.Intensity(reflectivity="material", attenuation=a)]).scan(data)
+    rho = np.where(pattern.elevation < 0, np.mean([0.2, 0.5, 0.8]), np.mean([0.9, 0.3, 0.6]))
+    np.testing.assert_allclose(scan.range, d, rtol=1e-5)
+    np.testing.assert_allclose(scan.intensity, rho * np.sin(el) * np.exp(-a * d), rtol=1e-5, atol=1e-7)
+    override = rs.Lidar(model, "s", pattern, effects=[fx.Intensity(reflectivity={"plain": 0.25})]).scan(data)
+    np.testing.assert_allclose(override.intensity, np.where(pattern.elevation < 0, rho, 0.25) * np.sin(el),
+                               rtol=1e-5, atol=1e-7)
+    with pytest.raises(TypeError, match='reflectivity must be "material" or a mapping'):
+        fx.Intensity(reflectivity="rgba")
