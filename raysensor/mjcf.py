@@ -21,6 +21,7 @@ import _thread
 import builtins
 import ctypes
 import dataclasses
+import functools
 import glob
 import inspect
 import os
@@ -48,10 +49,13 @@ MOUNTS = {int(_OBJ.mjOBJ_SITE): "site", int(_OBJ.mjOBJ_CAMERA): "camera", int(_O
           int(_OBJ.mjOBJ_XBODY): "body"}
 KIND_MOUNTS = {"lidar": ("site", "camera", "body"), "depth": ("camera",)}
 PATTERNS = {"vlp16": patterns.vlp16, "hdl32e": patterns.hdl32e, "os1": patterns.os1, "spinning": patterns.spinning,
-            "grid": patterns.grid}
-OUTPUT_DIMS = {"range": 1, "depth": 1, "geomid": 1, "normal": 3, "point": 3, "status": 1, "intensity": 1}
-KIND_OUTPUTS = {"lidar": ("range", "geomid", "normal", "point", "status", "intensity"),
-                "depth": ("depth", "range", "geomid", "normal", "point", "status", "intensity")}
+            "grid": patterns.grid, "rosette": patterns.rosette, "mid360_style": patterns.mid360_style,
+            "csv": patterns.from_csv, **{name: functools.partial(patterns.livox, name) for name in patterns.LIVOX}}
+LABELS = ("bodyid", "matid", "group")
+OUTPUT_DIMS = {"range": 1, "depth": 1, "geomid": 1, "normal": 3, "point": 3, "status": 1, "intensity": 1,
+               **{n: 1 for n in LABELS}}
+KIND_OUTPUTS = {"lidar": ("range", "geomid", "normal", "point", "status", "intensity", *LABELS),
+                "depth": ("depth", "range", "geomid", "normal", "point", "status", "intensity", *LABELS)}
 STAGES = {"pos": mujoco.mjtStage.mjSTAGE_POS, "vel": mujoco.mjtStage.mjSTAGE_VEL, "acc": mujoco.mjtStage.mjSTAGE_ACC}
 
 # ---------------------------------------------------------------- the text's values
@@ -119,6 +123,13 @@ def _pairs(text: str) -> dict:
     return {(int(k) if k.isdigit() else k): float(v) for k, v in items}
 
 
+def _fov(text: str) -> float | tuple[float, float]:
+    values = _floats(None)(text)
+    if len(values) > 2:
+        raise ValueError
+    return values[0] if len(values) == 1 else values
+
+
 INT, FLOAT, BOOL = Parser(int, "an integer"), Parser(float, "a number"), Parser(_bool, "true or false")
 PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8, or material")
 
@@ -146,6 +157,18 @@ KEYS: dict[str, Key] = {
     "resolution": Key(("lidar",), FLOAT, "0.1", "spacing in metres (`grid`)"),
     "size": Key(("lidar",), _floats(2), "1.6,1.0", "length,width in metres (`grid`)"),
     "direction": Key(("lidar",), _floats(3), "0,0,-1", "the rays' direction (`grid`)"),
+    "fov": Key(("lidar",), Parser(_fov, "one or two angles"), "38.4", "field of view in degrees, one or "
+               "horizontal,vertical (`rosette`)"),
+    "points_per_second": Key(("lidar",), FLOAT, "the pattern's", "point rate (`rosette`, `mid360_style`)"),
+    "frame_rate": Key(("lidar",), FLOAT, "10", "frames per second (`rosette`, `mid360_style`, `csv`, the Livox presets)"),
+    "prism_rates": Key(("lidar",), _floats(2), "121.7,-75.2", "the two prisms' rates in Hz (`rosette`)"),
+    "elevation_range": Key(("lidar",), _floats(2), "-7,52", "lowest,highest elevation in degrees (`mid360_style`)"),
+    "lasers": Key(("lidar",), INT, "4", "beams (`mid360_style`)"),
+    "spin_rate": Key(("lidar",), FLOAT, "10", "head rate in Hz (`mid360_style`)"),
+    "nod_rate": Key(("lidar",), FLOAT, "173.3", "elevation sweep rate in Hz (`mid360_style`)"),
+    "path": Key(("lidar",), Parser(str, "a file path"), "-", "a time,azimuth,zenith file, relative to the working "
+                "directory (`csv`)"),
+    "rays_per_frame": Key(("lidar",), INT, "rows per frame", "rays per frame (`csv`)"),
     "alignment": Key(("lidar",), _choice(("site", "yaw", "world")), "site", "the frame the pattern turns with"),
     "width": Key(("depth",), INT, "the camera's resolution, or 320", "image width in pixels"),
     "height": Key(("depth",), INT, "the camera's resolution, or 240", "image height in pixels"),
@@ -164,7 +187,8 @@ KEYS: dict[str, Key] = {
     "precision": Key(_BOTH, _choice(("float32", "float64")), "float32", "the cast's precision"),
 }
 PATTERN_KEYS = ("channels", "vertical_fov", "elevations", "horizontal_samples", "horizontal_fov", "resolution", "size",
-                "direction")
+                "direction", "fov", "points_per_second", "frame_rate", "prism_rates", "elevation_range", "lasers",
+                "spin_rate", "nod_rate", "path", "rays_per_frame")
 
 
 def _snake(name: str) -> str:

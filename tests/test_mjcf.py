@@ -575,3 +575,49 @@ def test_a_models_sensors_are_cast_in_one_launch_per_stage(monkeypatch):
             mujoco.mj_forward(model, before)
             for name, sensor in alone.items():  # and each reads what it reads alone, bit for bit
                 np.testing.assert_array_equal(data.sensor(name).data, by_hand(model, before, sensor, step))
+
+
+def test_a_declared_livox_lidar_continues_its_pattern_each_step_and_writes_labels():
+    n = len(rs.patterns.livox("mid360"))
+    model = world(user("livox", 3 * n), text("livox", "lidar pattern=mid360 outputs=range,bodyid,group"))
+    data = moving(model)
+    lidar = rs.Lidar(model, "lidar", rs.patterns.livox("mid360"), seed=int(model.sensor("livox").id))
+    with rs.attach(model):
+        for step in range(3):
+            before = copy.copy(data)  # the state mj_step's sensors see
+            mujoco.mj_step(model, data)
+            mujoco.mj_forward(model, before)
+            lidar.frame = step  # the step keys the frame of the pattern, as it keys the draws
+            scan = lidar.scan(before)
+            values = data.sensor("livox").data.reshape(n, 3)
+            np.testing.assert_array_equal(values[:, 0], np.where(scan.hit, scan.range, -1))
+            np.testing.assert_array_equal(values[:, 1], scan.bodyid)
+            np.testing.assert_array_equal(values[:, 2], scan.group)
+            assert set(np.unique(values[:, 1])) >= {-1, 0}
+    assert not np.array_equal(scan.pattern.directions, rs.patterns.livox("mid360").frame(0).directions)
+
+
+@pytest.mark.parametrize("keys, make", [
+    (dict(pattern="rosette", fov=(60.0, 40.0), points_per_second=20_000, frame_rate=20, prism_rates=(90.1, -55.7)),
+     lambda path: rs.patterns.rosette((60.0, 40.0), 20_000, 20, (90.1, -55.7))),
+    (dict(pattern="mid360_style", points_per_second=40_000, lasers=2, nod_rate=50.3, elevation_range=(-10, 30)),
+     lambda path: rs.patterns.mid360_style(40_000, lasers=2, nod_rate=50.3, elevation_range=(-10, 30))),
+    (dict(pattern="avia", frame_rate=20), lambda path: rs.patterns.livox("avia", 20)),
+    (dict(pattern="csv", rays_per_frame=3), lambda path: rs.patterns.from_csv(path, rays_per_frame=3)),
+], ids=["rosette", "mid360_style", "avia", "csv"])
+def test_livox_patterns_through_add_lidar(keys, make, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the csv path is relative to the working directory
+    (tmp_path / "scan.csv").write_text("0,0,80\n0.001,90,95\n0.002,180,90\n0.003,-90,100\n")
+    if keys["pattern"] == "csv":
+        keys = {**keys, "path": "scan.csv"}
+    spec = mujoco.MjSpec.from_string(WORLD.format(sensors="", texts=""))
+    sensor = rs.add_lidar(spec, "scan", site="lidar", **keys)
+    sequence = make("scan.csv")
+    assert sensor.dim == len(sequence)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    with rs.attach(model) as sensors:
+        mujoco.mj_forward(model, data)
+        np.testing.assert_array_equal(sensors["scan"].pattern.directions, sequence.frame(0).directions)
+    scan = rs.Lidar(model, "lidar", sequence, seed=int(model.sensor("scan").id)).scan(data)
+    np.testing.assert_array_equal(data.sensordata, np.where(scan.hit, scan.range, -1))
