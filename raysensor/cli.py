@@ -18,7 +18,7 @@ from . import bench, mjcf, patterns
 from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
-from .io import save_depth_npy, save_depth_png, save_depth_preview, save_pcd, save_ply, save_scan_topview
+from .io import save_depth_npy, save_depth_png, save_depth_preview, save_image, save_pcd, save_ply, save_scan_topview
 from .lidar import Lidar
 from .rangefinder import camera_rays
 from .models import demo_model
@@ -102,7 +102,11 @@ def render(args: argparse.Namespace) -> int:
     """``raysensor render MODEL --camera NAME [-W W -H H] [-o depth.png | depth.npy]``: one depth image
     after mj_forward: a 16-bit PNG (counts of ``--unit``, 0: no data) or a lossless float32 ``.npy``,
     and a colour preview ``*_preview.png`` beside it. Without ``-W``/``-H`` the camera's resolution, or
-    320 x 240 (mujoco.Renderer's default) where it declares none; one side given keeps the aspect ratio."""
+    320 x 240 (mujoco.Renderer's default) where it declares none; one side given keeps the aspect ratio.
+    With ``--overlay NAME``: :func:`_overlay` instead."""
+    if args.overlay is not None:
+        return _overlay(args)
+    args.output = args.output or "depth.png"
     model, data = _load(args.model)
     try:
         if args.sensor is not None:
@@ -206,6 +210,51 @@ def _load(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return model, data
+
+
+def _overlay(args: argparse.Namespace) -> int:
+    """``raysensor render MODEL --camera VIEW --overlay NAME [--pattern P --frames K] -o overlay.png``:
+    mujoco.Renderer's image from VIEW with NAME drawn over it (:func:`raysensor.overlay.overlay`): a
+    declared sensor (a lidar's points, a depth sensor's frustum), else a site (a lidar there with
+    ``--pattern``), else a camera (its frustum). A lidar casts ``--frames`` successive scans."""
+    from .overlay import overlay  # mujoco.Renderer: only for this command
+
+    args.output = args.output or "overlay.png"
+    model, data = _load(args.model)
+    name = args.overlay
+    try:
+        if args.camera is None:
+            raise ValueError("give --camera NAME: the camera whose view the overlay is drawn on")
+        if args.frames < 1:
+            raise ValueError(f"--frames must be >= 1, got {args.frames}")
+        view = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, int(args.camera) if args.camera.isdigit() else args.camera,
+                         "camera")
+        width, height = image_size(model, view, args.width, args.height)
+        if name in mjcf.declarations(model):
+            sensor = mjcf.declarations(model)[name].make(model)
+        elif mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0:
+            sensor = Lidar(model, name, PATTERNS[args.pattern or "vlp16"](), **_filters(args))
+        elif mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
+            sensor = DepthCamera(model, name, **_filters(args))
+        else:
+            raise ValueError(f"--overlay {name!r} is no declared sensor, site or camera of the model")
+        if isinstance(sensor, Lidar):
+            scans = [sensor.scan(data) for _ in range(args.frames)]
+            points = np.concatenate([s.points_world.reshape(-1, 3) for s in scans])
+            drawn = dict(points=points)
+            what = f"{int(np.isfinite(points[:, 0]).sum())} returns of {len(scans)} scan(s) of {sensor.mount!r}"
+        else:
+            drawn = dict(frustum=sensor, frustum_range=args.frustum_range)
+            what = f"the frustum of camera {sensor.name!r} to {args.frustum_range:g}"
+        image = overlay(model, data, view, width=width, height=height, **drawn)
+    except (ValueError, TypeError) as err:
+        raise _UserError(str(err)) from None
+    except (mujoco.FatalError, RuntimeError, ImportError) as err:  # no OpenGL context
+        raise _UserError(f"mujoco.Renderer failed ({err}); headless, set MUJOCO_GL=egl") from None
+    with _writing(args.output):
+        save_image(args.output, image)
+    print(f"raysensor render: {what} over camera {args.camera!r} ({width} x {height}); wrote {args.output}")
+    return 0
 
 
 def scan(args: argparse.Namespace) -> int:
@@ -357,8 +406,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="image width (default: the camera's resolution, or 320 x 240 where it declares none; one "
                         "side alone keeps the aspect ratio)")
     p.add_argument("-H", "--height", type=int, default=None, help="image height (default: as for --width)")
-    p.add_argument("-o", "--output", default="depth.png",
-                   help="depth file: .png (16-bit) or .npy (float32, lossless) (default depth.png)")
+    p.add_argument("-o", "--output", default=None,
+                   help="depth file: .png (16-bit) or .npy (float32, lossless) (default depth.png; with --overlay a "
+                        "PNG, default overlay.png)")
+    p.add_argument("--overlay", default=None, metavar="NAME",
+                   help="draw NAME over mujoco.Renderer's image from --camera instead: a declared sensor, a site (a "
+                        "lidar with --pattern) or a camera (its frustum); headless, set MUJOCO_GL=egl")
+    p.add_argument("--pattern", default=None, choices=sorted(PATTERNS), help="--overlay's lidar preset (default vlp16)")
+    p.add_argument("--frames", type=int, default=1, help="--overlay's lidar scans drawn together (default 1)")
+    p.add_argument("--frustum-range", type=float, default=1.0, help="--overlay's frustum depth in metres (default 1)")
     p.add_argument("--unit", type=float, default=0.001,
                    help="the PNG's length units per count (default 0.001: millimetres for a model in metres)")
     _add_filters(p)

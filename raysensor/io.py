@@ -46,6 +46,11 @@ def _write_png(path: str | PathLike, image: np.ndarray) -> None:
                 + chunk(b"IEND", b""))
 
 
+def save_image(path: str | PathLike, image) -> None:
+    """Write an (H, W, 3) uint8 RGB image (rows from the top) as a PNG."""
+    _write_png(path, np.asarray(image))
+
+
 def _as_image(name: str, depth) -> np.ndarray:
     try:
         arr = np.asarray(depth, dtype=np.float64)

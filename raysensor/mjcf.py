@@ -160,7 +160,8 @@ KEYS: dict[str, Key] = {
     "fov": Key(("lidar",), Parser(_fov, "one or two angles"), "38.4", "field of view in degrees, one or "
                "horizontal,vertical (`rosette`)"),
     "points_per_second": Key(("lidar",), FLOAT, "the pattern's", "point rate (`rosette`, `mid360_style`)"),
-    "frame_rate": Key(("lidar",), FLOAT, "10", "frames per second (`rosette`, `mid360_style`, `csv`, the Livox presets)"),
+    "frame_rate": Key(("lidar",), FLOAT, "10", "frames per second (`rosette`, `mid360_style`, `csv`, the Livox "
+                      "presets)"),
     "prism_rates": Key(("lidar",), _floats(2), "121.7,-75.2", "the two prisms' rates in Hz (`rosette`)"),
     "elevation_range": Key(("lidar",), _floats(2), "-7,52", "lowest,highest elevation in degrees (`mid360_style`)"),
     "lasers": Key(("lidar",), INT, "4", "beams (`mid360_style`)"),

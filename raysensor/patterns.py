@@ -334,7 +334,8 @@ def from_csv(path: str | PathLike, frame_rate: float = 10.0, rays_per_frame: int
     except ValueError:  # a header line
         rows = np.loadtxt(path, delimiter=",", ndmin=2, skiprows=1, comments="#")
     if rows.shape[1] != 3 or len(rows) < 2:
-        raise ValueError(f"{path}: expected at least 2 rows of 3 columns (time, azimuth, zenith), got shape {rows.shape}")
+        raise ValueError(f"{path}: expected at least 2 rows of 3 columns (time, azimuth, zenith), "
+                         f"got shape {rows.shape}")
     time, az, zenith = rows.T
     if not np.all(np.isfinite(rows)):
         raise ValueError(f"{path}: every value must be finite")

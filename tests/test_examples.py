@@ -16,6 +16,10 @@ def test_there_are_examples():
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(path, tmp_path):
+    if path.name == "livox_overlay.py":
+        from test_overlay import renderer_works
+        if renderer_works() is not None:
+            pytest.skip(f"no OpenGL context for mujoco.Renderer: {renderer_works()}")
     done = subprocess.run([sys.executable, str(path)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, f"{path.name} exited {done.returncode}:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
     assert done.stdout.strip(), f"{path.name} printed nothing"
