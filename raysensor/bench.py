@@ -601,9 +601,9 @@ def effect_variants() -> dict[str, list]:
 def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
-    from .effects import MotionDistortion
+    from .effects import MotionDistortion, StereoDepth
     from .lidar import Lidar
-    from .patterns import spinning
+    from .patterns import rosette, spinning
 
     repeat = args.repeat if args.repeat is not None else 3 if args.quick else 15
     model = spheres_model(30)
@@ -617,6 +617,8 @@ def effects(args: argparse.Namespace) -> int:
     site, camid = lidar.site, cam.camid
     # the bare casts' rays in the kernel's precision, as the sensors keep theirs (no conversion per call)
     directions, pixels = pattern.directions.astype(np.float32), cam._rays.astype(np.float32)
+    stereo, stereo_edges = (DepthCamera(model, "cam", width, height, effects=[StereoDepth.preset("d435", edge_dropout=e)])
+                            for e in (False, True))
     sensors = {  # name: (bare cast, the sensor with these effects, more variants)
         f"Lidar, {len(pattern)} rays": (
             lambda: (lidar.scene.update(data),
@@ -624,14 +626,22 @@ def effects(args: argparse.Namespace) -> int:
             lambda e: functools.partial(Lidar(model, "lidar", pattern, effects=e).scan, data),
             {"no effects, reading scan.range": lambda: lidar.scan(data).range,  # range is made on first access
              "MotionDistortion (10 Hz sweep)": functools.partial(
-                 Lidar(model, "lidar", pattern, effects=[MotionDistortion(rotation_rate=10.0)]).scan, data, end=end)}),
+                 Lidar(model, "lidar", pattern, effects=[MotionDistortion(rotation_rate=10.0)]).scan, data, end=end),
+             "no effects, reading scan.cloud()": lambda: lidar.scan(data).cloud(),
+             "no effects, reading scan.bodyid": lambda: lidar.scan(data).bodyid,
+             # the same number of rays in a 38.4-degree rosette: another part of the scene
+             "rosette, a new frame each scan": functools.partial(
+                 Lidar(model, "lidar", rosette(points_per_second=10 * len(pattern))).scan, data)}),
         f"DepthCamera, {width}x{height}": (
             lambda: (cam.scene.update(data),
                      cam.scene.cast_frame(data.cam_xpos[camid], data.cam_xmat[camid], pixels, image_width=width)),
             lambda e: functools.partial(DepthCamera(model, "cam", width, height, effects=e).render, data),
             {"no effects, reading frame.depth": lambda: cam.render(data).depth,  # fields are made on access
              "MotionDistortion (rolling shutter)": functools.partial(DepthCamera(
-                 model, "cam", width, height, effects=[MotionDistortion(readout_time=0.03)]).render, data, end=end)}),
+                 model, "cam", width, height, effects=[MotionDistortion(readout_time=0.03)]).render, data, end=end),
+             "no effects, reading frame.cloud()": lambda: cam.render(data).cloud(),
+             "StereoDepth (D435), reading frame.depth": lambda: stereo.render(data).depth,
+             "StereoDepth (D435) with edge dropout, reading frame.depth": lambda: stereo_edges.render(data).depth}),
     }
     # each variant is timed in rounds of its own against the bare cast (the two calls in turn), as a
     # sensor runs in a loop: many kernels taking turns would measure their caches going cold instead
