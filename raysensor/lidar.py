@@ -9,8 +9,8 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from .cast import PRECISIONS
 from . import cloud
+from .cast import PRECISIONS
 from .effects import Status, cone_rays, prepare, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, ScanSequence, as_pattern
 from .guards import RebuildOnLoad

@@ -180,6 +180,8 @@ class ScanSequence:
 
     frame_period: seconds per frame. period: seconds after which the whole scan repeats (None where it
     does not repeat exactly). A :class:`raysensor.Lidar` casts ``frame(lidar.frame)`` on each scan.
+    recipe: (function, args) that builds this sequence again (it pickles as that, the sampler being a
+    closure).
     """
 
     name: str
@@ -187,9 +189,13 @@ class ScanSequence:
     frame_period: float
     period: float | None
     sample: Sampler
+    recipe: tuple
 
     def __len__(self) -> int:
         return self.rays_per_frame
+
+    def __reduce__(self):
+        return self.recipe
 
     def frame(self, k: int) -> Pattern:
         """Frame ``k`` (>= 0): its rays, each with its time in seconds from the frame's first ray."""
@@ -233,7 +239,7 @@ def _frame_size(points_per_second: float, frame_rate: float) -> int:
 
 
 def rosette(fov: float | tuple[float, float] = 38.4, points_per_second: float = 100_000, frame_rate: float = 10.0,
-            prism_rates: tuple[float, float] = (121.7, -75.2), *, name: str = "rosette") -> ScanSequence:
+            prism_rates: tuple[float, float] = (121.7, -75.2), name: str = "rosette") -> ScanSequence:
     """A two-prism (Risley) rosette scan, as in Livox Mid-40/Mid-70/Avia/Horizon/Tele-15, to first order:
     the beam's offset from the optical axis (+x) is the sum of two equal vectors turning at
     ``prism_rates = (f1, f2)`` (Hz; opposite signs counter-rotate), sample j at ``t = j / points_per_second``::
@@ -264,12 +270,13 @@ def rosette(fov: float | tuple[float, float] = 38.4, points_per_second: float = 
         a2 = 2 * np.pi * np.mod(j * f2.numerator, f2.denominator * rate) / (f2.denominator * rate)
         return t, h / 4 * (np.cos(a1) + np.cos(a2)), v / 4 * (np.sin(a1) + np.sin(a2)), np.zeros(len(j), np.int32)
 
-    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(f1, f2), sample)
+    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(f1, f2), sample,
+                        (rosette, ((h, v), rate, frame_rate, (float(f1), float(f2)), name)))
 
 
 def mid360_style(points_per_second: float = 200_000, frame_rate: float = 10.0,
                  elevation_range: tuple[float, float] = (-7.0, 52.0), lasers: int = 4, spin_rate: float = 10.0,
-                 nod_rate: float = 173.3, *, name: str = "mid360") -> ScanSequence:
+                 nod_rate: float = 173.3, name: str = "mid360") -> ScanSequence:
     """A Mid-360-style 360-degree non-repetitive scan: ``lasers`` beams spaced evenly in azimuth on a
     head turning counter-clockwise about +z at ``spin_rate`` Hz, each beam's elevation swept over
     ``elevation_range`` (degrees) as a sine at ``nod_rate`` Hz, laser l a phase 2 pi l / lasers later.
@@ -297,7 +304,8 @@ def mid360_style(points_per_second: float = 200_000, frame_rate: float = 10.0,
         el = (lo + hi) / 2 + (hi - lo) / 2 * np.sin(2 * np.pi * (turns_nod + laser / lasers))
         return t, az, el, laser
 
-    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(spin, nod), sample)
+    return ScanSequence(name, _frame_size(rate, frame_rate), 1 / frame_rate, _common_period(spin, nod), sample,
+                        (mid360_style, (rate, frame_rate, (lo, hi), lasers, float(spin), float(nod), name)))
 
 
 # Livox's published field of view (degrees, horizontal x vertical) and point rate (points/s, first return);
@@ -342,18 +350,25 @@ def from_csv(path: str | PathLike, frame_rate: float = 10.0, rays_per_frame: int
     if np.any(np.diff(time) < 0) or time[-1] <= time[0]:
         raise ValueError(f"{path}: the time column must increase")
     m = len(rows)
-    step = (time[-1] - time[0]) / (m - 1)
-    duration = time[-1] - time[0] + step
+    duration = (time[-1] - time[0]) * m / (m - 1)  # the last time minus the first, plus one mean step
     n = int(round(m / (duration * frame_rate))) if rays_per_frame is None else _positive_int("rays_per_frame",
                                                                                              rays_per_frame)
     if n < 1:
         raise ValueError(f"{path}: the file holds less than one ray per frame at {frame_rate} Hz")
+    return _table(str(path), rows, n)
+
+
+def _table(name: str, rows: np.ndarray, n: int) -> ScanSequence:
+    """The sequence of a table of (time, azimuth, zenith) rows in frames of n rays (see :func:`from_csv`)."""
+    time, az, zenith = rows.T
+    m = len(rows)
+    duration = (time[-1] - time[0]) * m / (m - 1)
 
     def sample(j: np.ndarray):
         row = j % m
         return time[row] + (j // m) * duration, az[row], 90.0 - zenith[row], np.zeros(len(j), np.int32)
 
-    return ScanSequence(str(path), n, n * step, duration, sample)
+    return ScanSequence(name, n, n * duration / m, duration, sample, (_table, (name, rows, n)))
 
 
 def as_pattern(pattern) -> Pattern:

@@ -390,3 +390,31 @@ def test_cli_render(tmp_path, capsys):
     assert "camera 'nope' is not in the model" in err and "\n" not in err
     assert main(["render", str(xml), "--camera", "cam", "-W", "0", "-o", str(tmp_path / "x.png")]) == 2
     assert "width must be >= 1" in capsys.readouterr().err
+
+
+def test_frame_cloud_and_labels_against_the_frame():
+    from raysensor import effects as fx
+    model = demo_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = rs.DepthCamera(model, "depth", 48, 36, effects=[fx.Intensity()],
+                         bodyexclude=int(model.body("robot").id))
+    frame = cam.render(data)
+    hit = frame.hit
+    assert 0 < hit.sum() < hit.size
+    cloud = frame.cloud(labels=("geomid", "bodyid", "matid", "group"))
+    assert cloud.dtype.names[:6] == ("x", "y", "z", "intensity", "ring", "time") and len(cloud) == hit.sum()
+    xyz = np.stack([cloud["x"], cloud["y"], cloud["z"]], 1)
+    # camera frame: range along the pixel's ray; -z is the depth
+    np.testing.assert_allclose(xyz, (frame.range[..., None] * cam.directions)[hit], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(-cloud["z"], frame.depth[hit], rtol=1e-6)
+    np.testing.assert_array_equal(cloud["ring"], np.nonzero(hit)[0])  # the pixel's row
+    np.testing.assert_array_equal(cloud["intensity"], frame.intensity[hit])
+    np.testing.assert_array_equal(cloud["bodyid"], model.geom_bodyid[frame.geomid[hit]])
+    np.testing.assert_array_equal(frame.matid, np.where(hit, model.geom_matid[np.maximum(frame.geomid, 0)], -1))
+    np.testing.assert_array_equal(frame.group[~hit], -1)
+    world = frame.cloud(frame="world", misses="nan")
+    assert len(world) == hit.size and np.all(np.isnan(world["x"][~hit.ravel()]))
+    np.testing.assert_allclose(world["y"][hit.ravel()], frame.points[hit][:, 1], rtol=1e-6)
+    with pytest.raises(ValueError, match="misses must be one of"):
+        frame.cloud(misses="zero")

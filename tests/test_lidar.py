@@ -382,3 +382,21 @@ def test_cli_scan_writes_a_pcd_with_ring_and_time(model_file, tmp_path, capsys):
     scan = rs.Lidar(model, "lidar", patterns.livox("avia")).scan(posed(model, np.zeros(model.nq)))
     np.testing.assert_array_equal(cloud, scan.cloud(labels=("geomid",)))
     assert cloud["time"].max() > 0.09  # the pattern's per-ray time over its 0.1 s frame
+
+
+def test_a_sequence_lidar_pickles_and_goes_on_where_it_was(model, tmp_path):
+    import pickle
+    path = tmp_path / "scan.csv"
+    path.write_text("0,0,80\n0.001,90,95\n0.002,180,90\n0.003,-90,100\n")
+    data = posed(model, [0.2, 0.3, 0.1])
+    for seq in (patterns.livox("avia"), patterns.livox("mid360"), patterns.from_csv(path, rays_per_frame=3)):
+        lidar = rs.Lidar(model, "lidar", seq)
+        lidar.scan(data)
+        blob = pickle.dumps(lidar)
+        path.unlink(missing_ok=True)  # a csv's rows travel with its sequence, not its file
+        copy = pickle.loads(blob)
+        assert copy.frame == 1 and copy.sequence.name == seq.name
+        mine = mujoco.MjData(copy.model)
+        mine.qpos[:] = data.qpos
+        mujoco.mj_forward(copy.model, mine)
+        np.testing.assert_array_equal(copy.scan(mine).range, lidar.scan(data).range)
