@@ -442,6 +442,8 @@ def _check_effects(effects) -> dict[type, object]:
         raise ValueError("effects: BeamDivergence(mode='strongest') needs the Intensity effect in the same list")
     if StereoDepth in chosen and RangeLimits in chosen:
         raise ValueError("effects: StereoDepth sets its own depth limits and invalid value; leave out RangeLimits")
+    if StereoDepth in chosen and BeamDivergence in chosen and chosen[BeamDivergence].mode == "all":
+        raise ValueError("effects: StereoDepth reads one depth per pixel; BeamDivergence(mode='all') gives several")
     return chosen
 
 

@@ -178,8 +178,7 @@ class ScanSequence:
     """A non-repetitive scan split into frames of ``rays_per_frame`` consecutive samples: frame k holds
     samples ``[k n, (k + 1) n)``, so each frame continues where the last stopped.
 
-    frame_period: seconds per frame. period: seconds after which the whole scan repeats (None where it
-    does not repeat exactly). A :class:`raysensor.Lidar` casts ``frame(lidar.frame)`` on each scan.
+    frame_period: seconds per frame. period: seconds after which the whole scan repeats. A :class:`raysensor.Lidar` casts ``frame(lidar.frame)`` on each scan.
     recipe: (function, args) that builds this sequence again (it pickles as that, the sampler being a
     closure).
     """
@@ -187,7 +186,7 @@ class ScanSequence:
     name: str
     rays_per_frame: int
     frame_period: float
-    period: float | None
+    period: float
     sample: Sampler
     recipe: tuple
 
@@ -250,9 +249,11 @@ def rosette(fov: float | tuple[float, float] = 38.4, points_per_second: float = 
     degrees, ``fov = (h, v)`` full angles (one number: a circular field of view); frames of
     ``points_per_second / frame_rate`` rays. The pattern repeats after ``1 / gcd(f1, f2)`` seconds (the
     rates read as fractions with denominators up to 1000): ``period``. Livox does not publish its prism
-    rates; the default's is 10 s. ring is 0 (one beam).
+    rates; the default rates repeat after 10 s. ring is 0 (one beam).
     """
-    h, v = (float(fov), float(fov)) if np.ndim(fov) == 0 else tuple(float(x) for x in fov)
+    if np.shape(fov) not in ((), (2,)):
+        raise ValueError(f"fov must be one angle or (horizontal, vertical) in degrees, got {fov!r}")
+    h, v = (float(fov), float(fov)) if np.ndim(fov) == 0 else (float(fov[0]), float(fov[1]))
     if not (0 < h < 180 and 0 < v < 180):
         raise ValueError(f"fov must be one angle or (horizontal, vertical) in (0, 180) degrees, got {fov!r}")
     rate = _positive_real("points_per_second", points_per_second)

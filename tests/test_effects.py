@@ -792,6 +792,8 @@ def test_stereo_bad_input():
         rs.Lidar(model, body="probe", pattern=patterns.vlp16(), effects=[fx.StereoDepth(0.05)])
     with pytest.raises(ValueError, match="leave out RangeLimits"):
         rs.DepthCamera(model, "c", effects=[fx.StereoDepth(0.05), fx.RangeLimits()])
+    with pytest.raises(ValueError, match="one depth per pixel"):
+        rs.DepthCamera(model, "c", effects=[fx.StereoDepth(0.05), fx.BeamDivergence(0.01, mode="all")])
     with pytest.raises(ValueError, match="StereoDepth.baseline must be >"):
         fx.StereoDepth(0.0)
     with pytest.raises(ValueError, match="min_depth .* must not exceed"):
