@@ -317,12 +317,13 @@ LIVOX = {
     "avia": dict(fov=(70.4, 77.2), points_per_second=240_000),
     "horizon": dict(fov=(81.7, 25.1), points_per_second=240_000),
     "tele15": dict(fov=(14.5, 16.2), points_per_second=240_000),
+    "hap": dict(fov=(120.0, 25.0), points_per_second=452_000),
     "mid360": dict(points_per_second=200_000, elevation_range=(-7.0, 52.0)),
 }
 
 
 def livox(name: str = "mid360", frame_rate: float = 10.0) -> ScanSequence:
-    """A Livox preset by name (``LIVOX``: mid40, mid70, avia, horizon, tele15 as :func:`rosette`, mid360 as
+    """A Livox preset by name (``LIVOX``: mid40, mid70, avia, horizon, tele15, hap as :func:`rosette`, mid360 as
     :func:`mid360_style`) with its published field of view and point rate, in frames of ``frame_rate`` Hz."""
     if name not in LIVOX:
         raise ValueError(f"name must be one of {list(LIVOX)}, got {name!r}")

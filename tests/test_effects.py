@@ -745,6 +745,10 @@ def test_stereo_limits_and_invalid_values():
     miss = empty.status == Status.NO_RETURN
     assert miss.mean() > 0.8 and np.all(empty.depth[miss] == 0)  # all but the box
     assert fx.StereoDepth.preset("d415").baseline == 0.055 and fx.StereoDepth.preset("d455").min_depth == 0.52
+    # dark surfaces drop out through Intensity + IntensityDropout and read the invalid value too
+    dark = rs.DepthCamera(model, "c", effects=[fx.StereoDepth(0.05, invalid=-1.0), fx.Intensity({"wall": 0.0}),
+                                               fx.IntensityDropout(1.0, 0.5)]).render(data)
+    assert np.all(dark.status == Status.DROPPED) and np.all(dark.depth == -1)
 
 
 def test_stereo_edge_dropout_is_the_second_imagers_occlusion_band():

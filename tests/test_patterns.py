@@ -172,7 +172,7 @@ def test_mid360_style_spans_its_field_and_numbers_its_lasers():
 def test_livox_presets_have_their_published_fields_and_rates():
     for name, (h, v, rate) in {"mid40": (38.4, 38.4, 100_000), "mid70": (70.4, 70.4, 100_000),
                                "avia": (70.4, 77.2, 240_000), "horizon": (81.7, 25.1, 240_000),
-                               "tele15": (14.5, 16.2, 240_000)}.items():
+                               "tele15": (14.5, 16.2, 240_000), "hap": (120.0, 25.0, 452_000)}.items():
         seq = patterns.livox(name)
         assert len(seq) == rate // 10 and seq.frame_period == pytest.approx(0.1), name
         az, el = (np.concatenate([getattr(seq.frame(k), a) for k in range(5)]) for a in ("azimuth", "elevation"))
