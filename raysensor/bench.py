@@ -703,6 +703,47 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int) -> None:
         notes.append("Open3D is not installed: no Embree column (pip install open3d-cpu)")
     for note in notes:
         print(note)
+    _moving_table(paths, repeat)
+
+
+def _moving_table(paths: list[str], repeat: int) -> None:
+    """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
+    of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
+    little, then mj_kinematics, untimed) before each scan."""
+    from .lidar import Lidar
+    from .patterns import spinning
+
+    print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, all geom groups; "
+          f"microseconds, median of {repeat * 10} scans")
+    rows = []
+    for path in paths:
+        model = framing_camera(path)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        qpos0 = data.qpos.copy()
+        rng = np.random.default_rng(0)
+        cells = [Path(path).name]
+        # the lidar's x (forward) along the camera's view (-z), its z (up) along the camera's y
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.array([[0.0, -1, 0], [0, 0, 1], [-1, 0, 0]]).ravel())
+        for pattern in (spinning(1, (0.0, 0.0), 360), spinning(32, (-30.0, 10.0), 1250)):
+            lidar = Lidar(model, camera="raysensor_bench", pattern=pattern, quat=quat, bodyexclude=-1)
+            for moving in (False, True):
+                times = []
+                for _ in range(repeat * 10 + 3):
+                    if moving:
+                        data.qpos[:] = qpos0 + rng.normal(scale=1e-3, size=model.nq)
+                        mujoco.mj_kinematics(model, data)
+                    start = time.perf_counter()
+                    lidar.scan(data)
+                    times.append(time.perf_counter() - start)
+                cells.append(f"{np.median(times[3:]) * 1e6:.0f}")
+            data.qpos[:] = qpos0
+            mujoco.mj_kinematics(model, data)
+        cells.insert(3, f"{float(cells[2]) / float(cells[1]):.2f}x")
+        rows.append(cells)
+    print(format_table(["model", "360 rays, still", "360 rays, moving", "moving / still", "40k rays, still",
+                        "40k rays, moving"], rows))
 
 
 # ---------------------------------------------------------------- what each effect costs

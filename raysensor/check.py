@@ -16,8 +16,10 @@ raysensor recentres; n = mj_ray's normal at the hit, cos = |n . d|):
   |n . (o - p)| <= 4 u S (origin on a plane),
   |n . d| <= 8 u (ray parallel to a plane) and within the distance bound of a finite plane's edge;
   for the other types, where mj_ray's own answer for that geom changes when the ray is moved by
-  the band's width (4 u S plus the distance bound) across or along itself: edges, corners, rims,
-  silhouettes and origins on the surface, found by probing mj_ray rather than by formula;
+  the band's width (4 u S plus the distance bound; mj_ray's rounding counted 16 times for meshes and
+  height fields, whose triangle test is not watertight) across or along itself: edges, corners,
+  rims, silhouettes and origins on the surface, found by probing mj_ray rather than by formula; and
+  where our hit on a mesh lies within that width of one of its edges or vertices and mj_ray misses;
 * two different geoms may be reported where their distances agree within the bound (near ties).
 
 mj_ray's own float64 rounding is added to each bound (its textbook quadratic loses ~|f|^2 / r).
@@ -210,9 +212,12 @@ class _Geometry:
             # the band's width across the ray: the rounding of the coordinates, and the distance bound
             # as it moves the hit point across the ray (times cos: a grazing ray's long distance error
             # is mostly along the surface); times sqrt(2), so that a sideways move crosses any edge
-            # within it.
+            # within it. mj_ray's triangle test is not watertight (it solves for barycentric coordinates
+            # about the ray's origin): at an edge or vertex its cracks open by several units of its
+            # rounding, so triangle sets are probed at 16 of them.
+            ref = 16 * U64 if self.model.geom_type[g] in (GEOM_MESH, GEOM_HFIELD) else U64
             across_bound = bound[i] * self.cos[i] if np.isfinite(bound[i]) else 0.0
-            width = np.sqrt(2) * (4 * (eps + U64) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
+            width = np.sqrt(2) * (4 * (eps + ref) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
             e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(u, e1)
@@ -226,6 +231,10 @@ class _Geometry:
             # at a few distances up to the width: a sliver (a mesh's open edge) can lie within it
             moved = [mj_ray_geom(self.model, self.data, g, o + width * step * e, vec) * self.length[i]
                      for e in (*across, u) for step in (-1.0, -0.25, -1 / 16, 1 / 16, 0.25, 1.0)]
+            if target[i] >= 0 and base < 0 and self.model.geom_type[g] == GEOM_MESH and _near_mesh_edge(
+                    self.model, self.data, g, o + target[i] * u, width):
+                out[k] = True  # our hit touches an edge or vertex: a miss there is as right
+                continue
             if target[i] >= 0 and base < 0:
                 # our hit has no counterpart here: aim rays at points within the width of our hit
                 # point (a corner or vertex can be too small for the moves above to meet it)
@@ -262,6 +271,19 @@ class _Geometry:
             rays = rays[self.other[rays]]
             band[rays] = self.probe(rays, eps, t, target)
         return band
+
+
+def _near_mesh_edge(model: mujoco.MjModel, data: mujoco.MjData, geom: int, point: np.ndarray, width: float) -> bool:
+    """Whether a world-frame point lies within ``width`` of an edge (or vertex) of mesh geom ``geom``."""
+    from .assets import mesh_triangles
+
+    vert, face = mesh_triangles(model, int(model.geom_dataid[geom]))
+    local = data.geom_xmat[geom].reshape(3, 3).T @ (point - data.geom_xpos[geom])
+    a = vert[face].astype(np.float64).reshape(-1, 3)  # each face's edges v0 v1, v1 v2, v2 v0
+    b = vert[face[:, [1, 2, 0]]].astype(np.float64).reshape(-1, 3)
+    ab = b - a
+    s = np.clip(np.einsum("ij,ij->i", local - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return bool(np.min(np.linalg.norm(a + s[:, None] * ab - local, axis=1), initial=np.inf) <= width)
 
 
 @dataclass
@@ -312,10 +334,8 @@ def compare(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, hits: RayHits,
     both = (g_ours >= 0) & (g_ref >= 0)
     dt = np.where(both, np.abs(t_ours - t_ref), 0.0)
     same = g_ours == g_ref
-    # each cast rounds by its own face's angle to the ray (at a vertex or edge the two may take different faces)
-    either = np.maximum(geo_ref.bound(np.maximum(t_ref, 0), eps), geo_ours.bound(np.maximum(t_ours, 0), eps))
-    bound = np.where(same & both, either, 0.0)
-    tie_bound = either
+    bound = np.where(same & both, geo_ref.bound(np.maximum(t_ref, 0), eps), 0.0)
+    tie_bound = np.maximum(geo_ref.bound(np.maximum(t_ref, 0), eps), geo_ours.bound(np.maximum(t_ours, 0), eps))
     near_tie = both & ~same & (dt <= tie_bound)
     # a nearer answer than the reference is allowed only if our geom is within its band, and a
     # farther one (or a miss) only if the reference's geom is; the other types are probed only where

@@ -82,6 +82,7 @@ class GeomFuncs(NamedTuple):
     ray_basis: wp.Function  # u -> (e1, e2): the plane across a ray (triangle tests)
     triangle_distance: wp.Function  # watertight ray/triangle distance, in scalar components
     plane_distance: wp.Function  # the distance to a hit face's plane (float64)
+    triangle: wp.Function  # (assets, set, face) -> a mesh face's vertices
 
 
 @functools.cache
@@ -99,6 +100,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     roundoff = scalar(4.0 * (2.0**-53 if f64 else 2.0**-24))
     slab_grow = one + scalar(16.0) * roundoff  # more than the 1 + 2 gamma(3) of Ize's robust traversal
     tiny = scalar(1e-30 if f64 else 1e-20)
+    grazing = scalar(1.0 / 16.0)  # cos^2 of the angle (76 degrees from the normal) past which a face grazes
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
     hfield_stack_t = wp.types.vector(48, wp.int32)  # 3 per level of a pyramid up to 8192 cells a side, and one
 
@@ -303,15 +305,14 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return wp.where(enter <= leave * slab_grow, enter, inf)
 
     @wp.func
-    def plane_distance(lo: vec3, lu: vec3, t: scalar, data: int, face: int, assets: Assets) -> scalar:
-        """The distance to the plane of the face hit (t a triangle test's, inf on a miss), which rounds
-        less than the watertight test's (kept in float64, whose tolerance is tight)."""
-        if face < 0:
-            return t
-        v0, v1, v2 = triangle(assets, data, face)
+    def plane_distance(lo: vec3, lu: vec3, t: scalar, v0: vec3, v1: vec3, v2: vec3) -> scalar:
+        """The distance to the plane of the triangle hit at t (by :func:`triangle_distance`), which
+        rounds less (kept in float64, whose tolerance is tight), unless the face grazes the ray."""
         n = wp.cross(v0 - v2, v1 - v2)
-        d = wp.dot(n, v2 - lo) / wp.dot(n, lu)
-        return wp.where(d >= zero, d, zero)
+        cos = wp.dot(n, lu)
+        d = wp.dot(n, v2 - lo) / cos
+        # a face at a grazing angle rounds more in its plane than in the watertight test's t
+        return wp.where(cos * cos < grazing * wp.dot(n, n), t, wp.where(d >= zero, d, zero))
 
     @wp.func
     def ray_triangles(lo: vec3, lu: vec3, limit: scalar, data: int, assets: Assets):
@@ -357,8 +358,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
             if depth > 0:
                 depth -= 1
                 node = stack[depth]
-        if wp.static(f64):
-            t = plane_distance(lo, lu, t, data, face, assets)
+        if wp.static(f64) and face >= 0:
+            v0, v1, v2 = triangle(assets, data, face)
+            t = plane_distance(lo, lu, t, v0, v1, v2)
         return t, face
 
     @wp.func
@@ -593,11 +595,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                 qj = wp.where(q % 2 == 0, 1 - near_j, near_j)
                 stack[depth] = ((k + 1) << 26) | ((2 * i + qi) << 13) | (2 * j + qj)
                 depth += 1
-        if wp.static(f64) and face >= 0:  # the plane's distance rounds less (see plane_distance)
+        if wp.static(f64) and face >= 0:
             v0, v1, v2 = hfield_triangle(assets, data, face)
-            n = wp.cross(v0 - v2, v1 - v2)
-            d = wp.dot(n, v2 - lo) / wp.dot(n, lu)
-            t = wp.where(d >= zero, d, zero)
+            t = plane_distance(lo, lu, t, v0, v1, v2)
         return t, face
 
     @wp.func
@@ -686,7 +686,8 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
     return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound,
-                     slab_inverse, slab_entry, ray_basis, triangle_distance, plane_distance)
+                     slab_inverse, slab_entry, ray_basis, triangle_distance, plane_distance,
+                     triangle)
 
 
 @functools.cache
@@ -796,7 +797,9 @@ def triangle_lanes(scalar: type, tile: int) -> wp.Function:
                 node = stack[depth]
         if wp.static(f64):
             for l in range(tile):
-                t[l] = fn.plane_distance(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), t[l], data, face[l], assets)
+                if face[l] >= 0:
+                    v0, v1, v2 = fn.triangle(assets, data, face[l])
+                    t[l] = fn.plane_distance(vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
         return t, face
 
     return lanes_triangles
