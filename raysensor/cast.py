@@ -6,13 +6,16 @@ lanes is what the CPU vectorises; its arithmetic is kept in scalar components wh
 not vectorise).
 Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
 go through one function per type, :mod:`raysensor.intersect`). The bounded geoms' bounding spheres
-are sorted per world along a Morton curve and grouped into leaves of ``LEAF``; a complete binary tree
-of bounding spheres sits over the leaves (heap order: node k has children 2k and 2k+1). A tile tests
-the planes first, then walks the tree depth first, nearer child first, descending only into nodes
-whose bounding sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so
-far; it tests each member geom of a reached leaf the same way, and only then runs the lane test.
-Culling is conservative — it never drops a geom that a ray of the tile can touch — so results are
-identical with and without it (tested). The hit's normal is computed once per ray, at the end.
+are sorted per world along a Morton curve (once, at the first pose) and grouped into leaves of
+``LEAF``; a complete binary tree of bounding spheres sits over the leaves (heap order: node k has
+children 2k and 2k+1), refitted to each pose by :func:`refit_tree`. A tile tests the planes first,
+then walks the tree depth first, nearer child first, descending only into nodes whose bounding
+sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it tests
+each member geom of a reached leaf the same way, and only then runs the lane test. A mesh's lane
+test is the second level: the tile's rays, moved into the mesh's frame, walk its own BVH together
+(:func:`raysensor.intersect.triangle_lanes`). Culling is conservative — it never drops a geom that
+a ray of the tile can touch — so results are identical with and without it, and whatever pose the
+leaf order was made at (tested). The hit's normal is computed once per ray, at the end.
 
 Kernels are specialised per (precision, method, which geom types the scene has, culling, and the
 opt-in per-ray body exclusion, two-state motion and test counting): code for what a scene or cast
@@ -378,6 +381,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     luz = lanes()
                     limit = lanes()
                     flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
+                    reached = int(0)
                     for l in range(TILE):
                         if wp.static(moving):
                             p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
@@ -396,6 +400,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         entry = slab_entry(vec3(lx[l], ly[l], lz[l]), slab_inverse(vec3(lux[l], luy[l], luz[l])), -size,
                                            size)
                         limit[l] = wp.where(entry < inf and not flat, best[l], -inf)
+                        reached += wp.where(entry <= best[l] and not flat, 1, 0)
+                    if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
+                        continue
                     mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data, assets)
                     for l in range(TILE):
                         if wp.static(moving):

@@ -421,3 +421,31 @@ def test_image_tiles_change_nothing(nsphere, width, height):
     assert (runs.geomid > 0).any()
     with pytest.raises(ValueError, match="image_width must be"):
         scene.cast_frame(pos, xmat, rays, image_width=width + 1)
+
+
+def test_a_refitted_tree_changes_nothing():
+    """The culling tree's leaf order is made once, at the first pose, and only refitted as the
+    geoms move: after the bodies are thrown far from where the order was made, casts equal those of a
+    fresh Scene (whose order fits the new pose) bit for bit, meshes and spheres alike."""
+    from raysensor.models import mesh_robots_model
+
+    model = mesh_robots_model(nwalker=3)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(7)
+    pnt = data.cam_xpos[0]
+    kept = rs.Scene(model)
+    kept.update(data)
+    for step in range(3):
+        data.qpos[:] = rng.normal(size=model.nq) * (0.5 + step)  # free joints fly apart, hinges turn
+        mujoco.mj_kinematics(model, data)
+        vec = data.geom_xpos[rng.integers(0, model.ngeom, 4000)] - pnt + rng.normal(size=(4000, 3)) * 0.05
+        vec = vec[np.argsort(np.arctan2(vec[:, 1], vec[:, 0]))]
+        kept.update(data)
+        fresh = rs.Scene(model)
+        fresh.update(data)
+        assert kept._poses.node_pos.shape == fresh._poses.node_pos.shape
+        assert kept._table().cull
+        for a, b in zip(kept.cast(pnt, vec), fresh.cast(pnt, vec)):
+            np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(kept._poses.order, fresh._poses.order)  # the orders did part
