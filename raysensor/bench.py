@@ -2,7 +2,7 @@
 
 Each benchmark is a function ``name(args) -> int`` (exit status) registered in :data:`BENCHMARKS`
 with a function that adds its arguments; they share the small helpers here (interleaved best-of
-timing, camera pixel rays, Markdown tables).
+timing, Markdown tables).
 The hard-case families that ``bench accuracy`` reports live in :mod:`raysensor.hard_cases`.
 """
 
@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .camera import DepthCamera
+from .camera import DepthCamera, world_pixel_rays as pixel_rays
 from .check import IN_BAND, compare, mj_ray_reference, without_geoms
 from .hard_cases import hard_cases
 from .models import capsule_robots_model, mesh_robots_model, spheres_model, spheres_xml, terrain_model
@@ -47,15 +47,6 @@ def round_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: i
 def best_times(fns: dict[str, Callable[[], object]], repeat: int = 5, warmup: int = 1) -> dict[str, float]:
     """Best wall time in seconds of each ``fn()`` over interleaved rounds (see :func:`round_times`)."""
     return {name: float(t.min()) for name, t in round_times(fns, repeat, warmup).items()}
-
-
-def pixel_rays(model: mujoco.MjModel, data: mujoco.MjData, camera: int | str, width: int, height: int,
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """(pnt, vec), each (height*width, 3): world-frame origins and unit directions of the pixel-centre
-    rays of ``camera``, row-major from the top-left, as :class:`DepthCamera` casts them."""
-    cam = DepthCamera(model, camera, width, height)
-    rot = data.cam_xmat[cam.camid].reshape(3, 3)
-    return data.cam_xpos[cam.camid] + cam.origins.reshape(-1, 3) @ rot.T, cam.directions.reshape(-1, 3) @ rot.T
 
 
 def format_table(header: list[str], rows: list[list[str]]) -> str:
@@ -456,7 +447,7 @@ def warp_mesh_peer(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, 
     a minimal kernel (a run of 32 rays per thread; distance, face and normal out), launched as one launch on
     one CPU thread (``threads=1``) or split over ``threads`` threads as raysensor splits its launches.
     (cast(), geomid()) or None when the model has geoms other than meshes and planes."""
-    from .cast import launch_sliced
+    from .launch import launch_sliced
 
     tris = world_triangles(model, data)
     if tris is None:

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from . import cloud
-from .cast import PRECISIONS
+from .launch import PRECISIONS
 from .effects import Status, cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
 from .guards import RebuildOnLoad
 from .inside import cast_excluding
@@ -549,3 +549,12 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                           None if status is None else status.reshape(shape),
                           None if intensity is None else intensity.reshape(shape),
                           None if times is None else times.reshape(shape), model=self.model)
+
+
+def world_pixel_rays(model: mujoco.MjModel, data: mujoco.MjData, camera: int | str, width: int, height: int,
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(pnt, vec), each (height*width, 3): world-frame origins and unit directions of the pixel-centre
+    rays of ``camera``, row-major from the top-left, as :class:`DepthCamera` casts them."""
+    cam = DepthCamera(model, camera, width, height)
+    rot = data.cam_xmat[cam.camid].reshape(3, 3)
+    return data.cam_xpos[cam.camid] + cam.origins.reshape(-1, 3) @ rot.T, cam.directions.reshape(-1, 3) @ rot.T

@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .cast import PRECISIONS, launch_sliced
+from .launch import PRECISIONS, launch_sliced
 from .guards import check_threads
 
 

@@ -1,4 +1,4 @@
-"""Guards for sensors in a simulation loop: fork safety, pickling, argument and pose checks, and
+"""Guards for sensors in a simulation loop: pickling, argument and pose checks, and
 warnings that point at the user's line."""
 
 from __future__ import annotations
@@ -15,16 +15,10 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from . import cast
-
 # A library prints nothing on stdout: Warp's banner and its "Module ... loaded" lines are info messages.
 # Set wp.config.log_level = wp.LOG_INFO after importing raysensor to see them.
 if wp.config.log_level == wp.LOG_INFO:
     wp.config.log_level = wp.LOG_WARNING
-
-# A fork()ed child inherits the cached thread pool without its worker threads: a split cast would wait
-# for ever. Forget the pool in the child; the first split cast there builds a new one.
-os.register_at_fork(after_in_child=cast._pool.cache_clear)
 
 _PACKAGE_DIR = str(Path(__file__).resolve().parent) + os.sep
 

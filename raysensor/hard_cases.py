@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .camera import world_pixel_rays
 from .models import spheres_model
 
 # ---------------------------------------------------------------- the case and shared helpers
@@ -218,12 +219,10 @@ def plane_edges(rng: np.random.Generator, n: int) -> Case:
 
 def vec_lengths(rng: np.random.Generator, n: int) -> Case:
     """The typical scene's camera rays with |vec| from 1e-3 to 1e3."""
-    from .bench import pixel_rays  # here, not at the top: bench imports this module
-
     model = spheres_model(30)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    pnt, vec = pixel_rays(model, data, "cam", 64, 48)
+    pnt, vec = world_pixel_rays(model, data, "cam", 64, 48)
     pick = rng.integers(0, len(vec), n)
     return Case("vec lengths from 1e-3 to 1e3", model, data, pnt[pick], vec[pick] * 10.0 ** rng.uniform(-3, 3, (n, 1)))
 

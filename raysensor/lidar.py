@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from . import cloud
-from .cast import PRECISIONS
+from .launch import PRECISIONS
 from .effects import Status, cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, ScanSequence, as_pattern
 from .guards import RebuildOnLoad

@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from .camera import pixel_rays
-from .cast import PRECISIONS
+from .launch import PRECISIONS
 from .effects import RangeNoise, Status, check_seed, prepare, select_worlds, world_indices
 from .guards import RebuildOnLoad, check_pose
 from .scene import Scene, check_device, check_precision

@@ -14,10 +14,10 @@ import warp as wp
 
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, same_model, warn
-from .cast import (BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, PRECISIONS, launch_sliced, morton_order, ray_kernel,
-                   refit_tree, tile_count)
+from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, morton_order, ray_kernel, refit_tree, tile_count
 from .effects import params_struct
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
+from .launch import PRECISIONS, launch_sliced
 
 NGROUP = mujoco.mjNGROUP  # 6
 

@@ -1,4 +1,4 @@
-"""Recorded launches (cast.launch_sliced) and rs.ray's kept Scenes must never change a result: each
+"""Recorded launches (launch.launch_sliced) and rs.ray's kept Scenes must never change a result: each
 cast reads the arrays it is given now, whoever cast before it, on whichever thread."""
 
 import threading
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import raysensor as rs
-from raysensor import cast
+from raysensor import launch
 from raysensor.check import mj_ray_reference
 from raysensor.models import spheres_model
 
@@ -66,7 +66,7 @@ def test_staged_and_passed_arrays_agree(world):
     model, data = world
     scene = rs.Scene(model)
     scene.update(data)
-    n = cast.STAGE_BYTES // 12 + 100  # float32 vec3: the whole cast passed, each half staged
+    n = launch.STAGE_BYTES // 12 + 100  # float32 vec3: the whole cast passed, each half staged
     pnt, vec = np.array([0.0, 0.0, 1.5]), _rays(n, 4).astype(np.float32)
     whole = scene.cast(pnt, vec)
     halves = [scene.cast(pnt, part) for part in np.array_split(vec, 2)]

@@ -1,0 +1,141 @@
+"""Launching: the precisions, and :func:`launch_sliced`, which replays recorded launches and splits a
+CPU launch into slices run by a thread pool (one Warp CPU launch runs on one core). Imports nothing
+else of raysensor: the cast, the effects and the culling tree's refit all launch through it."""
+
+import functools
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import warp as wp
+
+PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
+MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (measured)
+CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
+
+
+@functools.cache
+def _pool(nthreads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=nthreads, thread_name_prefix="raysensor")
+
+
+# A fork()ed child inherits the cached thread pool without its worker threads: a split cast would wait
+# for ever. Forget the pool in the child; the first split cast there builds a new one.
+os.register_at_fork(after_in_child=_pool.cache_clear)
+
+# Recorded launches are kept per thread (a Launch holds its packed arguments, and its staging buffers
+# are written before each replay, so threads must not share one).
+_recorded = threading.local()
+RECORDED_MAX = 32  # launch shapes kept per thread; the oldest is dropped
+# A numpy argument up to this size is copied into a buffer that its recorded launch holds (about 1 us,
+# against about 6 to wrap an array and pack it again); a larger one is passed by its own memory.
+STAGE_BYTES = 1 << 16
+
+
+def _numpy_dtype(arg_type):
+    """The numpy scalar type of an array argument's elements; None for other arguments and arrays of structs."""
+    if not wp.types.is_array(arg_type):
+        return None
+    try:
+        return wp.dtype_to_numpy(getattr(arg_type.dtype, "_wp_scalar_type_", arg_type.dtype))
+    except TypeError:  # a struct
+        return None
+
+
+class _Recorded:
+    """The recorded launches of one kernel over ``total`` tiles in ``nslice`` slices, with the values
+    their arguments hold and the staging buffers of numpy arguments."""
+
+    def __init__(self, kernel: wp.Kernel, total: int, nslice: int, values: list, device: wp.Device) -> None:
+        self.types = [a.type for a in kernel.adj.args]
+        self.dtypes = [_numpy_dtype(t) for t in self.types]  # of the array arguments numpy arrays may fill
+        # numpy arguments get placeholders here; run() binds them
+        first = [wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v
+                 for v, t in zip(values, self.types)]
+        self.slices = [wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*first, k, nslice],
+                                 device=device, record_cmd=True) for k in range(nslice)]
+        self.held = [None] * len(values)  # what each argument holds: a wp.array, a number or a buffer
+        self._alive = [None] * len(values)
+        self.device = device
+
+    def _set(self, i: int, value) -> None:
+        for cmd in self.slices:
+            cmd.set_param_at_index(i, value)
+
+    def _bind(self, i: int, value: np.ndarray):
+        """Pass numpy argument i: copied into its staging buffer, or by its own memory; the array the
+        kernel reads or writes."""
+        dtype, held = self.dtypes[i], self.held[i]
+        if isinstance(held, np.ndarray) and held.shape == value.shape:
+            np.copyto(held, value, casting="unsafe")
+            return held
+        staged = value.size * np.dtype(dtype).itemsize <= STAGE_BYTES and self.device.is_cpu
+        host = np.empty(value.shape, dtype) if staged else np.ascontiguousarray(value, dtype)
+        if staged:
+            np.copyto(host, value, casting="unsafe")
+        arr = wp.array(host, dtype=self.types[i].dtype, device=self.device, copy=not self.device.is_cpu)
+        self._set(i, arr)
+        self.held[i] = host if staged else None
+        self._alive[i] = arr  # (with its memory) until the next run
+        return host
+
+    def run(self, inputs: list, outputs: list, nthreads: int) -> None:
+        values, held = [*inputs, *outputs], self.held
+        staged_out = []
+        for i, v in enumerate(values):
+            if v is held[i]:
+                continue
+            if type(v) is np.ndarray:
+                if i >= len(inputs) and not self.device.is_cpu:
+                    raise TypeError("launch_sliced: a GPU launch's outputs must be wp.arrays (copy them back yourself)")
+                host = self._bind(i, v)
+                if i >= len(inputs) and host is not v:
+                    staged_out.append((v, host))
+            elif not (isinstance(v, (int, float)) and type(v) is type(held[i]) and v == held[i]):
+                held[i] = v
+                self._set(i, v)
+        if len(self.slices) == 1:
+            self.slices[0].launch()
+        else:
+            pending = [_pool(nthreads).submit(cmd.launch) for cmd in self.slices[1:]]
+            self.slices[0].launch()  # the calling thread takes a slice too
+            for job in pending:
+                job.result()
+        for out, host in staged_out:
+            np.copyto(out, host)
+
+
+def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, device: wp.Device,
+                  threads: int | None = None, owner: object = None) -> None:
+    """Launch ``kernel`` over ``total`` tiles with ``inputs`` and then ``outputs`` for all its
+    arguments but the last two; on the CPU, split into slices run by a thread pool.
+
+    The kernel's last two arguments are ``start`` and ``stride``: its thread i takes tile
+    ``i * stride + start``. Slice k takes tiles k, k + n, k + 2n, ... of n slices, so the cheap and
+    the dear parts of an image (sky and ground) are shared out evenly; slices write disjoint outputs.
+    One Warp CPU launch runs on one core, and a launch releases the GIL, so slices run in parallel.
+
+    Arguments may be wp.arrays, numbers, structs or, on the CPU, numpy arrays (the kernel reads them,
+    or writes them where they are outputs). Launches are recorded once per shape and thread and
+    replayed: only arguments that changed are packed again (a wp.array or struct that is another
+    object — so a struct must not be edited after it is first passed — a number of another value);
+    small numpy arrays go through staging buffers bound once (see STAGE_BYTES). ``owner`` (a Scene,
+    a sensor's effects) keeps launches of its own, so that callers taking turns do not repack each
+    other's arguments.
+    """
+    if total == 0:
+        return
+    nthreads = threads or CPU_COUNT
+    nslice = 1 if not device.is_cpu else max(1, min(nthreads, total // MIN_TILES_PER_THREAD))
+    cache = getattr(_recorded, "launches", None)
+    if cache is None:
+        cache = _recorded.launches = {}
+    key = (kernel, device.alias, total, nslice, id(owner))
+    recorded = cache.pop(key, None)
+    if recorded is None:
+        recorded = _Recorded(kernel, total, nslice, [*inputs, *outputs], device)
+        if len(cache) >= RECORDED_MAX:
+            cache.pop(next(iter(cache)))
+    cache[key] = recorded  # most recent last
+    recorded.run(inputs, outputs, nthreads)
