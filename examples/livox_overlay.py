@@ -1,5 +1,5 @@
 """A Livox Avia's rosette returns (three 0.1 s frames of its non-repetitive scan) drawn over MuJoCo's own
-rendering of the demo scene, with the robot's depth-camera frustum: the README's picture.
+rendering of the demo scene, with the robot's depth-camera frustum: the picture in docs/sensors.md.
 
     MUJOCO_GL=egl python examples/livox_overlay.py [out.png]
 """

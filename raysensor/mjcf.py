@@ -161,7 +161,7 @@ PAIRS = Parser(_pairs, "geom:value pairs, e.g. floor:0.3,wall:0.8, or material")
 
 @dataclass(frozen=True)
 class Key:
-    """A text key: the sensor kinds it applies to, its parser, default and meaning (the README's table)."""
+    """A text key: the sensor kinds it applies to, its parser, default and meaning (the table in docs/mjcf.md)."""
 
     kinds: tuple[str, ...]
     parse: Parser
@@ -256,7 +256,7 @@ def effect_params(effect: type) -> dict[str, tuple[Parser, object]]:
 
 
 def key_table() -> str:
-    """The text's keys and effects as two Markdown tables (the README's)."""
+    """The text's keys and effects as two Markdown tables (those in docs/mjcf.md)."""
     rows = ["| key | for | default | meaning |", "|---|---|---|---|"]
     rows += [f"| `{k}` | {' '.join(key.kinds)} | {key.default} | {key.meaning} |" for k, key in KEYS.items()]
     rows += ["", "| effect | class | parameters in order (default) |", "|---|---|---|"]

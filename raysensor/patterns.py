@@ -310,7 +310,7 @@ def mid360_style(points_per_second: float = 200_000, frame_rate: float = 10.0,
 
 
 # Livox's published field of view (degrees, horizontal x vertical) and point rate (points/s, first return);
-# sources in the README (Lidar and patterns)
+# sources in docs/sensors.md (Livox-style non-repetitive patterns)
 LIVOX = {
     "mid40": dict(fov=38.4, points_per_second=100_000),
     "mid70": dict(fov=70.4, points_per_second=100_000),

@@ -1,7 +1,7 @@
 """Random MuJoCo scenes with every geom type mj_ray casts against, and rays aimed at each type's
 hard spots (shared by tests/test_geoms.py). Everything is seeded and deterministic.
 
-The rules these generators aim at were read from MuJoCo 4.0.1 by experiment (README, "Semantics").
+The rules these generators aim at were read from MuJoCo 4.0.1 by experiment (docs/semantics.md).
 """
 
 from __future__ import annotations

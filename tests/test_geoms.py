@@ -1,6 +1,6 @@
 """raysensor.ray against mj_ray, ray by ray, for every geom type mj_ray casts against (plane,
 sphere, capsule, ellipsoid, cylinder, box, mesh, hfield), every filter combination and both
-precisions; Scene's strict mode; degenerate geoms. Rules read from MuJoCo 4.0.1 by experiment (README, "Geom types").
+precisions; Scene's strict mode; degenerate geoms. Rules read from MuJoCo 4.0.1 by experiment (docs/semantics.md).
 
 Rays per family (float32 unless said): filters 13 scenes x 12 filter sets x 1500 = 234,000;
 float64 4 x 12 x 500 = 24,000; per type 8 x 2 x 2000 = 32,000 (+ 8 x 1000 float64); stale rbound

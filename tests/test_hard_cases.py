@@ -404,7 +404,7 @@ def test_planet_from_one_sensor_in_float32():
     """Each of the planet family's two sensors cast on its own (as a sensor casts, recentred on its
     origin): float32 keeps the centimetre between the sensor and the 6.4e6 m sphere (the sphere's
     gap to the surface comes from the host in float64), so no ray flips hit or miss. Cast together,
-    the rays of the sensor far from the first one still flip (see README, "Where float32 runs out")."""
+    the rays of the sensor far from the first one still flip (see docs/numerics.md, "Where float32 runs out")."""
     case = hard_cases.planet(np.random.default_rng(0), 2000)
     for origin in np.unique(case.pnt, axis=0):
         sel = np.all(case.pnt == origin, axis=1)

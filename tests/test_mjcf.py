@@ -522,7 +522,7 @@ def test_rollout_calls_the_attached_sensors():
 def test_readme_key_table_is_the_modules():
     from pathlib import Path
 
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    readme = (Path(__file__).parent.parent / "docs" / "mjcf.md").read_text()
     assert mjcf.key_table() in readme
 
 
