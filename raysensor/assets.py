@@ -111,6 +111,8 @@ class TriangleSets:
         self._struct = None
 
     def slot(self, geom: int) -> int:
+        """The set index of mesh or height-field geom ``geom`` (a model geom id), building its set on first
+        use."""
         key = (int(self.model.geom_type[geom]), int(self.model.geom_dataid[geom]))
         if key not in self._keys:
             if key[0] == GEOM_HFIELD:

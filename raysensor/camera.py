@@ -70,34 +70,43 @@ class DepthFrame:
 
     @property
     def geomid(self) -> np.ndarray:
+        """(H, W) int32 id of the geom each pixel sees, -1 where nothing is hit."""
         return self._one(self._geomid)
 
     @property
     def normal(self) -> np.ndarray:
+        """(H, W, 3) unit world-frame surface normal per pixel, zeros where nothing is hit."""
         return self._one(self._normal)
 
     @property
     def status(self) -> np.ndarray | None:
+        """(H, W) uint8 :class:`~raysensor.effects.Status` per pixel for a camera with effects, else None."""
         return self._one(self._status)
 
     @property
     def intensity(self) -> np.ndarray | None:
+        """(H, W) return intensity per pixel with the Intensity effect (0 where not HIT), else None."""
         return self._one(self._intensity)
 
     @property
     def time(self) -> np.ndarray | None:
+        """(H, W) each pixel's time in seconds with MotionDistortion (a rolling shutter), else None."""
         return self._one(self._time)
 
     @property
     def bodyid(self) -> np.ndarray:
+        """(H, W) int32 body id (``geom_bodyid``) of each pixel's geom, -1 where nothing is hit."""
         return cloud.label(self.model, self.geomid, "bodyid")
 
     @property
     def matid(self) -> np.ndarray:
+        """(H, W) int32 material id (``geom_matid``) of each pixel's geom, -1 where nothing is hit or it has
+        none."""
         return cloud.label(self.model, self.geomid, "matid")
 
     @property
     def group(self) -> np.ndarray:
+        """(H, W) int32 geom group (``geom_group``) of each pixel's geom, -1 where nothing is hit."""
         return cloud.label(self.model, self.geomid, "group")
 
     @property
@@ -139,10 +148,14 @@ class DepthFrame:
 
     @property
     def range(self) -> np.ndarray:
+        """(H, W) distance from the camera along each pixel's ray (model length units); the no-hit fill where
+        nothing is hit."""
         return self._one(self._range)
 
     @cached_property
     def depth(self) -> np.ndarray:
+        """(H, W) distance along the optical axis (-z of ``cam_xmat``), as MuJoCo's renderer reports it; the
+        no-hit fill where nothing is hit."""
         rng = self._range
         depth = rng * self._cos
         np.copyto(depth, rng, where=self._geomid < 0)  # the no-hit fills are the same in depth and range
@@ -150,6 +163,7 @@ class DepthFrame:
 
     @cached_property
     def points(self) -> np.ndarray:
+        """(H, W, 3) world-frame hit points, NaN where nothing is hit."""
         rng = self._range
         local = np.where(self._geomid >= 0, rng, np.nan)[..., None] * self._rays  # camera frame
         if self._starts is not None:

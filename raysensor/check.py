@@ -298,17 +298,21 @@ class Comparison:
 
     @property
     def nray(self) -> int:
+        """The number of rays judged."""
         return self.status.size
 
     @property
     def failures(self) -> np.ndarray:
+        """Flat indices of the rays judged WRONG_GEOM or WRONG_DIST."""
         return np.flatnonzero(self.status >= WRONG_GEOM)
 
     @property
     def ok(self) -> bool:
+        """True when no ray failed."""
         return self.failures.size == 0
 
     def summary(self) -> str:
+        """One line: the count of each verdict, and the largest error and error / bound where both agree."""
         counts = np.bincount(self.status.ravel(), minlength=4)
         agree = self.status == AGREE
         err = self.error[agree]

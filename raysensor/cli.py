@@ -38,6 +38,8 @@ def _rays_per_second(fn, nray: int, repeat: int = 5) -> float:
 
 
 def demo(args: argparse.Namespace) -> int:
+    """``raysensor demo [--out DIR]``: cast a lidar fan, a depth image and a VLP-16 scan of the built-in
+    scene, cross-check them against mj_ray and write the pictures into DIR; exit status 1 on a failure."""
     try:
         os.makedirs(args.out, exist_ok=True)
     except OSError as err:
@@ -418,6 +420,8 @@ def _versions() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``raysensor`` command: parse ``argv`` (default ``sys.argv[1:]``), run the subcommand, return its
+    exit status."""
     parser = argparse.ArgumentParser(prog="raysensor", description="Ray-cast sensors for MuJoCo models, on Warp.")
     parser.add_argument("--version", action="version", version=_versions())
     sub = parser.add_subparsers(dest="command", required=True)

@@ -22,6 +22,8 @@ def label(model: mujoco.MjModel, geomid: np.ndarray, name: str) -> np.ndarray:
 
 
 def check_options(frame: str, misses: str, labels) -> tuple[str, ...]:
+    """Refuse a bad ``frame`` ("sensor" or "world"), ``misses`` ("drop" or "nan") or ``labels``; return
+    ``labels`` as a tuple of distinct label names."""
     if frame not in FRAMES:
         raise ValueError(f"frame must be one of {list(FRAMES)}, got {frame!r}")
     if misses not in MISSES:

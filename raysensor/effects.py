@@ -277,6 +277,7 @@ class BeamDivergence:
 
     @property
     def subrays(self) -> int:
+        """Sub-rays per beam: the centre and 6k on ring k of ``rings``."""
         return 1 + 3 * self.rings * (self.rings + 1)
 
 
@@ -405,6 +406,7 @@ def reflectivity(model: mujoco.MjModel, overrides=()) -> np.ndarray:
 
 
 def check_seed(seed) -> int:
+    """``seed`` as an int in [0, 2**31); TypeError or ValueError otherwise."""
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"seed must be an int, got {type(seed).__name__}")
     if not 0 <= seed < 2**31:
@@ -731,6 +733,7 @@ class Effects:
 
     @property
     def intensity(self) -> bool:
+        """True when the Intensity effect is on (readings carry an intensity)."""
         return Intensity in self.chosen
 
     def drop_shadow(self, rng: np.ndarray, status: np.ndarray, geomid: np.ndarray, normal: np.ndarray,

@@ -77,12 +77,15 @@ class Scan:
 
     @cached_property
     def range(self) -> np.ndarray:
+        """(N,) or (W, N) metres along each ray; where there is no return +inf without effects, the status's
+        fill with them."""
         if self.status is None:
             np.copyto(self._dist, np.inf, where=self.geomid < 0)
         return self._dist
 
     @cached_property
     def points(self) -> np.ndarray:
+        """(..., 3) hit points in the pattern's frame (metres), NaN where there is no return."""
         t = np.where(self.hit, self.range, np.nan)[..., None]
         origins, directions = self.pattern.origins, self.pattern.directions
         if self._multi:
@@ -91,6 +94,7 @@ class Scan:
 
     @cached_property
     def points_world(self) -> np.ndarray:
+        """(..., 3) hit points in the world frame (metres), NaN where there is no return."""
         if self.time is not None:  # each ray from the site's pose at its own time
             world = self._pos + np.einsum("...ij,...j->...i", self._rot, self.points.astype(np.float64))
             return world.astype(self.range.dtype)
@@ -110,18 +114,22 @@ class Scan:
 
     @property
     def ring(self) -> np.ndarray:
+        """(N,) the pattern's ring (a Livox pattern's laser) of each ray."""
         return self.pattern.ring
 
     @property
     def bodyid(self) -> np.ndarray:
+        """int32 body id (``geom_bodyid``) of each return's geom, -1 where there is no return."""
         return cloud.label(self.model, self.geomid, "bodyid")
 
     @property
     def matid(self) -> np.ndarray:
+        """int32 material id (``geom_matid``) of each return's geom, -1 where there is none."""
         return cloud.label(self.model, self.geomid, "matid")
 
     @property
     def group(self) -> np.ndarray:
+        """int32 geom group (``geom_group``) of each return's geom, -1 where there is no return."""
         return cloud.label(self.model, self.geomid, "group")
 
     def cloud(self, frame: str = "sensor", misses: str = "drop", labels=(), world: int | None = None) -> np.ndarray:
@@ -276,6 +284,7 @@ class Lidar(MountedSensor, RebuildOnLoad):
 
     @property
     def nray(self) -> int:
+        """Rays per scan: the pattern's (a ScanSequence's frame's) ray count."""
         return len(self.pattern)
 
     def scan(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,

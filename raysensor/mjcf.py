@@ -666,6 +666,7 @@ class AttachedSensors(Mapping):
 
     @property
     def attached(self) -> bool:
+        """True while this handle's sensors fill the model's sensordata (until :meth:`detach`)."""
         return _HOOK.attached.get(self.model._address) is self
 
     def set_world(self, data: mujoco.MjData, index: int) -> None:

@@ -89,6 +89,8 @@ def object_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, value, what: str) -
 
 
 def check_device(device) -> wp.Device:
+    """The Warp device named by ``device`` (a name or a ``wp.Device``); ValueError naming the devices
+    otherwise."""
     try:
         return wp.get_device(device)
     except Exception as err:  # noqa: BLE001 - Warp raises several types for unknown devices
@@ -97,6 +99,7 @@ def check_device(device) -> wp.Device:
 
 
 def check_precision(precision) -> str:
+    """``precision`` if it is "float32" or "float64"; ValueError otherwise."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
     return precision
@@ -300,14 +303,18 @@ class Scene(RebuildOnLoad):
 
     @property
     def nworld(self) -> int:
+        """Worlds of the last :meth:`update` (0 before the first)."""
         return 0 if self._poses is None else self._poses.nworld
 
     @property
     def batched(self) -> bool:
+        """True when the last :meth:`update` was given a sequence of MjData (outputs carry a world axis)."""
         return self._poses is not None and self._poses.batched
 
     @property
     def moving(self) -> bool:
+        """True when the last :meth:`update` was given two states (``end=``): casts take a per-ray
+        ``time``."""
         return self._poses is not None and self._poses.quat is not None
 
     def _worlds(self, data, name: str) -> tuple[list[mujoco.MjData], bool]:
