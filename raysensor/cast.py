@@ -33,7 +33,8 @@ from .launch import PRECISIONS, launch_sliced
 METHODS = ("stable", "textbook")
 TILE = 32  # rays per thread (lanes): 32 beat 16 and 64 on a 640x480 camera at 10-1000 spheres
 # An image's tile can be a block of TILE pixels, whose rays make a narrower cone than a row's: it culls
-# better in images narrower than BLOCKS_BELOW_WIDTH (measured; in wider ones the rows' loads cost more).
+# better in images narrower than BLOCKS_BELOW_WIDTH (in wider ones the rows' loads cost more).
+# The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
 TILE_COLS, TILE_ROWS = 8, 4
 BLOCKS_BELOW_WIDTH = 320
 LEAF = 4  # geoms per leaf of the culling tree

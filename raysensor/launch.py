@@ -11,7 +11,7 @@ import numpy as np
 import warp as wp
 
 PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
-MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (measured)
+MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (docs/benchmarks.md)
 CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
 
 
