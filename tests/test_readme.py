@@ -1,5 +1,6 @@
 """The README's Python blocks, then those of docs/ in the README's order, run as shown, in order as
-one script, on the demo scene the README names."""
+one script, on the demo scene the README names (blocks marked ``py`` instead of ``python`` need
+what a test cannot assume: a ROS node, an OpenGL context)."""
 
 import re
 from pathlib import Path
