@@ -102,7 +102,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         rays[GEOM_SPHERE] = fn.sphere_textbook
     elif sphere_gap:
         rays[GEOM_SPHERE] = fn.sphere_gap
-    ray_geom = _dispatch(rays, types)
+    # meshes walk their BVH as a tile, outside the lane loop: kept out of its dispatch, whose other
+    # branches then vectorise
+    ray_geom = _dispatch(rays, tuple(t for t in types if t != GEOM_MESH) or types)
     within_rbound, slab_entry, slab_inverse = fn.within_rbound, fn.slab_entry, fn.slab_inverse
     geom_normal = _dispatch(fn.normal, types)
     mesh_lanes = triangle_lanes(scalar, TILE)
