@@ -2,6 +2,10 @@
 
 import re
 
+import mujoco
+import numpy as np
+
+import raysensor as rs
 from raysensor.cli import main
 from raysensor.models import capsule_mesh, mesh_xml, star_prism_mesh
 
@@ -60,6 +64,31 @@ def test_bench_speed_of_a_model_file(tmp_path, capsys):
     assert "sphere" not in out  # only the user's model
     assert main(["bench", "speed", "--quick", "--model", str(path), "--camera", "front"]) == 0
     assert [r[0] for r in _robot_rows(capsys.readouterr().out)] == ["robot.xml (front)"]
+
+
+def test_bench_speed_of_real_mesh_models(tmp_path, capsys):
+    """bench speed --mesh: the camera it adds sees the meshes, each peer that is installed gets a
+    column (and one that is not a note), and the moving robot's per-frame table follows."""
+    path = tmp_path / "robot.xml"
+    path.write_text(MESH_MODEL)
+    assert main(["bench", "speed", "--quick", "--repeat", "1", "--mesh", str(path)]) == 0
+    out = capsys.readouterr().out
+    header = next(line for line in out.splitlines() if line.startswith("| model"))
+    row = next(line for line in out.splitlines() if line.startswith("| robot.xml"))
+    cells = dict(zip([c.strip() for c in header.strip("|").split("|")], [c.strip() for c in row.strip("|").split("|")]))
+    assert cells["geometry"] == "2 meshes, " + cells["geometry"].split(", ")[1]
+    assert float(cells["raysensor, 2 threads (ms)"]) > 0 and float(cells["mj_multiRay (ms)"]) > 0
+    for peer in ("Embree (Open3D)", "mujoco.Renderer depth"):
+        assert f"{peer} (ms)" in cells or peer.split(" ")[0] in out.split(row)[1]  # a column, or a note
+    moving = re.search(r"^\| robot\.xml +\| (\d+) +\| (\d+) +\| ([\d.]+)x +\| (\d+) +\| (\d+) +\|", out, re.M)
+    assert moving and all(float(x) > 0 for x in moving.groups())
+    from raysensor.bench import framing_camera
+
+    model = framing_camera(str(path))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    hit = rs.DepthCamera(model, "raysensor_bench", 64, 48, bodyexclude=-1).render(data).geomid
+    assert set(np.unique(hit[hit >= 0])) >= set(np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH))
 
 
 def test_bench_speed_bad_model_arguments(tmp_path, capsys):
