@@ -250,6 +250,15 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return vec3(one + sign * u[0] * u[0] * a, sign * b, -sign * u[0]), vec3(b, sign + u[1] * u[1] * a, -u[1])
 
     @wp.func
+    def project(v: vec3, ox: scalar, oy: scalar, oz: scalar, ux: scalar, uy: scalar, uz: scalar, e1x: scalar,
+                e1y: scalar, e1z: scalar, e2x: scalar, e2y: scalar, e2z: scalar):
+        """v - o in the ray's basis (e1, e2, u), in scalar components (vec3 code would not vectorise)."""
+        dx = v[0] - ox
+        dy = v[1] - oy
+        dz = v[2] - oz
+        return dx * e1x + dy * e1y + dz * e1z, dx * e2x + dy * e2y + dz * e2z, dx * ux + dy * uy + dz * uz
+
+    @wp.func
     def triangle_distance(ox: scalar, oy: scalar, oz: scalar, ux: scalar, uy: scalar, uz: scalar, e1x: scalar,
                           e1y: scalar, e1z: scalar, e2x: scalar, e2y: scalar, e2z: scalar, v0: vec3, v1: vec3,
                           v2: vec3) -> scalar:
@@ -258,24 +267,9 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         e1, e2 of :func:`ray_basis`) by the same arithmetic in every face that holds it, and each edge
         is tested by the 2-D cross product of its two projected vertices, which the faces sharing it
         compute with the same rounding up to sign, so no ray slips between faces."""
-        dx = v0[0] - ox
-        dy = v0[1] - oy
-        dz = v0[2] - oz
-        ax = dx * e1x + dy * e1y + dz * e1z
-        ay = dx * e2x + dy * e2y + dz * e2z
-        az = dx * ux + dy * uy + dz * uz
-        dx = v1[0] - ox
-        dy = v1[1] - oy
-        dz = v1[2] - oz
-        bx = dx * e1x + dy * e1y + dz * e1z
-        by = dx * e2x + dy * e2y + dz * e2z
-        bz = dx * ux + dy * uy + dz * uz
-        dx = v2[0] - ox
-        dy = v2[1] - oy
-        dz = v2[2] - oz
-        cx = dx * e1x + dy * e1y + dz * e1z
-        cy = dx * e2x + dy * e2y + dz * e2z
-        cz = dx * ux + dy * uy + dz * uz
+        ax, ay, az = project(v0, ox, oy, oz, ux, uy, uz, e1x, e1y, e1z, e2x, e2y, e2z)
+        bx, by, bz = project(v1, ox, oy, oz, ux, uy, uz, e1x, e1y, e1z, e2x, e2y, e2z)
+        cx, cy, cz = project(v2, ox, oy, oz, ux, uy, uz, e1x, e1y, e1z, e2x, e2y, e2z)
         w0 = cx * by - cy * bx  # edge v1 v2
         w1 = ax * cy - ay * cx  # edge v2 v0
         w2 = bx * ay - by * ax  # edge v0 v1
