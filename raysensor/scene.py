@@ -154,7 +154,6 @@ class Poses(NamedTuple):
 class _Shape(NamedTuple):
     """What a cast needs of the model's geom sizes, for one table (see Scene._shape)."""
 
-    table: "_Table"
     assets: object  # the kernel's triangle sets
     geom_size: np.ndarray  # the model's, when this was made
     geom_rbound: np.ndarray
@@ -396,7 +395,7 @@ class Scene(RebuildOnLoad):
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         dev, s, dt = self.device, self._scalar, self._np_dtype
-        shape = self._shape_cache[table] = _Shape(table, assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
+        shape = self._shape_cache[table] = _Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
                                                   wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
                                                   wp.array(cut.astype(dt), dtype=s, device=dev), bool((cut >= 0).any()))
         return shape
