@@ -394,7 +394,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         continue
                     mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data, assets)
                     for l in range(TILE):
-                        if wp.static(moving):
+                        if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
                             p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
                                            tau[l])
                         bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),

@@ -30,6 +30,9 @@ LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangl
 # Each box is grown by this fraction of its set's size, so that a ray through a vertex on a box's
 # corner is never culled by the rounding of the slab test.
 BOX_PAD = 1e-4
+# A slab test's exit is grown by this many units of rounding (more than the 1 + 2 gamma(3) of Ize's
+# robust traversal), so a ray through a box's corner is kept.
+SLAB_GROW = 64
 # mj_ray rejects a face (plane, box slab, cylinder cap) unless vec's component along its normal
 # exceeds mjMINVAL, and a quadric whose leading coefficient is below it.
 MJ_MINVAL = 1e-15
@@ -77,7 +80,8 @@ class GeomFuncs(NamedTuple):
     sphere_textbook: wp.Function  # the sphere by the textbook quadratic, to measure what it costs
     sphere_gap: wp.Function  # the sphere with its gap from the host (huge spheres near the rays)
     within_rbound: wp.Function  # (o, u, centre, rbound) -> bool: mj_ray's bounding-sphere test
-    slab_inverse: wp.Function  # u -> 1 / u per axis (slab tests)
+    inverse: wp.Function  # u -> 1 / u, a zero taken as tiny (slab tests)
+    slab_inverse: wp.Function  # u -> 1 / u per axis
     slab_entry: wp.Function  # (o, inv, lower, upper) -> where the ray enters the box, inf on a miss
     ray_basis: wp.Function  # u -> (e1, e2): the plane across a ray (triangle tests)
     triangle_distance: wp.Function  # watertight ray/triangle distance, in scalar components
@@ -98,7 +102,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
     # overlap by this times the coordinates at their seam, so that no ray slips between them; the
     # tolerance model's band (check.py) is wider
     roundoff = scalar(4.0 * (2.0**-53 if f64 else 2.0**-24))
-    slab_grow = one + scalar(16.0) * roundoff  # more than the 1 + 2 gamma(3) of Ize's robust traversal
+    slab_grow = one + scalar(SLAB_GROW * (2.0**-53 if f64 else 2.0**-24))
     tiny = scalar(1e-30 if f64 else 1e-20)
     grazing = scalar(1.0 / 16.0)  # cos^2 of the angle (76 degrees from the normal) past which a face grazes
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
@@ -279,10 +283,14 @@ def geom_funcs(scalar: type) -> GeomFuncs:
         return wp.where(inside and det != zero and t >= zero, t, inf)
 
     @wp.func
+    def inverse(u: scalar) -> scalar:
+        """1 / u, a zero taken as tiny (a slab test then never divides 0 by 0)."""
+        return one / wp.where(u != zero, u, tiny)
+
+    @wp.func
     def slab_inverse(u: vec3) -> vec3:
-        """1 / u per axis, a zero component taken as tiny (the slab test then never divides 0 by 0)."""
-        return vec3(one / wp.where(u[0] != zero, u[0], tiny), one / wp.where(u[1] != zero, u[1], tiny),
-                    one / wp.where(u[2] != zero, u[2], tiny))
+        """1 / u per axis (see :func:`inverse`)."""
+        return vec3(inverse(u[0]), inverse(u[1]), inverse(u[2]))
 
     @wp.func
     def slab_entry(o: vec3, inv: vec3, lower: vec3, upper: vec3) -> scalar:
@@ -680,7 +688,7 @@ def geom_funcs(scalar: type) -> GeomFuncs:
                GEOM_MESH: mesh_normal, GEOM_HFIELD: hfield_normal}
     assert rays.keys() == normals.keys() == GEOM_TYPES.keys()
     return GeomFuncs(vec3, mat33, Assets, rays, normals, sphere_textbook, sphere_gap, within_rbound,
-                     slab_inverse, slab_entry, ray_basis, triangle_distance, plane_distance,
+                     inverse, slab_inverse, slab_entry, ray_basis, triangle_distance, plane_distance,
                      triangle)
 
 
@@ -698,13 +706,8 @@ def triangle_lanes(scalar: type, tile: int) -> wp.Function:
     stack_t = wp.types.vector(32, wp.int32)
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     f64 = scalar == wp.float64
-    grow = one + scalar(64.0 * (2.0**-53 if f64 else 2.0**-24))
-    tiny = scalar(1e-30 if f64 else 1e-20)
-    basis, distance = fn.ray_basis, fn.triangle_distance
-
-    @wp.func
-    def inverse(u: scalar) -> scalar:
-        return one / wp.where(u != zero, u, tiny)
+    grow = one + scalar(SLAB_GROW * (2.0**-53 if f64 else 2.0**-24))  # as fn.slab_entry's
+    basis, distance, inverse = fn.ray_basis, fn.triangle_distance, fn.inverse
 
     @wp.func
     def lanes_triangles(ox: lanes, oy: lanes, oz: lanes, ux: lanes, uy: lanes, uz: lanes, limit: lanes, data: int,
