@@ -1,6 +1,8 @@
 """The package's imports run one way: no circle, and no module imports one of a higher layer.
 
-Every import counts, at the top of a module or inside a function. The layers, lowest first:
+Every import counts, at the top of a module or inside a function. Modules are named by their path in
+the package (``mjcf.callback``; a package's ``__init__.py`` by the package's name, the top one as
+``__init__``), and a layer lists modules or whole subpackages. The layers, lowest first:
 
 1. base: ``guards`` (argument and pose checks, pickling, warnings), ``intersect`` (the ray-geom
    numerics), ``launch`` (precisions, recorded and sliced launches, the thread pool): they import
@@ -31,42 +33,83 @@ LAYERS = (
     ("public names", {"__init__"}),
     ("tools", {"models", "hard_cases", "bench", "overlay", "cli"}),
 )
-LAYER = {module: k for k, (_, modules) in enumerate(LAYERS) for module in modules}
 
 
-def imports(source: str, name: str) -> dict[str, int]:
-    """The package's modules that module ``name`` of ``source`` imports (anywhere in it), each with the
-    line of its first import; a name of the package itself (``from . import Lidar``) is ``__init__``."""
-    modules = {p.stem for p in PACKAGE.glob("*.py")}
+def module_name(path: Path) -> str:
+    """``mjcf/callback.py`` -> ``mjcf.callback``; ``mjcf/__init__.py`` -> ``mjcf``; the top ``__init__``."""
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    if parts[-1] == "__init__" and len(parts) > 1:
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+MODULES = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def layer(module: str) -> int:
+    """The layer of a module: its own entry, else its nearest package's."""
+    parts = module.split(".")
+    for k in range(len(parts), 0, -1):
+        for n, (_, names) in enumerate(LAYERS):
+            if ".".join(parts[:k]) in names:
+                return n
+    raise KeyError(module)
+
+
+def resolve(name: str) -> str:
+    """The module of the package that a dotted name ``a.b.c`` (module or name in one) belongs to."""
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        if ".".join(parts[:k]) in MODULES:
+            return ".".join(parts[:k])
+    return "__init__"
+
+
+def imports(source: str, name: str, is_package: bool = False) -> dict[str, int]:
+    """The package's modules that module ``name`` (a package's ``__init__`` if ``is_package``) of
+    ``source`` imports anywhere in it, each with the line of its first import; a name of the package
+    itself (``from . import Lidar``) counts as its ``__init__``."""
+    here = [] if name == "__init__" else name.split(".")
+    if not is_package:
+        here = here[:-1]  # a module's relative imports start at its package
     found: dict[str, int] = {}
     for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.ImportFrom) and (node.level == 1 or (node.module or "").startswith("raysensor")):
-            module = (node.module or "").removeprefix("raysensor").lstrip(".")
-            if module:
-                names = [module.split(".")[0]]
+        if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").split(".")[0] == "raysensor"):
+            if node.level:
+                base = here[:len(here) - (node.level - 1)] if node.level > 1 else here
+                prefix = ".".join([*base, *(node.module.split(".") if node.module else [])])
             else:
-                names = [a.name if a.name in modules else "__init__" for a in node.names]
+                prefix = node.module.removeprefix("raysensor").lstrip(".")
+            names = [resolve(f"{prefix}.{a.name}" if prefix else a.name) for a in node.names]
+            if prefix:
+                names = [n if n.startswith(prefix) else resolve(prefix) for n in names]
         elif isinstance(node, ast.Import):
-            names = [a.name.split(".")[1] if "." in a.name else "__init__"
-                     for a in node.names if a.name.split(".")[0] == "raysensor"]
+            names = [resolve(a.name.removeprefix("raysensor").lstrip(".")) for a in node.names
+                     if a.name.split(".")[0] == "raysensor"]
         else:
             continue
         for dep in names:
-            found.setdefault(dep, node.lineno)
+            found.setdefault(dep or "__init__", node.lineno)
     found.pop(name, None)
     return found
 
 
-GRAPH = {p.stem: imports(p.read_text(), p.stem) for p in sorted(PACKAGE.glob("*.py"))}
+GRAPH = {m: imports(p.read_text(), m, p.name == "__init__.py") for m, p in MODULES.items()}
 
 
 def test_every_module_has_a_layer():
-    assert set(GRAPH) == set(LAYER), "place a new module in LAYERS (and in the docstring)"
+    missing = []
+    for module in GRAPH:
+        try:
+            layer(module)
+        except KeyError:
+            missing.append(module)
+    assert not missing, f"place {missing} in LAYERS (and in the docstring)"
 
 
 def test_no_module_imports_a_higher_layer():
-    upward = [f"{module}.py:{line} imports {dep} ({LAYERS[LAYER[dep]][0]}) from layer {LAYERS[LAYER[module]][0]}"
-              for module, deps in GRAPH.items() for dep, line in deps.items() if LAYER[dep] > LAYER[module]]
+    upward = [f"{module}:{line} imports {dep} ({LAYERS[layer(dep)][0]}) from layer {LAYERS[layer(module)][0]}"
+              for module, deps in GRAPH.items() for dep, line in deps.items() if layer(dep) > layer(module)]
     assert not upward, "\n".join(upward)
 
 
@@ -88,3 +131,11 @@ def test_no_import_circle():
 def test_the_check_sees_every_form_of_import():
     source = "import raysensor\nimport raysensor.scene\ndef f():\n    from .cast import TILE\n    from . import Lidar, io\n"
     assert imports(source, "x") == {"__init__": 1, "scene": 2, "cast": 4, "io": 5}
+
+
+def test_the_check_resolves_a_subpackage(monkeypatch):
+    fake = {name: None for name in ("__init__", "scene", "pkg", "pkg.a", "pkg.b")}
+    monkeypatch.setitem(globals(), "MODULES", fake)
+    source = "from .a import f\nfrom . import b\nfrom ..scene import Scene\nfrom .. import Lidar\nimport raysensor.pkg.a\n"
+    assert imports(source, "pkg.c") == {"pkg.a": 1, "pkg.b": 2, "scene": 3, "__init__": 4}
+    assert imports("from .a import f\nfrom . import b\n", "pkg", is_package=True) == {"pkg.a": 1, "pkg.b": 2}
