@@ -24,6 +24,7 @@ does not use is not compiled in. Warp caches compiled kernels on disk.
 
 import functools
 import typing
+from typing import NamedTuple
 
 import numpy as np
 import warp as wp
@@ -68,32 +69,131 @@ def _dispatch(funcs: dict, types: tuple):
     return either
 
 
+class CastStructs(NamedTuple):
+    """The cast kernel's argument structs in one precision (see :func:`cast_structs`)."""
+
+    Model: type
+    Data: type
+    Rays: type
+    Readout: type
+    Out: type
+
+
+@functools.cache
+def cast_structs(precision: str) -> CastStructs:
+    """The structs the cast kernel takes, in one precision, named like the MuJoCo fields they carry.
+    Table order is the scene's: planes first, then the bounded geoms. Positions are float64 in the
+    world frame; the kernel recentres them on each world's reference point ``Rays.ref`` (in float64),
+    so that float32 error grows with the distance from the rays, not from the world's origin."""
+    scalar = PRECISIONS[precision][0]
+    fn = geom_funcs(scalar)
+    vec3, mat33, quat = fn.vec3, fn.mat33, wp.types.quaternion(scalar)
+    Params = params_struct(precision)
+
+    @wp.struct
+    class Model:
+        """The geoms a scene casts against, as the model has them now."""
+
+        nplane: int
+        geom_type: wp.array(dtype=wp.int32)
+        geom_id: wp.array(dtype=wp.int32)  # per table index: the model's geom id
+        geom_table: wp.array(dtype=wp.int32)  # per model geom id: its table index
+        geom_bodyid: wp.array(dtype=wp.int32)
+        geom_dataid: wp.array(dtype=wp.int32)  # triangle set of a mesh or height field, else -1
+        geom_size: wp.array(dtype=vec3)
+        geom_rbound: wp.array(dtype=scalar)  # >= 0 where mj_ray's bounding-sphere test can clip the geom, else -1
+        assets: fn.assets
+
+    @wp.struct
+    class Data:
+        """The geoms' poses per (world, table index), and the culling tree over the bounded ones."""
+
+        geom_xpos: wp.array2d(dtype=wp.vec3d)
+        geom_rot: wp.array2d(dtype=mat33)  # rows: local x, y, z axes in the world frame (geom_xmat transposed)
+        geom_xpos_end: wp.array2d(dtype=wp.vec3d)  # with two states (moving): the second
+        geom_xquat: wp.array2d(dtype=quat)  # ... orientations at the first state
+        geom_xquat_end: wp.array2d(dtype=quat)  # ... and at the second
+        tree_geom: wp.array2d(dtype=wp.int32)  # (world, k): the bounded geoms' table indices in tree order
+        tree_sphere: wp.array2d(dtype=wp.vec4d)  # (world, k): their bounding spheres (centre, radius)
+        node_sphere: wp.array2d(dtype=wp.vec4d)  # (world, node): the tree's, heap order; radius < 0: empty
+
+    @wp.struct
+    class Rays:
+        """One cast's rays: ray i of world w starts at ``ref[w] + pnt[w pnt_wstride + i pnt_nstride]``
+        and runs along ``xmat[w xmat_wstride] vec[w vec_wstride + i]``."""
+
+        ref: wp.array(dtype=wp.vec3d)  # per world: the reference point coordinates are recentred on
+        pnt: wp.array(dtype=vec3)
+        pnt_wstride: int
+        pnt_nstride: int
+        vec: wp.array(dtype=vec3)
+        vec_wstride: int
+        xmat: wp.array(dtype=mat33)  # a sensor's frame (its xmat), per world
+        xmat_wstride: int
+        bodyexclude: wp.array(dtype=wp.int32)  # with exclude_per_ray: the body each ray skips, -1 none
+        time: wp.array(dtype=scalar)  # with moving: each ray's time between the states, in [0, 1]
+        geom_gap: wp.array2d(dtype=scalar)  # with sphere_gap: (world, table index) |centre - ref| - radius, float64 on the host
+        nray: int
+        image_width: int  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
+        ntile: int  # tiles per world: tile_count(1, nray, image_width)
+        seg_tile: wp.array(dtype=wp.int32)  # with segmented: each world's first tile, and the total last
+        seg_ray: wp.array(dtype=wp.int32)  # ... its first ray, and the total last
+        seg_width: wp.array(dtype=wp.int32)  # ... its image width (0: runs)
+
+    @wp.struct
+    class Readout:
+        """With effects: a sensor's effects, applied to each ray as it is written."""
+
+        params: Params
+        world: wp.array(dtype=wp.int32)  # the key's world index of each world
+        geom_reflectivity: wp.array(dtype=scalar)  # per model geom (Intensity); segmented: a row per world
+        frame: int  # the key's frame counter
+        seg_params: wp.array(dtype=Params)  # with segmented: each world's parameters instead of params
+        seg_frame: wp.array(dtype=wp.int32)  # ... and frame counter instead of frame
+
+    @wp.struct
+    class Out:
+        """Per ray (world-major): distance in units of |vec| (with effects, the range), geom id, normal."""
+
+        dist: wp.array(dtype=scalar)
+        geomid: wp.array(dtype=wp.int32)
+        normal: wp.array(dtype=vec3)
+        bad_ray: wp.array(dtype=wp.int32)  # set to 1 if a ray has a zero or non-finite vec
+        tests: wp.array(dtype=wp.int32)  # with count_tests: ray-geom tests per tile
+        status: wp.array(dtype=wp.uint8)  # with effects
+        intensity: wp.array(dtype=scalar)  # with effects that include Intensity
+
+    return CastStructs(Model, Data, Rays, Readout, Out)
+
+
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
                exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
                sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False) -> wp.Kernel:
-    """The ray-cast kernel for one scene shape (see module docstring): ``types`` are the geom types
-    present (sorted; planes, the unbounded type, come first in the geom table). ``cull=False`` tests
-    every geom (the reference for the culling); ``count_tests=True`` also writes the number of ray-geom
-    tests each tile ran into ``tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for
-    each ray, the geoms of the body ``ray_body[ray]`` (as mj_ray's bodyexclude, one per ray);
-    ``moving=True`` poses every geom, for each ray, at its own time ``ray_time[ray]`` in [0, 1]
-    between two states: positions interpolated linearly, orientations by slerp; ``clipped=True``
-    applies mj_ray's bounding-sphere test to the geoms with ``geom_cut >= 0`` (geoms that outgrew
-    their geom_rbound at run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the host
-    (``geom_gap``), for scenes with a sphere huge next to its distance from the rays; ``effects`` (the
-    flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray effects to each ray as
-    it is written: ``dist`` then holds the range, ``status`` and ``intensity`` are written too, and
-    ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the effects kernel would
-    after the cast, without a second pass); ``segmented=True`` casts worlds that each have rays of their
-    own (a model's sensors cast in one launch, each a world of its own recentred geometry): world w's
-    tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``ray_body`` and the
-    outputs), its image width is ``seg_width[w]`` and, with ``effects`` (the frames' effects together),
-    its effects' parameters and frame counter are ``fx_seg[w]`` and ``fx_frames[w]`` (``mask`` 0: none)."""
+    """The ray-cast kernel ``cast(model, data, rays, readout, out, start, stride)`` (structs of
+    :func:`cast_structs`) for one scene shape (see module docstring): ``types`` are the geom types
+    present (sorted). ``cull=False`` tests every geom (the reference for the culling);
+    ``count_tests=True`` also writes the number of ray-geom tests each tile ran into
+    ``out.tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for each ray, the geoms of
+    the body ``rays.bodyexclude[ray]`` (as mj_ray's bodyexclude, one per ray); ``moving=True`` poses
+    every geom, for each ray, at its own time ``rays.time[ray]`` in [0, 1] between two states:
+    positions interpolated linearly, orientations by slerp; ``clipped=True`` applies mj_ray's
+    bounding-sphere test to the geoms with ``geom_rbound >= 0`` (geoms that outgrew their geom_rbound
+    at run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the
+    host (``rays.geom_gap``), for scenes with a sphere huge next to its distance from the rays;
+    ``effects`` (the flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray
+    effects to each ray as it is written: ``dist`` then holds the range, ``status`` and ``intensity``
+    are written too, and ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the
+    effects kernel would after the cast, without a second pass); ``segmented=True`` casts worlds that
+    each have rays of their own about one world's geometry (a model's sensors cast in one launch):
+    world w's tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``bodyexclude``
+    and the outputs), its image width is ``seg_width[w]`` and, with ``effects`` (the frames' effects
+    together), its effects' parameters and frame counter are ``seg_params[w]`` and ``seg_frame[w]``
+    (``mask`` 0: none)."""
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
-    vec3, mat33, Assets = fn.vec3, fn.mat33, fn.assets
-    Params = params_struct(precision)
+    vec3, mat33 = fn.vec3, fn.mat33
+    S = cast_structs(precision)
     apply_effects = effects_func(precision, *(effects or (False,) * 7), masked=segmented)
     fx_intensity = bool(effects and effects[5])
     hit = wp.uint8(int(Status.HIT))
@@ -159,9 +259,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         return p * p + q * q <= reach * reach  # nearest point is the apex
 
     @wp.func
-    def pose_at(pos: vec3, pos_end: vec3, q0: quat, q1: quat, tau: scalar):
-        """A geom's pose at time tau between two states: (centre, rows = local axes)."""
-        return pos + tau * (pos_end - pos), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(q0, q1, tau)))
+    def pose_at(data: S.Data, w: int, j: int, ref: wp.vec3d, tau: scalar):
+        """Geom j's pose at time tau between the two states: (centre about ref, rows = local axes)."""
+        p = vec3(data.geom_xpos[w, j] - ref)
+        return p + tau * (vec3(data.geom_xpos_end[w, j] - ref) - p), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(data.geom_xquat[w, j], data.geom_xquat_end[w, j], tau)))
 
     @wp.func
     def settle(t: scalar, part: int, o: vec3, u: vec3, p: vec3, cut: scalar, skip: int, body: int, g: int,
@@ -182,77 +283,32 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     # max_unroll 1: the lane loops stay loops, which the CPU compiler vectorises; fuse_fp off: no FMA
     # contraction on CUDA either, so CPU and GPU round alike
     @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1, "fuse_fp": False})
-    def cast(
-        geom_type: wp.array(dtype=wp.int32),  # the geom table: planes first, then the bounded geoms
-        geom_id: wp.array(dtype=wp.int32),  # model geom id
-        table_index: wp.array(dtype=wp.int32),  # per model geom id: its index in the table
-        geom_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: each geom's body
-        geom_dataid: wp.array(dtype=wp.int32),  # triangle set of a mesh or height field, else -1
-        geom_size: wp.array(dtype=vec3),
-        geom_cut: wp.array(dtype=scalar),  # >= 0: mj_ray's geom_rbound test applies (the geom outgrew it)
-        nplane: int,
-        geom_pos: wp.array2d(dtype=vec3),  # (world, geom), in the cast's recentred frame
-        geom_gap: wp.array2d(dtype=scalar),  # (world, geom) spheres: |centre| - radius there (float64 on the host)
-        geom_rot: wp.array2d(dtype=mat33),  # rows: local x, y, z axes in the world frame
-        geom_pos_end: wp.array2d(dtype=vec3),  # with moving: the second state
-        geom_quat: wp.array2d(dtype=quat),  # with moving: orientations at the first state
-        geom_quat_end: wp.array2d(dtype=quat),  # ... and at the second
-        order: wp.array2d(dtype=wp.int32),  # (world, k): the bounded geoms' table indices in tree order
-        member_pos: wp.array2d(dtype=vec3),  # (world, k): their bounding spheres, in tree order (culling)
-        member_radius: wp.array2d(dtype=scalar),
-        node_pos: wp.array2d(dtype=vec3),  # (world, node) bounding spheres of the tree, heap order
-        node_radius: wp.array2d(dtype=scalar),  # < 0: empty node
-        assets: Assets,
-        ray_time: wp.array(dtype=scalar),  # with moving: each ray's time between the states, in [0, 1]
-        pnt: wp.array(dtype=vec3),
-        pnt_wstride: int,
-        pnt_nstride: int,
-        vec: wp.array(dtype=vec3),
-        vec_wstride: int,
-        rot: wp.array(dtype=mat33),  # per-world rotation of vec into the world frame (a sensor's xmat)
-        rot_wstride: int,
-        ray_body: wp.array(dtype=wp.int32),  # with exclude_per_ray: the body each ray skips, -1 none
-        fx: Params,  # with effects: the sensor's parameters
-        fx_world: wp.array(dtype=wp.int32),  # ... the key's world index of each world
-        fx_refl: wp.array(dtype=scalar),  # ... per geom reflectivity (Intensity); segmented: a row per world
-        fx_frame: int,  # ... the key's frame counter
-        fx_seg: wp.array(dtype=Params),  # with effects and segmented: each world's parameters instead of fx
-        fx_frames: wp.array(dtype=wp.int32),  # ... and frame counter instead of fx_frame
-        seg_tile: wp.array(dtype=wp.int32),  # with segmented: each world's first tile, and the total last
-        seg_ray: wp.array(dtype=wp.int32),  # ... its first ray, and the total last
-        seg_width: wp.array(dtype=wp.int32),  # ... its image width (0: runs)
-        nray: int,
-        image_width: int,  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
-        ntile: int,  # tiles per world: tile_count(1, nray, image_width)
-        dist: wp.array(dtype=scalar),
-        geomid: wp.array(dtype=wp.int32),
-        normal: wp.array(dtype=vec3),
-        bad_ray: wp.array(dtype=wp.int32),  # set to 1 if a ray has a zero or non-finite vec
-        tests: wp.array(dtype=wp.int32),  # with count_tests: ray-geom tests per tile
-        status: wp.array(dtype=wp.uint8),  # with effects: each ray's status
-        intensity: wp.array(dtype=scalar),  # with effects that include Intensity
-        start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
-        stride: int,
-    ):
+    def cast(model: S.Model, data: S.Data, rays: S.Rays, readout: S.Readout, out: S.Out,
+             start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
+             stride: int):
         tile_id = wp.tid() * stride + start
         if wp.static(segmented):
             w = int(0)
-            while seg_tile[w + 1] <= tile_id:
+            while rays.seg_tile[w + 1] <= tile_id:
                 w += 1
-            tile = tile_id - seg_tile[w]  # within the world
-            first_ray = seg_ray[w]  # the world's first ray in vec, ray_body and the outputs
-            world_nray = seg_ray[w + 1] - first_ray
-            width = seg_width[w]
+            tile = tile_id - rays.seg_tile[w]  # within the world
+            first_ray = rays.seg_ray[w]  # the world's first ray in vec, bodyexclude and the outputs
+            world_nray = rays.seg_ray[w + 1] - first_ray
+            width = rays.seg_width[w]
             first_vec = first_ray
             first_body = first_ray
+            dw = int(0)  # every segment casts against the one world's geometry
         else:
-            w = tile_id // ntile
-            tile = tile_id - w * ntile  # within the world
-            first_ray = w * nray
-            world_nray = nray
-            width = image_width
-            first_vec = w * vec_wstride
+            w = tile_id // rays.ntile
+            tile = tile_id - w * rays.ntile  # within the world
+            first_ray = w * rays.nray
+            world_nray = rays.nray
+            width = rays.image_width
+            first_vec = w * rays.vec_wstride
             first_body = int(0)  # shared by the worlds
+            dw = w
+        ref = rays.ref[w]
+        assets = model.assets
         ox = lanes()
         oy = lanes()
         oz = lanes()
@@ -268,11 +324,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         axis = vec3()
         length_sum = zero  # inf or NaN if any |vec| is
         length_min = inf
-        frame = rot[w * rot_wstride]
+        frame = rays.xmat[w * rays.xmat_wstride]
         for l in range(TILE):
             i = lane_ray(tile, l, world_nray, width)
-            o = pnt[w * pnt_wstride + i * pnt_nstride]
-            v = frame * vec[first_vec + i]
+            o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
+            v = frame * rays.vec[first_vec + i]
             n = wp.length(v)
             u = v / n
             ox[l] = o[0]
@@ -287,13 +343,14 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             best[l] = inf
             best_geom[l] = -1
             if wp.static(exclude_per_ray):
-                skip_body[l] = ray_body[first_body + i]
+                skip_body[l] = rays.bodyexclude[first_body + i]
             if wp.static(moving):
-                tau[l] = ray_time[i]
+                tau[l] = rays.time[i]
             axis += u
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
-            bad_ray[0] = 1
-        nbounded = order.shape[1]
+            out.bad_ray[0] = 1
+        nbounded = data.tree_geom.shape[1]
+        nplane = model.nplane
 
         if wp.static(cull and has_bounded):
             # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
@@ -309,7 +366,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
                 cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-            nleaf = node_radius.shape[1] // 2
+            nleaf = data.node_sphere.shape[1] // 2
             far = inf
         ntest = int(0)
         stack = stack_t()  # nodes still to visit: depth first, nearer child first
@@ -324,12 +381,16 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 first = 0
                 last = nbounded
                 if wp.static(cull and has_bounded):
-                    visit = node_radius[w, node] >= zero
+                    sphere = data.node_sphere[dw, node]
+                    visit = sphere[3] >= wp.float64(0.0)
                     if visit:
-                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, node_pos[w, node], node_radius[w, node])
+                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, vec3(wp.vec3d(sphere[0], sphere[1], sphere[2]) - ref),
+                                             scalar(sphere[3]))
                     if visit and node < nleaf:
                         near = 2 * node
-                        if wp.dot(node_pos[w, near + 1] - oc, axis) < wp.dot(node_pos[w, near] - oc, axis):
+                        s0 = data.node_sphere[dw, near]
+                        s1 = data.node_sphere[dw, near + 1]
+                        if wp.dot(vec3(wp.vec3d(s1[0] - s0[0], s1[1] - s0[1], s1[2] - s0[2])), axis) < zero:
                             near += 1
                         stack[depth] = near ^ 1  # its sibling, for later
                         depth += 1
@@ -342,24 +403,26 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 if node > 0:
                     # the geom's bounding sphere, in tree order (a moving geom's path stays inside it)
                     if wp.static(cull and has_bounded):
-                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, member_pos[w, k], member_radius[w, k]):
+                        sphere = data.tree_sphere[dw, k]
+                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far,
+                                            vec3(wp.vec3d(sphere[0], sphere[1], sphere[2]) - ref), scalar(sphere[3])):
                             continue
-                    j = order[w, k]
-                p = geom_pos[w, j]
-                gt = geom_type[j]
-                g = geom_id[j]
-                size = geom_size[j]
+                    j = data.tree_geom[dw, k]
+                p = vec3(data.geom_xpos[dw, j] - ref)
+                gt = model.geom_type[j]
+                g = model.geom_id[j]
+                size = model.geom_size[j]
                 if wp.static(sphere_gap and GEOM_SPHERE in types):
                     if gt == GEOM_SPHERE:  # a sphere's unused size[1] carries its gap (intersect.ray_sphere)
-                        size = vec3(size[0], geom_gap[w, j], zero)
-                data = geom_dataid[j]
+                        size = vec3(size[0], rays.geom_gap[w, j], zero)
+                data_id = model.geom_dataid[j]
                 body = int(-2)
                 if wp.static(exclude_per_ray):
-                    body = geom_body[j]
+                    body = model.geom_bodyid[j]
                 if wp.static(count_tests):
                     ntest += TILE
-                r = geom_rot[w, j]
-                cut = geom_cut[j]
+                r = data.geom_rot[dw, j]
+                cut = model.geom_rbound[j]
                 if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
                     # the tile's rays in the mesh's frame walk its BVH together
                     lx = lanes()
@@ -373,8 +436,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     reached = int(0)
                     for l in range(TILE):
                         if wp.static(moving):
-                            p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
-                                           tau[l])
+                            p, r = pose_at(data, dw, j, ref, tau[l])
                         dx = ox[l] - p[0]
                         dy = oy[l] - p[1]
                         dz = oz[l] - p[2]
@@ -392,11 +454,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         reached += wp.where(entry <= best[l] and not flat, 1, 0)
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
-                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data, assets)
+                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
                     for l in range(TILE):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
-                            p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
-                                           tau[l])
+                            p, r = pose_at(data, dw, j, ref, tau[l])
                         bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),
                                             p, cut, skip_body[l], body, g, best[l], best_geom[l], best_part[l])
                         best[l] = bt
@@ -405,10 +466,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     continue
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
-                        p, r = pose_at(geom_pos[w, j], geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j],
-                                       tau[l])
+                        p, r = pose_at(data, dw, j, ref, tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
-                                       p, r, size, data, assets)
+                                       p, r, size, data_id, assets)
                     bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut,
                                         skip_body[l], body, g, best[l], best_geom[l], best_part[l])
                     best[l] = bt
@@ -428,33 +488,33 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 node = 0
 
         if wp.static(count_tests):
-            tests[tile_id] = ntest
+            out.tests[tile_id] = ntest
 
         if wp.static(effects is not None):
             world_key = int(0)
             refl_first = int(0)
-            fxp = fx
+            fxp = readout.params
             if wp.static(segmented):
-                fxp = fx_seg[w]
-                refl_first = w * (fx_refl.shape[0] // seg_width.shape[0])  # each world's row of geoms
-                world_key = draw_key(fxp.seed, fx_world[w], fx_frames[w])
+                fxp = readout.seg_params[w]
+                refl_first = w * (readout.geom_reflectivity.shape[0] // rays.seg_width.shape[0])  # each world's row
+                world_key = draw_key(fxp.seed, readout.world[w], readout.seg_frame[w])
             else:
-                world_key = draw_key(fx.seed, fx_world[w], fx_frame)
+                world_key = draw_key(fxp.seed, readout.world[w], readout.frame)
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
             i = lane_ray(tile, l, world_nray, width)
-            out = first_ray + i
-            j = table_index[wp.max(best_geom[l], 0)]
+            k = first_ray + i
+            j = model.geom_table[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
             if best_geom[l] >= 0:
-                p = geom_pos[w, j]
-                r = geom_rot[w, j]
+                p = vec3(data.geom_xpos[dw, j] - ref)
+                r = data.geom_rot[dw, j]
                 if wp.static(moving):
-                    p, r = pose_at(p, geom_pos_end[w, j], geom_quat[w, j], geom_quat_end[w, j], tau[l])
-                nrm = geom_normal(geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p, r,
-                                geom_size[j], best_part[l], geom_dataid[j], assets)
+                    p, r = pose_at(data, dw, j, ref, tau[l])
+                nrm = geom_normal(model.geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p,
+                                  r, model.geom_size[j], best_part[l], model.geom_dataid[j], assets)
                 d = best[l] / length[l]
             g = best_geom[l]
             if wp.static(effects is not None):
@@ -464,17 +524,17 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 if applies:
                     u = vec3()
                     if wp.static(fx_intensity):  # as the effects kernel turns it (not normalised again)
-                        u = frame * vec[first_vec + i]
-                    d, st, value = apply_effects(fxp, d, g, nrm, u, world_key, i, fx_refl, refl_first)
-                    status[out] = st
+                        u = frame * rays.vec[first_vec + i]
+                    d, st, value = apply_effects(fxp, d, g, nrm, u, world_key, i, readout.geom_reflectivity, refl_first)
+                    out.status[k] = st
                     if st != hit:
                         g = -1
                         nrm = vec3()
                     if wp.static(fx_intensity):
-                        intensity[out] = value
-            dist[out] = d
-            geomid[out] = g
-            normal[out] = nrm
+                        out.intensity[k] = value
+            out.dist[k] = d
+            out.geomid[k] = g
+            out.normal[k] = nrm
 
     return cast
 
@@ -499,17 +559,16 @@ def tree_leaves(n: int) -> int:
 
 @wp.kernel(enable_backward=False)
 def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
-                member_pos: wp.array2d(dtype=wp.vec3d), member_radius: wp.array2d(dtype=wp.float64),
-                node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
+                tree_sphere: wp.array2d(dtype=wp.vec4d), node_sphere: wp.array2d(dtype=wp.vec4d), start: int, stride: int):
     """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
     node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
     merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
     w = wp.tid() * stride + start
     n = order.shape[1]
     for k in range(n):
-        member_pos[w, k] = pos[w, order[w, k]]
-        member_radius[w, k] = radius[w, order[w, k]]
-    nleaf = node_radius.shape[1] // 2
+        p = pos[w, order[w, k]]
+        tree_sphere[w, k] = wp.vec4d(p[0], p[1], p[2], radius[w, order[w, k]])
+    nleaf = node_sphere.shape[1] // 2
     level = int(nleaf)
     size = int(wp.static(LEAF))
     while level >= 1:
@@ -519,34 +578,35 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
             centre = wp.vec3d()
             count = int(0)
             for k in range(first, last):
-                if member_radius[w, k] > wp.float64(-1.0e308):
-                    centre += member_pos[w, k]
+                if tree_sphere[w, k][3] > wp.float64(-1.0e308):
+                    centre += wp.vec3d(tree_sphere[w, k][0], tree_sphere[w, k][1], tree_sphere[w, k][2])
                     count += 1
             reach = wp.float64(-1.0)
             if count > 0:
                 centre = centre / wp.float64(count)
                 reach = wp.float64(0.0)
                 for k in range(first, last):
-                    if member_radius[w, k] > wp.float64(-1.0e308):
-                        reach = wp.max(reach, wp.length(member_pos[w, k] - centre) + member_radius[w, k])
-            node_pos[w, node] = centre
-            node_radius[w, node] = reach
+                    m = tree_sphere[w, k]
+                    if m[3] > wp.float64(-1.0e308):
+                        reach = wp.max(reach, wp.length(wp.vec3d(m[0], m[1], m[2]) - centre) + m[3])
+            node_sphere[w, node] = wp.vec4d(centre[0], centre[1], centre[2], reach)
         level = level // 2
         size = size * 2
 
 
-def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
+def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
-    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (member
-    centres (W, n, 3) and radii (W, n) in that order, node centres (W, 2L, 3) and radii (W, 2L) in heap
-    order: node k has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
+    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (the
+    spheres in that order (W, n, 4) as centre and radius, the nodes' (W, 2L, 4) in heap order: node k
+    has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
     nworld, n = order.shape
     nleaf = tree_leaves(n)
-    member_pos, member_radius = np.empty((nworld, n, 3)), np.empty((nworld, n))
-    node_pos, node_radius = np.zeros((nworld, 2 * nleaf, 3)), np.full((nworld, 2 * nleaf), -1.0)
+    tree_sphere = np.empty((nworld, n, 4))
+    node_sphere = np.zeros((nworld, 2 * nleaf, 4))
+    node_sphere[..., 3] = -1.0
     launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
-                  [member_pos, member_radius, node_pos, node_radius], wp.get_device("cpu"), threads=1)
-    return member_pos, member_radius, node_pos, node_radius
+                  [tree_sphere, node_sphere], wp.get_device("cpu"), threads=1)
+    return tree_sphere, node_sphere
 
 
 def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:

@@ -747,13 +747,13 @@ class Effects:
         if intensity is not None:
             intensity[lost] = 0
 
-    def kernel_inputs(self, worlds: np.ndarray, frame: int) -> tuple:
-        """The cast kernel's effect arguments (fx, fx_world, fx_refl, fx_frame) for a cast keyed by
-        ``worlds`` (each world's key index) and ``frame`` (see raysensor.cast.ray_kernel)."""
+    def readout(self, worlds: np.ndarray, frame: int) -> dict:
+        """The cast kernel's Readout fields (see raysensor.cast.cast_structs) for a cast keyed by
+        ``worlds`` (each world's key index) and ``frame``."""
         keys = np.asarray(worlds, np.int32)
         if not self.device.is_cpu:
             keys = wp.array(keys, dtype=wp.int32, device=self.device)
-        return self._params, keys, self._refl, int(frame) % 2**31
+        return dict(params=self._params, world=keys, geom_reflectivity=self._refl, frame=int(frame) % 2**31)
 
     @property
     def divergence(self) -> BeamDivergence | None:

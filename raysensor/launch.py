@@ -43,58 +43,84 @@ def _numpy_dtype(arg_type):
         return None
 
 
+class _Slot:
+    """What one kernel argument, or one field of a struct argument, of a recorded launch holds: a
+    wp.array, a number, a struct or the staging buffer of a numpy array; ``assign`` passes a new one."""
+
+    def __init__(self, wp_type, assign, device: wp.Device) -> None:
+        self.type, self.dtype, self.assign, self.device = wp_type, _numpy_dtype(wp_type), assign, device
+        self.held = self._alive = self._source = None
+
+    def bind(self, value) -> np.ndarray | None:
+        """Pass ``value``; for a numpy array, the host array the kernel reads or writes (its staging
+        buffer, or its own memory). A read-only array passed again is taken as unchanged."""
+        if value is self.held:
+            return None
+        if type(value) is np.ndarray:
+            held = self.held
+            if isinstance(held, np.ndarray) and held.shape == value.shape:
+                if value is not self._source or value.flags.writeable:
+                    np.copyto(held, value, casting="unsafe")
+                    self._source = value
+                return held
+            staged = value.size * np.dtype(self.dtype).itemsize <= STAGE_BYTES and self.device.is_cpu
+            host = np.empty(value.shape, self.dtype) if staged else np.ascontiguousarray(value, self.dtype)
+            if staged:
+                np.copyto(host, value, casting="unsafe")
+                self._source = value
+            arr = wp.array(host, dtype=self.type.dtype, device=self.device, copy=not self.device.is_cpu)
+            self.assign(arr)
+            self.held = host if staged else None
+            self._alive = arr  # (with its memory) until the next run
+            return host
+        if not (isinstance(value, (int, float)) and type(value) is type(self.held) and value == self.held):
+            self.held = value
+            self.assign(value)
+        return None
+
+
 class _Recorded:
-    """The recorded launches of one kernel over ``total`` tiles in ``nslice`` slices, with the values
-    their arguments hold and the staging buffers of numpy arguments."""
+    """The recorded launches of one kernel over ``total`` tiles in ``nslice`` slices, with what their
+    arguments hold. A struct argument given as a dict of its fields is one struct instance per
+    recording, whose fields bind as arguments do (the launches read the instance when they run)."""
 
     def __init__(self, kernel: wp.Kernel, total: int, nslice: int, values: list, device: wp.Device) -> None:
-        self.types = [a.type for a in kernel.adj.args]
-        self.dtypes = [_numpy_dtype(t) for t in self.types]  # of the array arguments numpy arrays may fill
-        # numpy arguments get placeholders here; run() binds them
-        first = [wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v
-                 for v, t in zip(values, self.types)]
+        types = [a.type for a in kernel.adj.args]
+        first = []  # numpy arguments get placeholders, dict ones their struct instance; run() binds them
+        for v, t in zip(values, types):
+            first.append(t() if isinstance(v, dict) else
+                         wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v)
         self.slices = [wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*first, k, nslice],
                                  device=device, record_cmd=True) for k in range(nslice)]
-        self.held = [None] * len(values)  # what each argument holds: a wp.array, a number or a buffer
-        self._alive = [None] * len(values)
+        self.slots: list = []
+        for i, (v, t) in enumerate(zip(values, types)):
+            if isinstance(v, dict):
+                inst = first[i]
+                self.slots.append({name: _Slot(var.type, functools.partial(setattr, inst, name), device)
+                                   for name, var in t.vars.items()})
+            else:
+                self.slots.append(_Slot(t, functools.partial(self._set, i), device))
+        self.dicts = [None] * len(values)  # the dict each struct argument was last bound from
         self.device = device
 
     def _set(self, i: int, value) -> None:
         for cmd in self.slices:
             cmd.set_param_at_index(i, value)
 
-    def _bind(self, i: int, value: np.ndarray):
-        """Pass numpy argument i: copied into its staging buffer, or by its own memory; the array the
-        kernel reads or writes."""
-        dtype, held = self.dtypes[i], self.held[i]
-        if isinstance(held, np.ndarray) and held.shape == value.shape:
-            np.copyto(held, value, casting="unsafe")
-            return held
-        staged = value.size * np.dtype(dtype).itemsize <= STAGE_BYTES and self.device.is_cpu
-        host = np.empty(value.shape, dtype) if staged else np.ascontiguousarray(value, dtype)
-        if staged:
-            np.copyto(host, value, casting="unsafe")
-        arr = wp.array(host, dtype=self.types[i].dtype, device=self.device, copy=not self.device.is_cpu)
-        self._set(i, arr)
-        self.held[i] = host if staged else None
-        self._alive[i] = arr  # (with its memory) until the next run
-        return host
-
     def run(self, inputs: list, outputs: list, nthreads: int) -> None:
-        values, held = [*inputs, *outputs], self.held
         staged_out = []
-        for i, v in enumerate(values):
-            if v is held[i]:
+        for i, v in enumerate([*inputs, *outputs]):
+            slot, output = self.slots[i], i >= len(inputs)
+            if type(v) is dict and v is self.dicts[i]:
                 continue
-            if type(v) is np.ndarray:
-                if i >= len(inputs) and not self.device.is_cpu:
+            self.dicts[i] = v if type(v) is dict and not output else None
+            pairs = [(slot[name], field) for name, field in v.items()] if type(v) is dict else [(slot, v)]
+            for s, value in pairs:
+                if output and type(value) is np.ndarray and not self.device.is_cpu:
                     raise TypeError("launch_sliced: a GPU launch's outputs must be wp.arrays (copy them back yourself)")
-                host = self._bind(i, v)
-                if i >= len(inputs) and host is not v:
-                    staged_out.append((v, host))
-            elif not (isinstance(v, (int, float)) and type(v) is type(held[i]) and v == held[i]):
-                held[i] = v
-                self._set(i, v)
+                host = s.bind(value)
+                if output and host is not None and host is not value:
+                    staged_out.append((value, host))
         if len(self.slices) == 1:
             self.slices[0].launch()
         else:
@@ -116,11 +142,14 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
     the dear parts of an image (sky and ground) are shared out evenly; slices write disjoint outputs.
     One Warp CPU launch runs on one core, and a launch releases the GIL, so slices run in parallel.
 
-    Arguments may be wp.arrays, numbers, structs or, on the CPU, numpy arrays (the kernel reads them,
-    or writes them where they are outputs). Launches are recorded once per shape and thread and
-    replayed: only arguments that changed are packed again (a wp.array or struct that is another
-    object — so a struct must not be edited after it is first passed — a number of another value);
-    small numpy arrays go through staging buffers bound once (see STAGE_BYTES). ``owner`` (a Scene,
+    Arguments may be wp.arrays, numbers, structs, on the CPU numpy arrays (the kernel reads them, or
+    writes them where they are outputs), and for a struct argument a dict of its fields, each one of
+    these (a field left out keeps what it held: give every field the kernel reads; an input dict
+    passed again, the same object, is taken as unchanged: never edit one after passing it). Launches are
+    recorded once per shape and thread and replayed: only arguments that changed are packed again (a
+    wp.array or struct that is another object — so a struct must not be edited after it is first
+    passed — a number of another value); small numpy arrays go through staging buffers bound once
+    (see STAGE_BYTES). ``owner`` (a Scene,
     a sensor's effects) keeps launches of its own, so that callers taking turns do not repack each
     other's arguments.
     """

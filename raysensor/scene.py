@@ -14,7 +14,7 @@ import warp as wp
 
 from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, same_model, warn
-from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, morton_order, ray_kernel, refit_tree, tile_count
+from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, cast_structs, morton_order, ray_kernel, refit_tree, tile_count
 from .effects import params_struct
 from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
 from .launch import PRECISIONS, launch_sliced
@@ -136,19 +136,11 @@ class Poses(NamedTuple):
     nworld: int
     batched: bool
     xpos: np.ndarray  # (W, n, 3) float64 world-frame centres, table order
-    rot: np.ndarray  # (W, n, 3, 3) rows = local axes, in the kernel's precision
-    size: wp.array  # (n,) geom_size as the model has it now
-    cut: wp.array  # (n,) geom_rbound where mj_ray's bounding-sphere test can clip the geom, else -1
-    clipped: bool  # some geom has cut >= 0
-    order: np.ndarray  # (W, nbounded) int32 table indices of the bounded geoms in tree order
-    node_pos: np.ndarray  # (W, 2L, 3) float64 tree node centres (world frame)
-    node_radius: np.ndarray  # (W, 2L)
-    member_pos: np.ndarray  # (W, nbounded, 3) float64 the bounded geoms' bounding spheres in tree order
-    member_radius: np.ndarray  # (W, nbounded)
     xpos_end: np.ndarray | None  # with two states: (W, n, 3)
-    quat: np.ndarray | None  # with two states: (W, n, 4) orientations at each state (Warp's x, y, z, w)
-    quat_end: np.ndarray | None
-    assets: object  # the kernel's triangle sets
+    clipped: bool  # some geom has mj_ray's bounding-sphere test (see Scene._shape)
+    spheres: tuple | None  # the spheres' centres (W, k, 3), radii (k,), squared radii (k,) or (W, k): -inf moving
+    model: object  # the kernel's Model struct (cast.cast_structs) for the model's sizes then
+    data: dict  # the kernel's Data fields (numpy arrays): poses and culling tree
 
 
 class _Shape(NamedTuple):
@@ -158,8 +150,7 @@ class _Shape(NamedTuple):
     geom_size: np.ndarray  # the model's, when this was made
     geom_rbound: np.ndarray
     own: np.ndarray  # (n,) each geom's bounding radius for its shape and size now
-    size: wp.array
-    cut: wp.array
+    model: object  # the kernel's Model struct
     clipped: bool
 
 
@@ -190,9 +181,10 @@ class _Table:
         self.geom_id = wp.array(self.ids, dtype=wp.int32, device=dev)
         index = np.zeros(max(model.ngeom, 1), np.int32)
         index[self.ids] = np.arange(len(self.ids))
-        self.table_index = wp.array(index, dtype=wp.int32, device=dev)
-        self.geom_body = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
+        self.geom_table = wp.array(index, dtype=wp.int32, device=dev)
+        self.geom_bodyid = wp.array(model.geom_bodyid[self.ids].astype(np.int32), dtype=wp.int32, device=dev)
         self.geom_dataid = wp.array(self.dataid, dtype=wp.int32, device=dev)
+        self.device = dev
         self._kernels: dict[tuple, wp.Kernel] = {}  # loaded variants (see ray_kernel)
 
     @functools.lru_cache(maxsize=4)
@@ -200,8 +192,10 @@ class _Table:
         """The tree of a table that does not cull, in :meth:`Scene._tree`'s form: every bounded geom in
         table order, no nodes."""
         k0, nb = self.nplane, self.nbounded
-        return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))),
-                np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0), np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)))
+        node = np.zeros((nworld, 2, 4))
+        node[..., 3] = -1.0
+        return np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))), \
+            np.zeros((nworld, 0, 4)), node
 
     def kernel(self, scene: "Scene", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
@@ -255,7 +249,7 @@ class Scene(RebuildOnLoad):
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
         self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._scalar, self.device)
         self._tables: dict[bytes, _Table] = {}
-        self._tests = None  # the benchmark's per-tile test counts (see bench.tests_per_ray)
+        self._tests = None  # the benchmark's per-tile test counts (see bench.common.geom_tests_per_ray)
         self._tree_cache: dict = {}  # table -> (leaf order, key, tree): its culling tree and the poses it fits
         self._nonfinite_warned: set[int] = set()
         self._shape_cache: dict = {}  # table -> _Shape (see _shape)
@@ -268,20 +262,7 @@ class Scene(RebuildOnLoad):
             warn(msg)
         table.kernel(self)
 
-        dev, s = self.device, self._scalar
-        # placeholders for inputs a kernel variant does not read
-        self._no_body = wp.zeros(1, dtype=wp.int32, device=dev)
-        self._no_quat = wp.zeros((1, 1), dtype=wp.types.quaternion(s), device=dev)
-        self._no_time = wp.zeros(1, dtype=s, device=dev)
-        self._no_gap = wp.zeros((1, 1), dtype=s, device=dev)
-        self._no_effects = (params_struct(self.precision)(), wp.zeros(1, dtype=wp.int32, device=dev),
-                            wp.zeros(1, dtype=s, device=dev), 0)  # the kernel's fx, fx_world, fx_refl, fx_frame
-        self._no_segment_effects = (wp.zeros(1, dtype=params_struct(self.precision), device=dev),
-                                    wp.zeros(1, dtype=wp.int32, device=dev))  # ... fx_seg, fx_frames
-        self._no_status = wp.empty(0, dtype=wp.uint8, device=dev)
-        self._no_segments = (wp.zeros(1, dtype=wp.int32, device=dev),) * 3  # the kernel's seg_tile, seg_ray, seg_width
-        self._no_intensity = wp.empty(0, dtype=s, device=dev)
-        self._no_tests = wp.empty(0, dtype=wp.int32, device=dev)
+        self._structs = cast_structs(self.precision)
         self._poses: Poses | None = None
 
     def _table(self, geomexclude: Sequence[int] = ()) -> _Table:
@@ -314,7 +295,7 @@ class Scene(RebuildOnLoad):
     def moving(self) -> bool:
         """True when the last :meth:`update` was given two states (``end=``): casts take a per-ray
         ``time``."""
-        return self._poses is not None and self._poses.quat is not None
+        return self._poses is not None and self._poses.xpos_end is not None
 
     def _worlds(self, data, name: str) -> tuple[list[mujoco.MjData], bool]:
         batched = not isinstance(data, mujoco.MjData)
@@ -368,10 +349,27 @@ class Scene(RebuildOnLoad):
             quat, quat_end = _warp_quats(xmat), _warp_quats(xmat_end)
         if finite is not None:
             self._warn_nonfinite(ids[~finite.all(axis=0)])
-        order, node_pos, node_radius, member_pos, member_radius = self._tree(table, xpos, xpos_end, shape.own, finite)
-        return Poses(table, len(worlds), batched, xpos, np.swapaxes(xmat, -1, -2).astype(self._np_dtype), shape.size,
-                     shape.cut, shape.clipped, order, node_pos, node_radius, member_pos, member_radius,
-                     xpos_end, quat, quat_end, shape.assets)
+        tree_geom, tree_sphere, node_sphere = self._tree(table, xpos, xpos_end, shape.own, finite)
+        state = dict(geom_xpos=xpos, geom_rot=np.swapaxes(xmat, -1, -2), tree_geom=tree_geom, tree_sphere=tree_sphere,
+                     node_sphere=node_sphere)
+        if end is not None:
+            state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
+        for a in state.values():
+            a.setflags(write=False)  # a state's arrays never change: casts bind each once (launch._Slot)
+        return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped, self._spheres(table, xpos, xpos_end),
+                     shape.model, state)
+
+    def _spheres(self, table: "_Table", xpos: np.ndarray, xpos_end: np.ndarray | None) -> tuple | None:
+        """What :meth:`_sphere_gaps` reads of a state: None where it needs nothing (no spheres, or the
+        textbook method, kept as it is to show its cost)."""
+        if not len(table.spheres) or self.method != "stable":
+            return None
+        centre = xpos[:, table.spheres]
+        radius = self.model.geom_size[table.ids[table.spheres], 0]
+        radius2 = radius * radius
+        if xpos_end is not None:
+            radius2 = np.where(np.all(xpos_end[:, table.spheres] == centre, axis=-1), radius2, -np.inf)
+        return centre, radius, radius2
 
     def _shape(self, table: "_Table") -> "_Shape":
         """What the cast needs of the model's geom sizes and triangle sets, rebuilt when they change."""
@@ -395,9 +393,15 @@ class Scene(RebuildOnLoad):
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)
         dev, s, dt = self.device, self._scalar, self._np_dtype
-        shape = self._shape_cache[table] = _Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own,
-                                                  wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev),
-                                                  wp.array(cut.astype(dt), dtype=s, device=dev), bool((cut >= 0).any()))
+        tables = self._structs.Model()
+        tables.nplane = table.nplane
+        tables.geom_type, tables.geom_id, tables.geom_table = table.geom_type, table.geom_id, table.geom_table
+        tables.geom_bodyid, tables.geom_dataid = table.geom_bodyid, table.geom_dataid
+        tables.geom_size = wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev)
+        tables.geom_rbound = wp.array(cut.astype(dt), dtype=s, device=dev)
+        tables.assets = assets
+        shape = self._shape_cache[table] = _Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own, tables,
+                                                  bool((cut >= 0).any()))
         return shape
 
     def _warn_nonfinite(self, geoms: np.ndarray) -> None:
@@ -409,9 +413,9 @@ class Scene(RebuildOnLoad):
                  "them, as in mj_ray")
 
     def _tree(self, table: _Table, xpos, xpos_end, rbound, finite):
-        """The bounded geoms' culling tree: (order (W, nb) of table indices, node centres (W, 2L, 3),
-        node radii (W, 2L), and the geoms' own bounding spheres in that order, centres (W, nb, 3) and
-        radii (W, nb)); a trivial one without culling. The leaf order is made once per table and world
+        """The bounded geoms' culling tree, as the kernel's Data holds it: (tree_geom (W, nb) table
+        indices in tree order, tree_sphere (W, nb) their bounding spheres, node_sphere (W, 2L) the
+        nodes'); a trivial one without culling. The leaf order is made once per table and world
         count (along a Morton curve of the first poses) and the spheres refitted to each state: kept
         while the geoms stand still."""
         nw, k0 = len(xpos), table.nplane
@@ -436,8 +440,7 @@ class Scene(RebuildOnLoad):
             ok = finite[:, k0:]
             radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
         order = morton_order(centre) if fresh else cached[0]
-        member_pos, member_radius, node_pos, node_radius = refit_tree(order, centre, radius)
-        tree = (order + np.int32(k0), node_pos, node_radius, member_pos, member_radius)
+        tree = (order + np.int32(k0), *refit_tree(order, centre, radius))
         self._tree_cache[table] = (order, key, tree)
         return tree
 
@@ -521,7 +524,7 @@ class Scene(RebuildOnLoad):
         :meth:`cast_frame_readings` would (that frame's result is then Readings); ``vec`` must then
         be unit directions."""
         state = self._state(poses)
-        if state.batched or state.quat is not None:
+        if state.batched or state.xpos_end is not None:
             raise ValueError("cast_frames: the state must be one MjData's, without a second state (end)")
         if not frames:
             return []
@@ -575,21 +578,21 @@ class Scene(RebuildOnLoad):
                                                        else np.empty(0, dt)))
         return out
 
-    def _segment_effects(self, effects: list) -> tuple:
-        """The cast kernel's effect arguments (fx, fx_world, fx_refl, fx_frame, fx_seg, fx_frames) and
-        compiled-in effects for the frames of a segmented cast, each frame's ``(Effects, key, frame)``
-        or None: the effects of all frames compiled in, each frame's own switched on by its mask."""
+    def _segment_effects(self, effects: list) -> tuple[dict, tuple]:
+        """The cast kernel's Readout fields and compiled-in effects for the frames of a segmented cast,
+        each frame's ``(Effects, key, frame)`` or None: the effects of all frames compiled in, each
+        frame's own switched on by its mask."""
         present = [e for e in effects if e is not None]
         flags = tuple(any(e[0].flags[k] for e in present) for k in range(len(present[0][0].flags)))
-        off = self._no_effects[0]  # mask 0: the frame keeps its bare cast
-        params = wp.array([off if e is None else e[0]._params for e in effects], dtype=params_struct(self.precision),
-                          device=self.device)
+        Params = params_struct(self.precision)
+        off = Params()  # mask 0: the frame keeps its bare cast
+        params = wp.array([off if e is None else e[0]._params for e in effects], dtype=Params, device=self.device)
         ngeom = self.model.ngeom
         refl = np.concatenate([e[0].reflectivity if e is not None and e[0].intensity else np.zeros(ngeom)
                                for e in effects])
         keys = np.array([0 if e is None else e[1] for e in effects], np.int32)
         frames = np.array([0 if e is None else int(e[2]) % 2**31 for e in effects], np.int32)
-        return (off, keys, refl, 0, params, frames), flags
+        return dict(world=keys, geom_reflectivity=refl, seg_params=params, seg_frame=frames), flags
 
     def _cast_frame(self, pos, xmat, vec, bodyexclude, time, image_width, threads, poses, readings=None):
         state = self._state(poses)
@@ -630,7 +633,7 @@ class Scene(RebuildOnLoad):
 
     @staticmethod
     def _check_time(state: Poses, time, nray: int) -> np.ndarray | None:
-        moving = state.quat is not None
+        moving = state.xpos_end is not None
         if time is None:
             if moving:
                 raise ValueError("time is required after update(data, end): one value in [0, 1] per ray")
@@ -682,27 +685,25 @@ class Scene(RebuildOnLoad):
         return Readings(*hits, status.reshape(out_shape), np.empty((*out_shape[:-1], 0), dt) if intensity is None
                         else intensity.reshape(out_shape))
 
-    def _sphere_gaps(self, state: Poses, ref: np.ndarray, moving: bool) -> np.ndarray | None:
+    def _sphere_gaps(self, state: Poses, ref: np.ndarray) -> np.ndarray | None:
         """Each sphere's gap from its world's reference point to its surface, in float64 (NaN for
         other geoms, and for a sphere that moves between the two states: its centre is then known only
         in the kernel), in the worlds that need them: where float32's rounding of |f|^2 would cost
         |f|^2 - r^2 more than 1e-3 of itself (a planet seen from near its surface); NaN rows for the
         other worlds (cast as they would be alone), or None if no world needs them."""
-        spheres = state.table.spheres
-        if not len(spheres) or self.method != "stable":  # the textbook quadratic is kept as it is, to show its cost
+        if state.spheres is None:
             return None
-        centre = state.xpos[:, spheres]
-        still = np.all(state.xpos_end[:, spheres] == centre, axis=-1) if moving else True
+        centre, radius, radius2 = state.spheres
         offset = centre - ref[:, None]
         reach2 = np.einsum("wki,wki->wk", offset, offset)
-        radius = self.model.geom_size[state.table.ids[spheres], 0]
         eps = 2.0**-24 if self.precision == "float32" else 2.0**-53
-        needed = np.any(still & (np.abs(reach2 - radius * radius) < (4e3 * eps) * reach2), axis=1)  # per world
-        if not needed.any():
+        near = np.abs(reach2 - radius2) < (4e3 * eps) * reach2  # never for a moving sphere (radius2 -inf)
+        if not near.any():
             return None
+        needed = near.any(axis=1)  # per world
         gap = np.sqrt(reach2) - radius
         gaps = np.full((len(reach2), state.xpos.shape[1]), np.nan)  # NaN: a world cast as without gaps
-        gaps[:, spheres] = np.where(still & needed[:, None], gap, np.nan)
+        gaps[:, state.table.spheres] = np.where(np.isfinite(radius2) & needed[:, None], gap, np.nan)
         return gaps
 
     def _launch(self, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot, rot_wstride,
@@ -714,49 +715,45 @@ class Scene(RebuildOnLoad):
         dev, s = self.device, self._scalar
         on_cpu = dev.is_cpu
 
-        def out(a, dtype):  # the kernel writes host memory on the CPU; a GPU's output is copied back
+        def put(a, dtype):  # the kernel writes host memory on the CPU; a GPU's output is copied back
             return a if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
 
-        table = state.table
         bad = np.zeros(1, np.int32)
-        outs = [out(dist, s), out(geomid, wp.int32), out(normal, wp.types.vector(3, s)), out(bad, wp.int32),
-                self._no_tests if self._tests is None else self._tests,
-                self._no_status if status is None else out(status, wp.uint8),
-                self._no_intensity if intensity is None else out(intensity, s)]
-        if readings is None:
-            fx, flags = (*self._no_effects, *self._no_segment_effects), None
-        elif segments is None:
-            fx, flags = (*readings[0].kernel_inputs(readings[1], readings[2]), *self._no_segment_effects), \
-                readings[0].flags
-        else:
-            fx, flags = self._segment_effects(readings)
-        geom_pos = state.xpos - ref[:, None]  # centres about each world's reference point, in float64
-        gap = self._sphere_gaps(state, ref, ray_time is not None)
-        kernel = table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
-                              clipped=state.clipped, sphere_gap=gap is not None,
-                              effects=flags, segmented=segments is not None)
-        rot_geom, order, member_radius, node_radius = state.rot, state.order, state.member_radius, state.node_radius
-        if segments is not None:  # the one world's geometry for each segment
-            S = len(ref)
-            rot_geom, order, member_radius, node_radius = (np.broadcast_to(a, (S, *a.shape[1:])) for a in
-                                                           (rot_geom, order, member_radius, node_radius))
-        if ray_time is None:
-            moving = [geom_pos, self._no_quat, self._no_quat, self._no_time]
-        else:
-            moving = [state.xpos_end - ref[:, None], state.quat, state.quat_end, ray_time]  # quats (W, n, 4)
-        inputs = [table.geom_type, table.geom_id, table.table_index, table.geom_body, table.geom_dataid, state.size,
-                  state.cut, table.nplane, geom_pos, self._no_gap if gap is None else gap, rot_geom,
-                  *moving[:3], order, state.member_pos - ref[:, None], member_radius, state.node_pos - ref[:, None],
-                  node_radius, state.assets, moving[3], origins, pnt_wstride, pnt_nstride, dirs, vec_wstride,
-                  rot, rot_wstride, self._no_body if ray_body is None else ray_body, *fx,
-                  *(self._no_segments if segments is None else segments), nray, image_width]
+        hosts = dict(dist=dist, geomid=geomid, normal=normal, bad_ray=bad, status=status, intensity=intensity)
+        out = dict(dist=put(dist, s), geomid=put(geomid, wp.int32), normal=put(normal, wp.types.vector(3, s)),
+                   bad_ray=put(bad, wp.int32))
+        if status is not None:
+            out["status"] = put(status, wp.uint8)
+        if intensity is not None:
+            out["intensity"] = put(intensity, s)
+        if self._tests is not None:
+            out["tests"] = self._tests
+        readout, flags = {}, None
+        if readings is not None and segments is None:
+            readout, flags = readings[0].readout(readings[1], readings[2]), readings[0].flags
+        elif readings is not None:
+            readout, flags = self._segment_effects(readings)
+        gap = self._sphere_gaps(state, ref)
+        kernel = state.table.kernel(self, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
+                                    clipped=state.clipped, sphere_gap=gap is not None,
+                                    effects=flags, segmented=segments is not None)
         ntile = tile_count(1, nray, image_width)
+        if len(ref) != state.nworld and segments is None:  # one reference point for all worlds
+            ref = np.repeat(ref, state.nworld, axis=0)
+        rays = dict(ref=ref, pnt=origins, pnt_wstride=pnt_wstride, pnt_nstride=pnt_nstride, vec=dirs,
+                    vec_wstride=vec_wstride, xmat=rot, xmat_wstride=rot_wstride, nray=nray, image_width=image_width,
+                    ntile=ntile)
+        for name, value in (("bodyexclude", ray_body), ("time", ray_time), ("geom_gap", gap)):
+            if value is not None:
+                rays[name] = value
+        if segments is not None:
+            rays["seg_tile"], rays["seg_ray"], rays["seg_width"] = segments
         total = state.nworld * ntile if segments is None else int(segments[0][-1])
-        launch_sliced(kernel, total, [*inputs, ntile], outs, dev, threads, owner=self)
+        launch_sliced(kernel, total, [state.model, state.data, rays, readout], [out], dev, threads, owner=self)
         if not on_cpu:
-            for host, arr in zip((dist, geomid, normal, bad, None, status, intensity), outs):
-                if host is not None:
-                    host[...] = arr.numpy()
+            for name, arr in out.items():
+                if hosts.get(name) is not None:
+                    hosts[name][...] = arr.numpy()
         return bool(bad[0])
 
 

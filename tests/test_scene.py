@@ -444,8 +444,8 @@ def test_a_refitted_tree_changes_nothing():
         kept.update(data)
         fresh = rs.Scene(model)
         fresh.update(data)
-        assert kept._poses.node_pos.shape == fresh._poses.node_pos.shape
+        assert kept._poses.data["node_sphere"].shape == fresh._poses.data["node_sphere"].shape
         assert kept._table().cull
         for a, b in zip(kept.cast(pnt, vec), fresh.cast(pnt, vec)):
             np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(kept._poses.order, fresh._poses.order)  # the orders did part
+    assert not np.array_equal(kept._poses.data["tree_geom"], fresh._poses.data["tree_geom"])  # the orders did part
