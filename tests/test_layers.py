@@ -12,7 +12,8 @@ the package (``mjcf.callback``; a package's ``__init__.py`` by the package's nam
 3. scene: ``scene`` (geom tables, poses, casting), ``inside`` (which geoms contain a point, casting
    with exclusions), ``mount`` (a sensor's frame and what it skips);
 4. sensors: ``cloud``, ``patterns``, ``camera``, ``lidar``, ``rangefinder``, ``io``;
-5. model files and checks: ``mjcf`` (sensors declared in the model), ``check`` (against mj_ray);
+5. model files and checks: ``mjcf`` (sensors declared in the model: ``mjcf.keys``, ``mjcf.declare``,
+   ``mjcf.spec``, ``mjcf.callback``, ``mjcf.attached``), ``check`` (against mj_ray);
 6. the public names: ``raysensor/__init__.py`` (``from . import Lidar`` imports it);
 7. tools: ``models`` (built-in scenes), ``hard_cases``, ``bench``, ``overlay``, ``cli``.
 
