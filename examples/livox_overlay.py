@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 
 import raysensor as rs
+from raysensor.bench.models import DEMO_XML
 from raysensor.io import save_image
-from raysensor.models import DEMO_XML
 from raysensor.overlay import overlay
 
 spec = mujoco.MjSpec.from_string(DEMO_XML)  # the demo scene and a camera that looks on from behind the robot

@@ -15,8 +15,8 @@ import mujoco
 import numpy as np
 
 import raysensor as rs
+from raysensor.bench.models import DEMO_XML
 from raysensor.check import check, compare, mj_ray_reference
-from raysensor.models import DEMO_XML
 
 
 def load() -> tuple[mujoco.MjModel, mujoco.MjData]:

@@ -16,12 +16,13 @@ import numpy as np
 import warp as wp
 
 from . import bench, mjcf, patterns
+from .bench.common import multiray
+from .bench.models import demo_model
 from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
 from .io import save_depth_npy, save_depth_png, save_depth_preview, save_image, save_pcd, save_ply, save_scan_topview
 from .lidar import Lidar
-from .models import demo_model
 from .mount import KINDS as MOUNT_KINDS
 from .scene import RayHits, Scene, _check_geomgroup, object_id
 
@@ -57,7 +58,7 @@ def demo(args: argparse.Namespace) -> int:
     ref = mj_ray_reference(model, data, pnt, vec)
     result = compare(model, data, pnt, vec, hits, ref)
     ours = _rays_per_second(lambda: scene.cast(pnt, vec), len(vec))
-    theirs = _rays_per_second(bench.multiray(model, data, pnt, vec)[0], len(vec))
+    theirs = _rays_per_second(multiray(model, data, pnt, vec)[0], len(vec))
     print(f"raysensor demo: {len(vec)} rays in a 32 x 720 fan from the 'lidar' site of the built-in scene")
     print(f"  hit {np.mean(hits.geomid >= 0):.1%} of rays; geoms hit: "
           + ", ".join(f"{model.geom(g).name} {np.sum(hits.geomid == g)}" for g in np.unique(hits.geomid[hits.geomid >= 0])))

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import raysensor as rs
+from raysensor.bench.models import demo_model, spheres_model
 from raysensor.check import AGREE, U32, compare, mj_ray_reference
-from raysensor.models import demo_model, spheres_model
 
 FOVY = 'fovy="55"'
 SENSOR = 'sensorsize="0.036 0.024" focal="0.02 0.022" principal="{px} {py}"'

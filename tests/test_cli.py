@@ -70,7 +70,7 @@ def test_version(capsys):
 def test_library_prints_nothing_on_stdout():
     code = """
 import mujoco, raysensor as rs
-from raysensor.models import spheres_model
+from raysensor.bench.models import spheres_model
 model = spheres_model(3); data = mujoco.MjData(model); mujoco.mj_forward(model, data)
 rs.DepthCamera(model, "cam", 16, 12).render(data); rs.Lidar(model, body=0, pattern=[[1, 0, 0]]).scan(data)
 """

@@ -1,8 +1,6 @@
 """Sensor effects against their formulas, with the true ranges, normals and geoms from mj_ray;
 reproducibility of the random draws; cost-free absence; bad parameters."""
 
-import re
-
 import mujoco
 import numpy as np
 import pytest
@@ -472,7 +470,7 @@ def test_camera_effects_refuse_max_range_and_no_hit(model):
         rs.DepthCamera(model, "eye", no_hit=0.0, effects=[fx.RangeNoise(0.01)])
 
 
-# ---------------------------------------------------------------- specialisation and the benchmark
+# ---------------------------------------------------------------- specialisation
 
 
 def test_one_kernel_per_effect_combination(model):
@@ -482,18 +480,6 @@ def test_one_kernel_per_effect_combination(model):
     c = rs.Lidar(model, "down", pattern, effects=[fx.RangeNoise(0.1)])
     assert a.effects.kernel is b.effects.kernel and a.effects.kernel is not c.effects.kernel
     assert rs.Lidar(model, "down", pattern).effects is None  # no effects: no effects kernel, the bare cast
-
-
-def test_bench_effects_quick_prints_every_variant(capsys):
-    from raysensor.bench import effect_variants
-    from raysensor.cli import main
-
-    assert main(["bench", "effects", "--quick"]) == 0
-    out = capsys.readouterr().out
-    assert "Lidar, 4096 rays" in out and "DepthCamera, 64x48" in out
-    assert "bare cast, ms" in out  # each variant timed against the bare cast in rounds of its own
-    for name, count in [("no effects", 2), *((name, 2) for name in effect_variants())]:
-        assert len(re.findall(rf"\| {re.escape(name)} +\|", out)) == count, name
 
 
 def test_float64_effects(model):

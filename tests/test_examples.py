@@ -68,7 +68,7 @@ def test_demo_pictures_show_a_robots_geom_types():
     import numpy as np
 
     import raysensor as rs
-    from raysensor.models import demo_model
+    from raysensor.bench.models import demo_model
 
     model = demo_model()
     data = mujoco.MjData(model)

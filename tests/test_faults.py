@@ -16,9 +16,9 @@ import pytest
 
 import raysensor as rs
 from humanoid import humanoid_model
+from raysensor.bench.models import demo_model
 from raysensor.check import compare, mj_ray_reference
 from raysensor.cli import main
-from raysensor.models import demo_model
 
 ROOT = Path(__file__).parent.parent
 
@@ -43,7 +43,7 @@ def test_forked_child_casts_with_threads():
     """A split cast (2 slices of >= 256 tiles) in the parent, then fork: the child's split cast returns."""
     done = run_python("""
         import os, numpy as np, mujoco, raysensor as rs
-        from raysensor.models import spheres_model
+        from raysensor.bench.models import spheres_model
         model = spheres_model(10); data = mujoco.MjData(model); mujoco.mj_forward(model, data)
         scene = rs.Scene(model); scene.update(data)
         vec = np.random.default_rng(0).normal(size=(20000, 3)) + [1, 0, 0]

@@ -9,8 +9,8 @@ import pytest
 
 import raysensor as rs
 from raysensor import launch
+from raysensor.bench.models import spheres_model
 from raysensor.check import mj_ray_reference
-from raysensor.models import spheres_model
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +134,7 @@ def test_frames_cast_in_one_launch_equal_each_cast_alone():
     """Scene.cast_frames (a model's sensors in one launch) against each frame's own cast_frame and
     cast_frame_readings, bit for bit: per-frame bodies, image widths and effects (or none)."""
     from raysensor import effects as fx
-    from raysensor.models import demo_model
+    from raysensor.bench.models import demo_model
 
     model = demo_model()
     data = mujoco.MjData(model)

@@ -14,7 +14,8 @@ the package (``mjcf.callback``; a package's ``__init__.py`` by the package's nam
 4. sensors: ``cloud``, ``patterns``, ``camera``, ``lidar``, ``rangefinder``, ``io``;
 5. model files and checks: ``mjcf`` (sensors declared in the model), ``check`` (against mj_ray);
 6. the public names: ``raysensor/__init__.py`` (``from . import Lidar`` imports it);
-7. tools: ``models`` (built-in scenes), ``hard_cases``, ``bench``, ``overlay``, ``cli``.
+7. tools: ``bench`` (the benchmarks, with the built-in scenes ``bench.models`` and the hard-case
+   families ``bench.hard_cases``), ``overlay``, ``cli``.
 
 A module may import modules of its own layer or of lower ones; so the core (layers 1-6) never
 imports a tool, and the tools reach it only through the CLI or their own imports.
@@ -31,7 +32,7 @@ LAYERS = (
     ("sensors", {"cloud", "patterns", "camera", "lidar", "rangefinder", "io"}),
     ("model files and checks", {"mjcf", "check"}),
     ("public names", {"__init__"}),
-    ("tools", {"models", "hard_cases", "bench", "overlay", "cli"}),
+    ("tools", {"bench", "overlay", "cli"}),
 )
 
 

@@ -8,8 +8,8 @@ import pytest
 
 import raysensor as rs
 from raysensor import cli, patterns
+from raysensor.bench.models import demo_model
 from raysensor.check import compare, mj_ray_reference
-from raysensor.models import demo_model
 from raysensor.scene import RayHits
 
 XML = """<mujoco><worldbody>

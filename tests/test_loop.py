@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import raysensor as rs
-from raysensor.models import demo_model, spheres_model
+from raysensor.bench.models import demo_model, spheres_model
 
 ROOT = Path(__file__).parent.parent
 

@@ -242,7 +242,7 @@ def test_bad_data(one):
 @pytest.mark.parametrize("nsphere", [3, 40, 700])
 def test_culling_changes_nothing(nsphere):
     """The culling tree only skips work: results equal the kernel that tests every sphere."""
-    from raysensor.models import spheres_model
+    from raysensor.bench.models import spheres_model
 
     model = spheres_model(nsphere, seed=nsphere)
     data = mujoco.MjData(model)
@@ -404,7 +404,7 @@ def test_time_needs_two_states():
 @pytest.mark.parametrize("nsphere, width, height", [(5, 13, 7), (300, 40, 30), (300, 37, 11), (300, 29, 3)])
 def test_image_tiles_change_nothing(nsphere, width, height):
     """Casting an image's rays in pixel blocks gives exactly what casting them in runs gives."""
-    from raysensor.models import spheres_model
+    from raysensor.bench.models import spheres_model
 
     model = spheres_model(nsphere, seed=1)
     data = mujoco.MjData(model)
@@ -427,7 +427,7 @@ def test_a_refitted_tree_changes_nothing():
     """The culling tree's leaf order is made once, at the first pose, and only refitted as the
     geoms move: after the bodies are thrown far from where the order was made, casts equal those of a
     fresh Scene (whose order fits the new pose) bit for bit, meshes and spheres alike."""
-    from raysensor.models import mesh_robots_model
+    from raysensor.bench.models import mesh_robots_model
 
     model = mesh_robots_model(nwalker=3)
     data = mujoco.MjData(model)

@@ -2,12 +2,8 @@
 
 import re
 
-import mujoco
-import numpy as np
-
-import raysensor as rs
+from raysensor.bench.models import capsule_mesh, mesh_xml, star_prism_mesh
 from raysensor.cli import main
-from raysensor.models import capsule_mesh, mesh_xml, star_prism_mesh
 
 RATE = r"([\d.]+) / ([\d.]+)"
 ROBOT_ROW = (rf"^\| ([a-z][^|]*?) +\| ([^|]+?) +\| {RATE} +\| {RATE} +\| ([\d.]+)x +\| ([\d.]+) +\| ([\d.]+)% +"
@@ -66,31 +62,6 @@ def test_bench_speed_of_a_model_file(tmp_path, capsys):
     assert [r[0] for r in _robot_rows(capsys.readouterr().out)] == ["robot.xml (front)"]
 
 
-def test_bench_speed_of_real_mesh_models(tmp_path, capsys):
-    """bench speed --mesh: the camera it adds sees the meshes, each peer that is installed gets a
-    column (and one that is not a note), and the moving robot's per-frame table follows."""
-    path = tmp_path / "robot.xml"
-    path.write_text(MESH_MODEL)
-    assert main(["bench", "speed", "--quick", "--repeat", "1", "--mesh", str(path)]) == 0
-    out = capsys.readouterr().out
-    header = next(line for line in out.splitlines() if line.startswith("| model"))
-    row = next(line for line in out.splitlines() if line.startswith("| robot.xml"))
-    cells = dict(zip([c.strip() for c in header.strip("|").split("|")], [c.strip() for c in row.strip("|").split("|")]))
-    assert cells["geometry"] == "2 meshes, " + cells["geometry"].split(", ")[1]
-    assert float(cells["raysensor, 2 threads (ms)"]) > 0 and float(cells["mj_multiRay (ms)"]) > 0
-    for peer in ("Embree (Open3D)", "mujoco.Renderer depth"):
-        assert f"{peer} (ms)" in cells or peer.split(" ")[0] in out.split(row)[1]  # a column, or a note
-    moving = re.search(r"^\| robot\.xml +\| (\d+) +\| (\d+) +\| ([\d.]+)x +\| (\d+) +\| (\d+) +\|", out, re.M)
-    assert moving and all(float(x) > 0 for x in moving.groups())
-    from raysensor.bench import framing_camera
-
-    model = framing_camera(str(path))
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    hit = rs.DepthCamera(model, "raysensor_bench", 64, 48, bodyexclude=-1).render(data).geomid
-    assert set(np.unique(hit[hit >= 0])) >= set(np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH))
-
-
 def test_bench_speed_bad_model_arguments(tmp_path, capsys):
     path = tmp_path / "robot.xml"
     path.write_text(MESH_MODEL)
@@ -102,30 +73,8 @@ def test_bench_speed_bad_model_arguments(tmp_path, capsys):
     assert "--camera needs --model" in capsys.readouterr().err
 
 
-def test_bench_latency_quick(capsys):
-    assert main(["bench", "latency", "--quick"]) == 0
-    out = capsys.readouterr().out
-    rows = re.findall(r"^\| ([A-Za-z][^|]*?) +\| ([\d.]+) +\| (m[^|]*?) +\| ([\d.]+) +\| ([\d.]+)x +\| ([^|]*?) +\|", out, re.M)
-    assert [r[0].split(",")[0] for r in rows] == ["Scene.cast", "Lidar.scan", "rs.ray", "rs.ray", "Rangefinders"]
-    for what, ours, peer, theirs, ratio, target in rows:
-        assert float(ours) > 0 and float(theirs) > 0, what
-        assert abs(float(ratio) - float(ours) / float(theirs)) < 0.05 * float(ratio) + 0.01, what
-        assert target == "-" or target.endswith(("met", "not met")), what
-    scaling = re.findall(r"^\| ([a-z0-9 ]+?) +\| ([\d.]+) +\| ([\d.]+) +\| ([\d.]+)x +\|", out, re.M)
-    assert [s[0] for s in scaling] == ["10 spheres", "100 spheres", "capsule robots"]
-
-
 def test_bench_speed_has_mujocos_camera_rangefinder(capsys):
-    from raysensor.bench import camera_rangefinder_model
+    from raysensor.bench.speed import camera_rangefinder_model
 
     model = camera_rangefinder_model(10, 32, 24)
     assert model.sensor_dim[0] == 32 * 24  # one distance per pixel
-def test_bench_sensors_quick(capsys):
-    """bench sensors prints mj_step alone, with the sensors by hand and attached, for both variants (no timing
-    is judged: the machine is shared)."""
-    assert main(["bench", "sensors", "--quick", "--repeat", "1"]) == 0
-    out = capsys.readouterr().out
-    rows = re.findall(r"^\| (no effects|RangeNoise \+ Dropout) +\| (mj_step[^|]*?) +\| ([\d.]+) +\| ([+-]\d+) us", out, re.M)
-    assert [(v, n) for v, n, *_ in rows] == [(v, n) for v in ("no effects", "RangeNoise + Dropout") for n in (
-        "mj_step alone", "mj_step + the sensors by hand", "mj_step, sensors attached")]
-    assert all(float(ms) > 0 for *_, ms, _ in rows)

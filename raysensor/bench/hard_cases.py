@@ -1,6 +1,6 @@
 """Hard-case families: scenes and rays that stress the numerics of the cast, judged against float64
 ``mj_ray`` with the tolerance model (:mod:`raysensor.check`) by ``raysensor bench accuracy`` and
-``tests/test_hard_cases.py``.
+``tests/bench/test_hard_cases.py``.
 
 Each family is a function ``family(rng, n) -> Case`` building a model (MJCF strings; meshes from
 numpy vertices) and about ``n`` rays ``pnt + x * vec`` in the world frame (lengths in metres);
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .camera import world_pixel_rays
+from ..camera import world_pixel_rays
 from .models import spheres_model
 
 # ---------------------------------------------------------------- the case and shared helpers

@@ -1,0 +1,172 @@
+"""Real mesh models (``raysensor bench speed --mesh FILE``): a depth image against Embree (Open3D),
+mujoco.Renderer and mj_multiRay, and the per-frame cost of a lidar on the moving robot."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..camera import DepthCamera, world_pixel_rays as pixel_rays
+from .common import format_table, multiray, round_times
+
+
+def framing_camera(path: str, fovy: float = 45.0) -> mujoco.MjModel:
+    """The model at ``path`` with a camera ``raysensor_bench`` added to the world body that sees every
+    mesh geom (their bounding spheres), from the front-right and above; every geom but the meshes and
+    planes in groups 0-2 made invisible, so that each peer casts the same triangles."""
+    spec = mujoco.MjSpec.from_file(path)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    meshes = model.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+    if not meshes.any():
+        raise ValueError(f"{path!r} has no mesh geom")
+    r = model.geom_rbound[meshes, None]
+    lo, hi = (data.geom_xpos[meshes] - r).min(axis=0), (data.geom_xpos[meshes] + r).max(axis=0)
+    back = np.array([1.0, -0.6, 0.5]) / np.linalg.norm([1.0, -0.6, 0.5])
+    right = np.cross([0.0, 0.0, 1.0], back)
+    right /= np.linalg.norm(right)
+    pos = (lo + hi) / 2 + back * np.linalg.norm(hi - lo) / 2 / np.tan(np.radians(fovy / 2)) * 0.9
+    spec.worldbody.add_camera(name="raysensor_bench", pos=pos, xyaxes=[*right, *np.cross(back, right)], fovy=fovy)
+    model = spec.compile()
+    keep = np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_PLANE]) & (model.geom_group <= 2)
+    model.geom_rgba[~keep, 3] = 0
+    model.geom_matid[~keep] = -1
+    return model
+
+
+def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
+    """Open3D's Embree RaycastingScene over the visible meshes' and planes' triangles in the world
+    frame (as posed by ``data``; a plane as a 2 km square): cast(), or None without Open3D."""
+    try:
+        import open3d as o3d
+    except ImportError:
+        return None
+    from ..assets import mesh_triangles
+    from ..scene import geom_mask
+
+    verts, faces, n = [], [], 0
+    for g in np.flatnonzero(geom_mask(model)):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            v, f = mesh_triangles(model, int(model.geom_dataid[g]))
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            v, f = np.array([[-1e3, -1e3, 0], [1e3, -1e3, 0], [1e3, 1e3, 0], [-1e3, 1e3, 0]]), np.array([[0, 1, 2], [0, 2, 3]])
+        else:
+            continue
+        verts.append(data.geom_xpos[g] + v.astype(np.float64) @ data.geom_xmat[g].reshape(3, 3).T)
+        faces.append(f + n)
+        n += len(v)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.concatenate(verts).astype(np.float32)),
+                        o3d.core.Tensor(np.concatenate(faces).astype(np.uint32)))
+    rays = o3d.core.Tensor(np.hstack([np.broadcast_to(pnt, vec.shape), vec]).astype(np.float32))
+    return lambda: scene.cast_rays(rays)
+
+
+def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int):
+    """mujoco.Renderer's depth image from the camera raysensor_bench (sites, tendons and skins off):
+    (render(), None) or (None, why not)."""
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as err:  # no OpenGL here: EGL missing, MUJOCO_GL unset, no offscreen buffer
+        return None, f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+    renderer.enable_depth_rendering()
+    option = mujoco.MjvOption()
+    option.sitegroup[:] = 0
+    option.flags[mujoco.mjtVisFlag.mjVIS_SKIN] = 0
+    option.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = 0
+
+    def render() -> np.ndarray:
+        renderer.update_scene(data, "raysensor_bench", option)
+        return renderer.render()
+
+    return render, None
+
+
+def mesh_table(paths: list[str], width: int, height: int, repeat: int) -> None:
+    """Real mesh models (``bench speed --mesh FILE``): a depth image from a camera that sees every mesh,
+    raysensor on every core and on one, against Embree (Open3D) on the same triangles, MuJoCo's renderer
+    and mj_multiRay, alternating in one process. Optional peers missing here get a note."""
+    import os
+
+    threads = os.cpu_count() or 1
+    print(f"Real mesh models: float32, {width}x{height} depth image from a camera that sees every mesh (meshes and "
+          f"planes in groups 0-2, the rest made invisible); ms best of {repeat} alternating rounds")
+    rows, notes = [], []
+    for path in paths:
+        model = framing_camera(path)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        cam = DepthCamera(model, "raysensor_bench", width, height, geomgroup=(1, 1, 1, 0, 0, 0), bodyexclude=-1)
+        pnt, vec = pixel_rays(model, data, "raysensor_bench", width, height)
+        fns = {f"raysensor, {threads} threads": lambda: cam.render(data),
+               "raysensor, 1 thread": lambda: cam.render(data, threads=1)}
+        embree = _open3d_triangles(model, data, pnt[0], vec)
+        if embree is not None:
+            fns["Embree (Open3D)"] = embree
+        render, why = _renderer_depth(model, data, width, height)
+        if render is not None:
+            fns["mujoco.Renderer depth"] = render
+        elif why not in notes:
+            notes.append(f"mujoco.Renderer left out ({why}); MUJOCO_GL=egl runs it headless")
+        fns["mj_multiRay"] = multiray(model, data, pnt[0], vec)[0]
+        times = {k: v.min() * 1e3 for k, v in round_times(fns, repeat).items()}
+        meshes = model.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+        visible = meshes & (model.geom_rgba[:, 3] > 0)
+        faces = int(model.mesh_facenum[model.geom_dataid[visible]].sum())
+        mine = times[f"raysensor, {threads} threads"]
+        cells = [Path(path).name, f"{int(visible.sum())} meshes, {faces} faces",
+                 *(f"{times[k]:.1f}" for k in fns), *(f"{times[k] / mine:.2f}x" for k in fns if not k.startswith("raysensor"))]
+        rows.append((list(fns), cells))
+    header_keys = max((k for k, _ in rows), key=len)
+    peers = [k for k in header_keys if not k.startswith("raysensor")]
+    print(format_table(["model", "geometry", *(f"{k} (ms)" for k in header_keys), *(f"{k} / raysensor" for k in peers)],
+                       [c for _, c in rows]))
+    if "Embree (Open3D)" not in header_keys:
+        notes.append("Open3D is not installed: no Embree column (pip install open3d-cpu)")
+    for note in notes:
+        print(note)
+    _moving_table(paths, repeat)
+
+
+def _moving_table(paths: list[str], repeat: int) -> None:
+    """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
+    of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
+    little, then mj_kinematics, untimed) before each scan."""
+    from ..lidar import Lidar
+    from ..patterns import spinning
+
+    print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, all geom groups; "
+          f"microseconds, median of {repeat * 10} scans")
+    rows = []
+    for path in paths:
+        model = framing_camera(path)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        qpos0 = data.qpos.copy()
+        rng = np.random.default_rng(0)
+        cells = [Path(path).name]
+        # the lidar's x (forward) along the camera's view (-z), its z (up) along the camera's y
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.array([[0.0, -1, 0], [0, 0, 1], [-1, 0, 0]]).ravel())
+        for pattern in (spinning(1, (0.0, 0.0), 360), spinning(32, (-30.0, 10.0), 1250)):
+            lidar = Lidar(model, camera="raysensor_bench", pattern=pattern, quat=quat, bodyexclude=-1)
+            for moving in (False, True):
+                times = []
+                for _ in range(repeat * 10 + 3):
+                    if moving:
+                        data.qpos[:] = qpos0 + rng.normal(scale=1e-3, size=model.nq)
+                        mujoco.mj_kinematics(model, data)
+                    start = time.perf_counter()
+                    lidar.scan(data)
+                    times.append(time.perf_counter() - start)
+                cells.append(f"{np.median(times[3:]) * 1e6:.0f}")
+            data.qpos[:] = qpos0
+            mujoco.mj_kinematics(model, data)
+        cells.insert(3, f"{float(cells[2]) / float(cells[1]):.2f}x")
+        rows.append(cells)
+    print(format_table(["model", "360 rays, still", "360 rays, moving", "moving / still", "40k rays, still",
+                        "40k rays, moving"], rows))
