@@ -1,10 +1,11 @@
 """raysensor: ray-cast sensors for MuJoCo models, on Warp kernels."""
 
-from . import effects, io, patterns
-from .camera import DepthCamera, DepthFrame
-from .lidar import Lidar, Scan
+from . import effects, io
 from .mjcf import AttachedSensors, add_depth_camera, add_lidar, attach
-from .rangefinder import Rangefinders, rangefinders
+from .sensors import patterns
+from .sensors.camera import DepthCamera, DepthFrame
+from .sensors.lidar import Lidar, Scan
+from .sensors.rangefinder import Rangefinders, rangefinders
 from .scene import RayHits, Scene, ray
 
 __all__ = ["AttachedSensors", "DepthCamera", "DepthFrame", "Lidar", "Rangefinders", "RayHits", "Scan", "Scene",

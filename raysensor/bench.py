@@ -20,7 +20,8 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .camera import DepthCamera, world_pixel_rays as pixel_rays
+from .sensors.camera import DepthCamera
+from .sensors.rays import world_pixel_rays as pixel_rays
 from .check import IN_BAND, compare, mj_ray_reference, without_geoms
 from .hard_cases import hard_cases
 from .models import capsule_robots_model, mesh_robots_model, spheres_model, spheres_xml, terrain_model
@@ -308,8 +309,8 @@ def speed(args: argparse.Namespace) -> int:
     same rays, alternating in one process; best / median of the rounds. Sphere scenes, then robot
     scenes (capsules, a height field, meshes; meshes also against Warp's ``mesh_query_ray``); with
     ``--model FILE`` only that model's camera."""
-    from .lidar import Lidar
-    from .patterns import spinning
+    from .sensors.lidar import Lidar
+    from .sensors.patterns import spinning
 
     repeat = 3 if args.quick else args.repeat
     counts = (10, 100) if args.quick else (10, 100, 1000)
@@ -701,8 +702,8 @@ def _moving_table(paths: list[str], repeat: int) -> None:
     """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
     of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
     little, then mj_kinematics, untimed) before each scan."""
-    from .lidar import Lidar
-    from .patterns import spinning
+    from .sensors.lidar import Lidar
+    from .sensors.patterns import spinning
 
     print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, all geom groups; "
           f"microseconds, median of {repeat * 10} scans")
@@ -757,8 +758,8 @@ def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
     from .effects import MotionDistortion, StereoDepth
-    from .lidar import Lidar
-    from .patterns import rosette, spinning
+    from .sensors.lidar import Lidar
+    from .sensors.patterns import rosette, spinning
 
     repeat = args.repeat if args.repeat is not None else 3 if args.quick else 15
     model = spheres_model(30)
@@ -856,7 +857,7 @@ def latency(args: argparse.Namespace) -> int:
     (medians of alternating calls on a floor and 13 spheres), then how a 640x480 camera scales from one
     thread to two."""
     from . import Lidar, Rangefinders, ray
-    from .patterns import spinning
+    from .sensors.patterns import spinning
 
     repeat = 50 if args.quick else args.repeat
     model = rangefinder_model()

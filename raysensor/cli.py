@@ -15,12 +15,13 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from . import bench, mjcf, patterns
-from .camera import DepthCamera, image_size
+from . import bench, mjcf
+from .sensors import patterns
+from .sensors.camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
 from .io import save_depth_npy, save_depth_png, save_depth_preview, save_image, save_pcd, save_ply, save_scan_topview
-from .lidar import Lidar
+from .sensors.lidar import Lidar
 from .models import demo_model
 from .mount import KINDS as MOUNT_KINDS
 from .scene import RayHits, Scene, _check_geomgroup, object_id

@@ -321,68 +321,6 @@ def split_motion(effects) -> tuple[MotionDistortion | None, list]:
     return (motion[0] if motion else None), [e for e in effects if not isinstance(e, MotionDistortion)]
 
 
-def sweep_poses(start: list[mujoco.MjData], end, offsets: np.ndarray, pos_of, xmat_of):
-    """The sensor's poses during a sweep, at each of ``offsets`` (seconds after the sweep starts; a
-    sensor passes its distinct ray times): (fraction (K,) in [0, 1] of the way from ``start`` to
-    ``end``, pos (W, K, 3), xmat (W, K, 3, 3), times (W, K) in seconds). ``pos_of(d)``/``xmat_of(d)``
-    read the sensor's pose from an MjData; orientations are slerped, positions interpolated linearly."""
-    if end is None:
-        raise ValueError("end is required with MotionDistortion: the MjData at the end of the sweep")
-    ends = [end] if isinstance(end, mujoco.MjData) else list(end)
-    if len(ends) != len(start):
-        raise ValueError(f"end must hold one MjData per world ({len(start)}), got {len(ends)}")
-    span = np.array([e.time - d.time for d, e in zip(start, ends)])
-    if not np.all(span > 0) or np.ptp(span) > 1e-9 * span.max():
-        raise ValueError(f"end.time - data.time must be positive and the same in every world, got {span}")
-    if offsets.max(initial=0.0) > span[0] * (1 + 1e-9):
-        raise ValueError(f"the sweep lasts {offsets.max():.6g} s, longer than end.time - data.time = {span[0]:.6g} s")
-    fraction = np.clip(offsets / span[0], 0.0, 1.0)
-    pos0, pos1 = (np.stack([pos_of(d) for d in s]) for s in (start, ends))
-    rot0, rot1 = (np.stack([xmat_of(d).reshape(3, 3) for d in s]) for s in (start, ends))
-    pos = pos0[:, None] + fraction[:, None] * (pos1 - pos0)[:, None]
-    # slerp: turn from rot0 about the axis of rot0^T rot1 by the fraction of its angle
-    rel = np.swapaxes(rot0, -1, -2) @ rot1
-    turn = np.zeros((len(start), 3))
-    for w, m in enumerate(rel):
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, m.ravel())
-        mujoco.mju_quat2Vel(turn[w], quat, 1.0)  # axis * angle
-    angle = np.linalg.norm(turn, axis=1, keepdims=True)  # (W, 1)
-    axis = np.divide(turn, angle, out=np.zeros_like(turn), where=angle > 0)
-    cross = np.zeros((len(start), 3, 3))  # the cross-product matrix of each axis
-    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    cross -= np.swapaxes(cross, -1, -2)
-    a = (fraction[None] * angle)[..., None, None]  # (W, K, 1, 1): Rodrigues' formula per time
-    step = np.eye(3) + np.sin(a) * cross[:, None] + (1 - np.cos(a)) * (cross @ cross)[:, None]
-    xmat = rot0[:, None] @ step
-    return fraction, pos, xmat, np.stack([d.time for d in start])[:, None] + offsets
-
-
-def sweep_rays(pos: np.ndarray, xmat: np.ndarray, origins: np.ndarray, directions: np.ndarray):
-    """World-frame rays (pnt, vec), each (W, K, n, 3), of sensor-frame ``origins``/``directions``
-    (K, n, 3) in K groups, group k leaving the pose ``pos[:, k]``, ``xmat[:, k]`` (:func:`sweep_poses`)."""
-    rot_t = np.swapaxes(xmat, -1, -2)[:, :, None]  # (W, K, 1, 3, 3), broadcast over each group's rays
-    vec = np.matmul(directions[..., None, :], rot_t)[..., 0, :]
-    pnt = pos[:, :, None] + (np.matmul(origins[..., None, :], rot_t)[..., 0, :] if np.any(origins) else 0.0)
-    return np.broadcast_to(pnt, vec.shape), vec
-
-
-def cone_rays(directions: np.ndarray, divergence: BeamDivergence) -> np.ndarray:
-    """(N * S, 3) unit sub-ray directions of (N, 3) unit beams, beam-major (S = ``divergence.subrays``):
-    each beam's axis first, then its rings from the inside out, azimuths from a perpendicular axis."""
-    d = np.asarray(directions, np.float64)
-    helper = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    e1 = np.cross(d, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(d, e1)
-    n = divergence.rings
-    alpha = np.concatenate([[0.0], *(np.full(6 * k, k / n * divergence.half_angle) for k in range(1, n + 1))])
-    phi = np.concatenate([[0.0], *(2 * np.pi * np.arange(6 * k) / (6 * k) for k in range(1, n + 1))])
-    side = np.cos(phi)[:, None, None] * e1 + np.sin(phi)[:, None, None] * e2  # (S, N, 3)
-    sub = np.cos(alpha)[:, None, None] * d + np.sin(alpha)[:, None, None] * side
-    return np.ascontiguousarray(sub.transpose(1, 0, 2)).reshape(-1, 3)
-
-
 EFFECT_TYPES = (RangeLimits, RangeNoise, Quantization, Dropout, IntensityDropout, Intensity, BeamDivergence,
                 StereoDepth)
 # one random stream per drawing effect, so turning one effect on does not change another's numbers

@@ -58,6 +58,17 @@ def check_pose(what: str, name: str, xpos: np.ndarray, xmat: np.ndarray) -> None
                          "mujoco.mj_kinematics(model, data) after setting the state, and check that it is finite")
 
 
+def check_vector(name: str, value, size: int) -> np.ndarray:
+    """``value`` as ``size`` finite float64s; TypeError or ValueError naming ``name`` otherwise."""
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be {size} numbers, got {value!r}") from None
+    if v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+    return v
+
+
 class RebuildOnLoad:
     """Pickles as its constructor's keyword arguments (the MjModel among them) and the attributes named
     in ``_pickled_state``: loading builds the object anew from them (Warp arrays and kernels are

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .camera import world_pixel_rays
+from .sensors.rays import world_pixel_rays
 from .models import spheres_model
 
 # ---------------------------------------------------------------- the case and shared helpers

@@ -161,7 +161,7 @@ _PCD_TYPES = {"f": "F", "u": "U", "i": "I"}
 
 def save_pcd(path: str | PathLike, cloud, *, binary: bool = True) -> None:
     """Write a PCD v0.7 point cloud (PCL's format): ``cloud`` is a structured array (as
-    :meth:`raysensor.lidar.Scan.cloud` returns; every field a float, int or unsigned scalar) or an
+    :meth:`raysensor.Scan.cloud` returns; every field a float, int or unsigned scalar) or an
     (N, 3) array of x, y, z. ``binary=True`` writes the packed little-endian records (``DATA binary``),
     else one text line per point (``DATA ascii``; NaN as ``nan``). WIDTH is N and HEIGHT 1."""
     arr = np.asarray(cloud)

@@ -36,9 +36,9 @@ import mujoco
 import numpy as np
 
 from . import effects as fx
-from . import patterns
-from .camera import DepthCamera, DepthFrame, resolution_size
-from .lidar import Lidar, Scan
+from .sensors import patterns
+from .sensors.camera import DepthCamera, DepthFrame, resolution_size
+from .sensors.lidar import Lidar, Scan
 
 PREFIX = "raysensor:"
 _USER = int(mujoco.mjtSensor.mjSENS_USER)

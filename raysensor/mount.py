@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from .guards import check_pose, warn
+from .guards import check_pose, check_vector as _vector, warn
 from .inside import auto_candidates, auto_geoms, exclusion
 from .scene import object_id
 
@@ -15,16 +15,6 @@ from .scene import object_id
 KINDS = {"site": (mujoco.mjtObj.mjOBJ_SITE, "site_xpos", "site_xmat"),
          "camera": (mujoco.mjtObj.mjOBJ_CAMERA, "cam_xpos", "cam_xmat"),
          "body": (mujoco.mjtObj.mjOBJ_BODY, "xpos", "xmat")}
-
-
-def _vector(name: str, value, size: int) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be {size} numbers, got {value!r}") from None
-    if v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
-    return v
 
 
 class Mount:

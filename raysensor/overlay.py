@@ -7,7 +7,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .camera import DepthCamera, intrinsics
+from .sensors.camera import DepthCamera
+from .sensors.rays import intrinsics
 from .io import colourise
 from .scene import object_id
 

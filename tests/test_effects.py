@@ -12,6 +12,7 @@ from raysensor import effects as fx
 from raysensor import patterns
 from raysensor.check import mj_ray_reference
 from raysensor.effects import Status
+from raysensor.sensors.rays import cone_rays
 
 XML = """<mujoco>
   <asset><material name="m" rgba=".2 .4 .9 1"/></asset>
@@ -521,18 +522,6 @@ EDGE_XML = """<mujoco><worldbody>
 </worldbody></mujoco>"""
 
 
-@pytest.mark.parametrize("rings", [0, 1, 2])
-def test_cone_rays_layout(rings):
-    div = fx.BeamDivergence(0.01, rings)
-    beams = np.array([[1.0, 0, 0], [0, 0, -1.0], [0.6, 0.8, 0]])
-    sub = fx.cone_rays(beams, div).reshape(3, -1, 3)
-    assert sub.shape[1] == div.subrays == [1, 7, 19][rings]
-    np.testing.assert_allclose(np.linalg.norm(sub, axis=-1), 1, rtol=1e-12)
-    angle = np.arccos(np.clip(np.einsum("bsj,bj->bs", sub, beams), -1, 1))
-    expect = np.concatenate([[0.0], *(np.full(6 * k, k / rings * 0.01) for k in range(1, rings + 1))])
-    np.testing.assert_allclose(angle, np.broadcast_to(expect, angle.shape), atol=1e-7)
-
-
 def assert_picked(ref, vec, S, mode, rho, dist, geomid):
     """Each beam's return (dist, geomid) is a sub-ray hit that ``mode`` picks from mj_ray's answers
     for every sub-ray (world-frame vec), up to float32 rounding of the key (near-equal sub-rays may
@@ -559,7 +548,7 @@ def test_beam_grazing_a_sphere_edge_returns_sphere_first_and_wall_last(mode):
     edge = np.arcsin(0.49 / 5)  # the beam's axis passes 1 cm inside the ball's edge (no sub-ray grazes it)
     beams = np.array([[np.cos(edge), np.sin(edge), 0.0], [1.0, 0, 0], [np.cos(0.3), np.sin(0.3), 0]])
     scan = rs.Lidar(model, "s", beams, effects=effects).scan(data)
-    sub = fx.cone_rays(beams, div)
+    sub = cone_rays(beams, div)
     ref = mj_ray_reference(model, data, np.zeros(3), sub)
     g = assert_picked(ref, sub, div.subrays, mode, rho, scan.range, scan.geomid)
     assert set(g[0]) == {ball, wall}  # the cone straddles the edge
@@ -567,7 +556,7 @@ def test_beam_grazing_a_sphere_edge_returns_sphere_first_and_wall_last(mode):
     np.testing.assert_allclose(scan.points, scan.range[:, None] * beams, rtol=1e-5)  # on the beam's axis
     cam = rs.DepthCamera(model, "c", effects=effects).render(data)
     pixels = rs.DepthCamera(model, "c").directions.reshape(-1, 3) @ data.cam_xmat[0].reshape(3, 3).T
-    sub = fx.cone_rays(pixels, div)
+    sub = cone_rays(pixels, div)
     ref = mj_ray_reference(model, data, np.zeros(3), sub)
     g = assert_picked(ref, sub, div.subrays, mode, rho, cam.range, cam.geomid)
     assert ((g == ball).any(1) & (g == wall).any(1)).sum() >= 4  # pixels straddling the ball's edge
@@ -600,7 +589,7 @@ def test_all_returns_of_a_beam_grazing_a_sphere_edge():
     lidar = rs.Lidar(model, "s", beams, effects=[div])
     scan = lidar.scan(datas[0])
     assert scan.range.shape == scan.status.shape == (3, 3) and scan.points.shape == (3, 3, 3)
-    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), fx.cone_rays(beams, div)),
+    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), cone_rays(beams, div)),
                                  div.subrays, 3, 1.0)
     np.testing.assert_array_equal(scan.geomid, geom)
     np.testing.assert_allclose(scan.range, rng, rtol=1e-5)
@@ -618,7 +607,7 @@ def test_all_returns_of_a_beam_grazing_a_sphere_edge():
     cam = rs.DepthCamera(model, "c", effects=[div]).render(datas[0])
     assert cam.depth.shape == (16, 24, 3) and cam.points.shape == (16, 24, 3, 3)
     pixels = rs.DepthCamera(model, "c").directions.reshape(-1, 3) @ datas[0].cam_xmat[0].reshape(3, 3).T
-    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), fx.cone_rays(pixels, div)),
+    rng, geom = expected_returns(mj_ray_reference(model, datas[0], np.zeros(3), cone_rays(pixels, div)),
                                  div.subrays, 3, 1.0)
     np.testing.assert_array_equal(cam.geomid.reshape(-1, 3), geom)
     np.testing.assert_allclose(cam.range.reshape(-1, 3), rng, rtol=1e-5)

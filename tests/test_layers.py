@@ -11,7 +11,9 @@ the package (``mjcf.callback``; a package's ``__init__.py`` by the package's nam
    kernel), ``cast`` (the cast kernel factory, which compiles the effects in);
 3. scene: ``scene`` (geom tables, poses, casting), ``inside`` (which geoms contain a point, casting
    with exclusions), ``mount`` (a sensor's frame and what it skips);
-4. sensors: ``cloud``, ``patterns``, ``camera``, ``lidar``, ``rangefinder``, ``io``;
+4. sensors: the ``sensors`` subpackage (``sensors.pipeline``, the one path of a sensor's frame;
+   ``sensors.rays``, ray generation; ``sensors.camera``, ``sensors.lidar``, ``sensors.rangefinder``,
+   ``sensors.patterns``, ``sensors.cloud``), and ``io`` (saving files);
 5. model files and checks: ``mjcf`` (sensors declared in the model), ``check`` (against mj_ray);
 6. the public names: ``raysensor/__init__.py`` (``from . import Lidar`` imports it);
 7. tools: ``models`` (built-in scenes), ``hard_cases``, ``bench``, ``overlay``, ``cli``.
@@ -28,7 +30,7 @@ LAYERS = (
     ("base", {"guards", "intersect", "launch"}),
     ("kernels", {"assets", "effects", "cast"}),
     ("scene", {"scene", "inside", "mount"}),
-    ("sensors", {"cloud", "patterns", "camera", "lidar", "rangefinder", "io"}),
+    ("sensors", {"sensors", "io"}),
     ("model files and checks", {"mjcf", "check"}),
     ("public names", {"__init__"}),
     ("tools", {"models", "hard_cases", "bench", "overlay", "cli"}),

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import raysensor as rs
-from raysensor.rangefinder import FIELD_DIM
+from raysensor.sensors.rangefinder import FIELD_DIM
 
 XML = """<mujoco><worldbody>
   <geom name="floor" type="plane" size="0 0 1"/>

@@ -3,38 +3,22 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import cached_property
 
 import mujoco
 import numpy as np
 
+from ..effects import Status, prepare, split_motion
+from ..guards import RebuildOnLoad
+from ..mount import Mount
+from ..scene import Scene
 from . import cloud
-from .launch import PRECISIONS
-from .effects import Status, cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
 from .patterns import Pattern, ScanSequence, as_pattern
-from .guards import RebuildOnLoad
-from .inside import cast_excluding
-from .mount import Mount, MountedSensor
-from .scene import Readings, Scene
+from .pipeline import CastSensor, Returns, Rays
+from .rays import cone_rays
 
 
 ALIGNMENTS = ("site", "yaw", "world")
-
-
-@dataclass(frozen=True, eq=False)
-class _Rays:
-    """One frame's cast rays: the pattern's, or with BeamDivergence each beam's sub-rays (beam-major),
-    site frame; ``offsets`` / ``offset_of_ray``: with MotionDistortion, the distinct ray times (s) and
-    each ray's index into them."""
-
-    pattern: Pattern
-    rays: np.ndarray
-    origins: np.ndarray
-    directions: np.ndarray  # rays in the kernel's precision
-    shared_origin: bool
-    offsets: np.ndarray | None
-    offset_of_ray: np.ndarray | None
 
 
 class Scan:
@@ -178,7 +162,7 @@ def _range_limit(name: str, value) -> float | None:
     return float(value)
 
 
-class Lidar(MountedSensor, RebuildOnLoad):
+class Lidar(CastSensor, RebuildOnLoad):
     """A scan pattern on a site: rays leave the site (or the pattern's per-ray origins, in the site
     frame) along the pattern's site-frame directions, rotated by ``site_xmat`` each scan.
 
@@ -264,21 +248,22 @@ class Lidar(MountedSensor, RebuildOnLoad):
         self._precision = precision
         self._fixed = self._prepare_rays(self.pattern)
 
-    def _prepare_rays(self, pattern: Pattern) -> _Rays:
+    def _prepare_rays(self, pattern: Pattern) -> Rays:
+        """The cast rays of ``pattern``: its own, or with BeamDivergence each beam's sub-rays (beam-major)."""
         div = None if self.effects is None else self.effects.divergence
         rays = pattern.directions if div is None else cone_rays(pattern.directions, div)
         origins = pattern.origins if div is None else np.repeat(pattern.origins, div.subrays, axis=0)
-        offsets = offset_of_ray = None
+        offsets = group = None
         if self.motion is not None:  # seconds after the sweep starts
             if self.motion.rotation_rate is None:
                 time = pattern.time
             else:  # the azimuth turned from the first ray, counter-clockwise
                 time = np.mod(pattern.azimuth - pattern.azimuth[0], 360.0) / 360.0 / self.motion.rotation_rate
-            offsets, offset_of_ray = np.unique(time, return_inverse=True)
-        return _Rays(pattern, rays, origins, rays.astype(PRECISIONS[self._precision][1]), not np.any(pattern.origins),
-                     offsets, offset_of_ray)
+            offsets, group = np.unique(time, return_inverse=True)
+        return Rays(origins, rays, self._precision, subrays=1 if div is None else div.subrays, offsets=offsets,
+                    group=group, pattern=pattern)
 
-    def _rays_at(self, frame: int) -> _Rays:
+    def _rays_at(self, frame: int) -> Rays:
         """The rays of scan number ``frame``: a ScanSequence's frame, else the fixed pattern's."""
         return self._fixed if self.sequence is None else self._prepare_rays(self.sequence.frame(frame))
 
@@ -297,40 +282,7 @@ class Lidar(MountedSensor, RebuildOnLoad):
         default 0, or 0..W-1 for a batch. worlds: in a batch, the indices of the MjData to scan, in that
         order -> (len(worlds), N), each as in the whole batch. threads: as :meth:`Scene.cast`.
         """
-        if worlds is not None:
-            data, world, end = select_worlds(data, worlds, world, end)
-        batched = not isinstance(data, mujoco.MjData)
-        if batched and not isinstance(data, Sequence):
-            raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        if self.motion is None and end is not None:
-            raise ValueError("end is for a Lidar with MotionDistortion among its effects")
-        worlds = list(data) if batched else [data]
-        pos, rot = self._check_worlds(worlds)  # (W, 3), (W, 3, 3) site -> world
-        if self.motion is not None:
-            return self._scan_moving(worlds, batched, end, world, threads, self._excluded(worlds, pos))
-        keys = world_indices(world, len(worlds), batched)
-        frame, self.frame = self.frame, self.frame + 1
-        r = self._rays_at(frame)
-        excluded = self._excluded(worlds, pos)
-        rot = self._aligned(rot)
-        if r.shared_origin and self.effects is not None and self.effects.divergence is None:
-            # the effects applied in the cast kernel, as each ray is written
-            rng, geomid, normal, status, intensity = cast_excluding(
-                self.scene, worlds, None, batched, excluded, lambda i, poses: self.scene.cast_frame_readings(
-                    pos[i], rot[i], r.directions, self.effects, keys[i], frame, poses=poses, threads=threads))
-            if not batched:
-                pos, rot = pos[0], rot[0]
-            return Scan(rng, geomid, normal, r.pattern, pos, rot, status,
-                        intensity if self.effects.intensity else None, model=self.model)
-        if r.shared_origin:  # rotated in the kernel
-            hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
-                                  self.scene.cast_frame(pos[i], rot[i], r.directions, poses=poses, threads=threads))
-        else:
-            rot_t = np.swapaxes(rot, -1, -2)
-            pnt, vec = pos[..., None, :] + r.origins @ rot_t, r.rays @ rot_t
-            hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
-                                  self.scene.cast(pnt[i], vec[i], poses=poses, threads=threads))
-        return self._finish(hits, r, pos, rot, keys, frame, batched, threads)
+        return self._sense(data, end, world, worlds, threads)
 
     def _aligned(self, rot: np.ndarray) -> np.ndarray:
         """The pattern's frames (W, 3, 3) for the mount's orientations ``rot`` (see ``alignment``)."""
@@ -342,89 +294,12 @@ class Lidar(MountedSensor, RebuildOnLoad):
             return np.broadcast_to(np.eye(3), rot.shape)
         return rot
 
-    def frame_cast(self, data: mujoco.MjData, world: int = 0):
-        """This lidar's part of a cast of several sensors of one MjData in one launch
-        (:meth:`Scene.cast_frames`): ``(frame, effects, finish)``, where ``frame`` is the cast's frame
-        tuple, ``effects`` what the cast applies for it (or None) and ``finish(hits)`` makes the
-        :class:`Scan` from its hits (as :meth:`scan` would, the frame counter advanced here); None
-        where this lidar casts on its own (MotionDistortion, or a pattern with origins of its own)."""
-        if self.motion is not None or not self._fixed.shared_origin:
-            return None
-        pos, rot = self._check_worlds([data])
-        keys = world_indices(world, 1, False)
-        frame, self.frame = self.frame, self.frame + 1
-        r = self._rays_at(frame)
-        excluded = self._excluded([data], pos)[0]
-        rot = self._aligned(rot)
-        fused = self.effects is not None and self.effects.divergence is None
-        return ((pos[0], rot[0], r.directions, -1, None), (self.effects, keys[0], frame) if fused else None,
-                lambda hits: self._finish(hits, r, pos, rot, keys, frame, False, None), excluded)
+    def _result(self, returns: Returns, batched: bool) -> Scan:
+        """The Scan of a scan's returns."""
+        def one(a):
+            return a if a is None or batched else a[0]
 
-    def _finish(self, hits, r: _Rays, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int, batched: bool,
-                threads: int | None) -> Scan:
-        """The Scan of a cast's hits: RayHits (not yet through this lidar's effects or range limits),
-        or Readings (the effects applied in the cast)."""
-        if not batched:
-            pos, rot = pos[0], rot[0]
-        if isinstance(hits, Readings):
-            return Scan(hits.range, hits.geomid, hits.normal, r.pattern, pos, rot, hits.status,
-                        hits.intensity if self.effects.intensity else None, model=self.model)
-        dist, geomid, normal = hits
-        if self.effects is not None:
-            vec, vec_wstride = r.directions, 0
-            div = self.effects.divergence
-            if div is not None:  # each beam's returns: the sub-ray hits its mode picks
-                N, S, W = self.nray, div.subrays, len(keys)
-                pick, found = self.effects.pick_returns(dist.reshape(W, -1), geomid.reshape(W, -1),
-                                                        normal.reshape(W, -1, 3), r.directions,
-                                                        rot.reshape(-1, 3, 3), threads)
-                shape = (*dist.shape[:-1], N, *([] if div.returns is None else [div.returns]))
-                dist, geomid = np.take(dist, pick).reshape(shape), np.take(geomid, pick).reshape(shape)
-                normal = np.take(normal.reshape(-1, 3), pick, axis=0).reshape(*shape, 3)
-                lost = ~found.reshape(shape)
-                geomid[lost], normal[lost] = -1, 0
-                vec, vec_wstride = np.take(r.directions, pick.ravel() % (N * S), axis=0), pick.size // W
-            rng, status, intensity = self.effects.apply(dist, geomid, normal, vec, vec_wstride,
-                                                        rot.reshape(-1, 3, 3), 1, keys, frame, threads=threads)
-            return Scan(rng, geomid, normal, r.pattern, pos, rot, status, intensity,
-                        multi=div is not None and div.returns is not None, model=self.model)
-        # the cast's fresh arrays become the scan's, edited in place (misses already read geomid -1, normal 0)
-        if self.min_range is not None or self.max_range is not None:
-            lo = 0.0 if self.min_range is None else self.min_range
-            hi = np.inf if self.max_range is None else self.max_range
-            lost = (dist < lo) | (dist > hi)
-            geomid[lost], normal[lost] = -1, 0
-        return Scan(dist, geomid, normal, r.pattern, pos, rot, model=self.model)
-
-    def _scan_moving(self, worlds: list[mujoco.MjData], batched: bool, end, world, threads,
-                     excluded: list[tuple[int, ...]]) -> Scan:
-        """The scan with MotionDistortion: each ray from the site's pose at its time, against the
-        geoms posed at that time (see :class:`~raysensor.effects.MotionDistortion`); ``excluded``: as
-        :meth:`_excluded` gives them."""
-        r = self._rays_at(self.frame)
-        fraction, pos, rot, times = sweep_poses(worlds, end, r.offsets, lambda d: self.mount.pose(d)[0],
-                                                lambda d: self.mount.pose(d)[1])
-        ray = r.offset_of_ray
-        fraction, pos, rot, times = fraction[ray], pos[:, ray], rot[:, ray], times[:, ray]  # per ray
-        ends = [end] if isinstance(end, mujoco.MjData) else list(end)
-        self._check_worlds(ends)
-        keys = world_indices(world, len(worlds), batched)
-        frame, self.frame = self.frame, self.frame + 1
-        pnt, vec = (a[:, :, 0] for a in sweep_rays(pos, rot, r.pattern.origins[:, None],
-                                                       r.pattern.directions[:, None]))  # a group per ray
-        one = slice(None) if batched else 0
-        dist, geomid, normal = cast_excluding(self.scene, worlds, ends, batched, excluded, lambda i, poses:
-                                              self.scene.cast(pnt[i], vec[i], poses=poses, time=fraction,
-                                                              threads=threads))
-        status = intensity = None
-        if self.effects is not None:  # world-frame directions per ray, so no rotation
-            dirs = vec.reshape(-1, 3).astype(r.directions.dtype)
-            dist, status, intensity = self.effects.apply(dist, geomid, normal, dirs, self.nray, np.eye(3)[None], 0,
-                                                         keys, frame, threads=threads)
-        elif self.min_range is not None or self.max_range is not None:
-            lo = 0.0 if self.min_range is None else self.min_range
-            hi = np.inf if self.max_range is None else self.max_range
-            lost = (dist < lo) | (dist > hi)
-            geomid[lost], normal[lost] = -1, 0
-        return Scan(dist, geomid, normal, r.pattern, pos[one], rot[one], status, intensity, time=times[one],
-                    model=self.model)
+        r = returns
+        return Scan(one(r.dist), one(r.geomid), one(r.normal), r.rays.pattern, one(r.pos), one(r.rot), one(r.status),
+                    one(r.intensity), multi=r.dist.ndim == 3,  # (W, beams, returns)
+                    time=one(r.time), model=self.model)

@@ -34,11 +34,12 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from .camera import pixel_rays
-from .launch import PRECISIONS
-from .effects import RangeNoise, Status, check_seed, prepare, select_worlds, world_indices
-from .guards import RebuildOnLoad, check_pose
-from .scene import Scene, check_device, check_precision
+from ..effects import RangeNoise, Status, check_seed, prepare
+from ..guards import RebuildOnLoad, check_pose
+from ..launch import PRECISIONS
+from ..scene import Scene, check_device, check_precision
+from .pipeline import batch
+from .rays import pixel_rays
 
 RANGEFINDER = int(mujoco.mjtSensor.mjSENS_RANGEFINDER)
 FIELDS = ("dist", "dir", "origin", "point", "normal", "depth")
@@ -55,7 +56,7 @@ def camera_rays(model: mujoco.MjModel, cam: int, resolution: tuple[int, int] | N
     """A camera rangefinder's rays in the camera frame: (origins, unit directions), each (H * W, 3),
     row-major from the top-left pixel; ``resolution = (W, H)`` defaults to ``cam_resolution``.
 
-    The rangefinder's intrinsics differ from the renderer's (:func:`raysensor.camera.intrinsics`): the
+    The rangefinder's intrinsics differ from the renderer's (:func:`raysensor.sensors.rays.intrinsics`): the
     principal point is measured from the top-left corner, computed in float32 as MuJoCo does, and an
     orthographic view spreads ``fovy`` over the width as well as the height."""
     width, height = (int(x) for x in (model.cam_resolution[cam] if resolution is None else resolution))
@@ -181,14 +182,8 @@ class Rangefinders(RebuildOnLoad):
                  worlds: Sequence[int] | None = None) -> np.ndarray:
         """The rangefinders' sensordata for one MjData, (size,), or a sequence, (W, size).
         ``world``: the noise's world keys, ``worlds``: the MjData to cast, as :meth:`raysensor.Lidar.scan`."""
-        if worlds is not None:
-            data, world, _ = select_worlds(data, worlds, world)
-        batched = not isinstance(data, mujoco.MjData)
-        if batched and not isinstance(data, Sequence):
-            raise TypeError(f"data must be a mujoco.MjData or a sequence of them, got {type(data).__name__}")
-        worlds = list(data) if batched else [data]
+        worlds, _, keys, batched = batch(data, world, worlds)
         W = len(worlds)
-        keys = world_indices(world, W, batched)
         frame, self.frame = self.frame, self.frame + 1
         state = self.scene.posed(worlds)  # checks the data, reads the geom poses (this call's own)
         if not self.size:

@@ -8,13 +8,14 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from ..effects import Status, prepare, split_motion
+from ..guards import RebuildOnLoad, check_vector
+from ..launch import PRECISIONS
+from ..mount import Mount
+from ..scene import Scene, object_id
 from . import cloud
-from .launch import PRECISIONS
-from .effects import Status, cone_rays, prepare, select_worlds, split_motion, sweep_poses, sweep_rays, world_indices
-from .guards import RebuildOnLoad
-from .inside import cast_excluding
-from .mount import Mount, MountedSensor, _vector
-from .scene import Readings, Scene, object_id
+from .pipeline import CastSensor, Returns, Rays
+from .rays import cone_rays, intrinsics, lens_intrinsics, pixel_rays
 
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
 
@@ -116,7 +117,7 @@ class DepthFrame:
 
     def cloud(self, frame: str = "sensor", misses: str = "drop", labels=(), world: int | None = None) -> np.ndarray:
         """The pixels as a (M,) structured array with a ROS PointCloud2's fields, rows from the top
-        (see :meth:`raysensor.lidar.Scan.cloud`): x, y, z float32 in the camera frame of ``cam_xmat``
+        (see :meth:`raysensor.Scan.cloud`): x, y, z float32 in the camera frame of ``cam_xmat``
         (x right, y up, looking along -z; ``frame="sensor"``) or the world frame; intensity; ring
         (uint16) the pixel's row; time (float32) the rolling shutter's row time from the first row, else
         0; the int32 ``labels`` asked for. ``misses``: "drop" or "nan". A batch's frame needs ``world``."""
@@ -175,58 +176,6 @@ class DepthFrame:
         return self._one(np.stack(world).astype(rng.dtype))
 
 
-def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tuple[float, float, float, float]:
-    """Pixel focal lengths and principal point ``(fx, fy, cx, cy)`` as MuJoCo's renderer draws the camera.
-
-    ``fovy`` cameras: ``fx = fy = height / (2 tan(fovy / 2))``, ``(cx, cy) = (width / 2, height / 2)``.
-    ``sensorsize``/``focal``/``principal`` cameras (``cam_intrinsic = [fx, fy, px, py]`` in length units):
-    ``fx = focal_x / sensor_x * width``, ``fy = focal_y / sensor_y * height``,
-    ``cx = width / 2 - px / sensor_x * width``, ``cy = height / 2 - py / sensor_y * height`` (rows from
-    the top): the principal point is an offset from the image centre. MuJoCo's camera rangefinder
-    sensor instead takes ``cx = px / sensor_x * width``, ``cy = py / sensor_y * height`` (from the
-    top-left corner); a camera with ``principal = sensorsize / 2 - p`` here reproduces a rangefinder
-    camera with ``principal = p``.
-    Orthographic cameras (``fovy`` is the view's height in length units): ``fx = fy = height / fovy``
-    pixels per length unit, ``(cx, cy) = (width / 2, height / 2)``. MuJoCo's camera rangefinder instead
-    spreads the width over ``fovy`` too (``fx = width / fovy``); the two agree for square images.
-    """
-    if model.cam_projection[camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC:
-        f = height / float(model.cam_fovy[camid])
-        return f, f, width / 2, height / 2
-    return lens_intrinsics(width, height, float(model.cam_fovy[camid]), model.cam_sensorsize[camid],
-                           model.cam_intrinsic[camid][:2], model.cam_intrinsic[camid][2:])
-
-
-def lens_intrinsics(width: int, height: int, fovy: float = 45.0, sensorsize=None, focal=None, principal=None
-                    ) -> tuple[float, float, float, float]:
-    """:func:`intrinsics` of a perspective camera given as MJCF gives one: ``fovy`` (degrees), or
-    ``sensorsize`` (x, y) with ``focal`` (x, y) and ``principal`` (x, y; default 0, 0), all in length
-    units (a non-zero ``sensorsize`` takes precedence over ``fovy``, as in MuJoCo)."""
-    sensor = np.zeros(2) if sensorsize is None else np.asarray(sensorsize, dtype=np.float64)
-    if sensor[0] and sensor[1]:
-        focal_x, focal_y = np.asarray(focal, dtype=np.float64)
-        px, py = np.zeros(2) if principal is None else np.asarray(principal, dtype=np.float64)
-        return (focal_x / sensor[0] * width, focal_y / sensor[1] * height,
-                width / 2 - px / sensor[0] * width, height / 2 - py / sensor[1] * height)
-    f = 0.5 * height / np.tan(np.radians(fovy) / 2)
-    return f, f, width / 2, height / 2
-
-
-def pixel_rays(intrinsics: tuple[float, float, float, float], orthographic: bool, cols: np.ndarray,
-               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame (origins, unit directions), each (len(rows), len(cols), 3), of the rays through the
-    image points (col, row), in pixels from the top-left corner (a pixel's centre is at +0.5), for
-    intrinsics (fx, fy, cx, cy). Perspective: from the origin along ``((col - cx)/fx, -(row - cy)/fy, -1)``;
-    orthographic (fx, fy in pixels per length unit): from ``((col - cx)/fx, -(row - cy)/fy, 0)`` along -z."""
-    fx, fy, cx, cy = intrinsics
-    x, y = np.meshgrid((cols - cx) / fx, -(rows - cy) / fy)
-    zero, one = np.zeros_like(x), np.ones_like(x)
-    if orthographic:
-        return np.stack([x, y, zero], -1), np.stack([zero, zero, -one], -1)
-    d = np.stack([x, y, -one], -1)
-    return np.stack([zero] * 3, -1), d / np.linalg.norm(d, axis=-1, keepdims=True)
-
-
 def _check_size(name: str, value) -> int | None:
     if value is None:
         return None
@@ -260,7 +209,8 @@ def resolution_size(resolution, width: int | None = None, height: int | None = N
 
 
 def _check_lens(fovy=None, sensorsize=None, focal=None, principal=None) -> dict:
-    """A camera's own intrinsics (see :class:`DepthCamera`), checked: the arguments of :func:`lens_intrinsics`."""
+    """A camera's own intrinsics (see :class:`DepthCamera`), checked: the arguments of
+    :func:`~raysensor.sensors.rays.lens_intrinsics`."""
     if sensorsize is None:
         if focal is not None or principal is not None:
             raise ValueError("focal and principal need sensorsize (x, y in length units)")
@@ -272,8 +222,8 @@ def _check_lens(fovy=None, sensorsize=None, focal=None, principal=None) -> dict:
         raise ValueError("give fovy, or sensorsize with focal: not both")
     if focal is None:
         raise ValueError("sensorsize needs focal (x, y in length units)")
-    args = dict(sensorsize=_vector("sensorsize", sensorsize, 2), focal=_vector("focal", focal, 2),
-                principal=_vector("principal", (0, 0) if principal is None else principal, 2))
+    args = dict(sensorsize=check_vector("sensorsize", sensorsize, 2), focal=check_vector("focal", focal, 2),
+                principal=check_vector("principal", (0, 0) if principal is None else principal, 2))
     if not np.all(args["sensorsize"] > 0) or not np.all(args["focal"] > 0):
         raise ValueError(f"sensorsize and focal must be positive, got {sensorsize} and {focal}")
     return args
@@ -289,11 +239,29 @@ def _check_real(name: str, value, *, allow_none: bool = False, positive: bool = 
     return float(value)
 
 
-class DepthCamera(MountedSensor, RebuildOnLoad):
+def _check_limits(min_range, max_range, no_hit) -> tuple[float | None, float | None, float]:
+    """The bare cast's (min_range, max_range, no_hit), checked (see :class:`DepthCamera`)."""
+    min_range = _check_real("min_range", min_range, allow_none=True)
+    max_range = _check_real("max_range", max_range, allow_none=True, positive=True)
+    if min_range is not None and not min_range >= 0:
+        raise ValueError(f"min_range must be >= 0, got {min_range}")
+    return min_range, max_range, _check_real("no_hit", no_hit)
+
+
+def _check_supersample(supersample) -> int:
+    if isinstance(supersample, (bool, np.bool_)) or not isinstance(supersample, (int, np.integer)):
+        raise TypeError(f"supersample must be an int >= 1, got {type(supersample).__name__}")
+    if supersample < 1:
+        raise ValueError(f"supersample must be >= 1, got {supersample}")
+    return int(supersample)
+
+
+class DepthCamera(CastSensor, RebuildOnLoad):
     """A depth camera that casts one ray per pixel (or ``supersample**2``) from a MuJoCo camera.
 
     Pixel rays follow MuJoCo: rows from the top, pixel centres at +0.5, the camera looks along -z of
-    ``data.cam_xmat`` whose columns are right, up and backward; intrinsics as :func:`intrinsics`.
+    ``data.cam_xmat`` whose columns are right, up and backward; intrinsics as
+    :func:`~raysensor.sensors.rays.intrinsics`.
     A perspective pixel's ray starts at the camera with camera-frame direction
     ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, -1)``, normalised; an orthographic pixel's ray
     starts at ``((col + 0.5 - cx) / fx, -(row + 0.5 - cy) / fy, 0)`` with direction ``(0, 0, -1)``.
@@ -356,48 +324,56 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                                  supersample=supersample, effects=effects, seed=seed, precision=precision,
                                  device=device, body=body, site=site, pos=pos, quat=quat, fovy=fovy,
                                  sensorsize=sensorsize, focal=focal, principal=principal)
+        self.model = model
+        lens = {k: v for k, v in (("fovy", fovy), ("sensorsize", sensorsize), ("focal", focal),
+                                  ("principal", principal)) if v is not None}
+        self._place(camera, body, site, pos, quat, width, height, lens)
+        self.scene = Scene(model, geomgroup, flg_static, precision=precision, device=device)
+        self._exclusion(bodyexclude, subtree, geomexclude)
+        self.min_range, self.max_range, self.no_hit = _check_limits(min_range, max_range, no_hit)
+        self.supersample = _check_supersample(supersample)
+        self.motion, effects = split_motion(effects)
+        self.effects = prepare(model, effects, seed, precision=precision, device=device,
+                               camera=None if self.orthographic else (*self.intrinsics, self.width))
+        self._check_effects()
+        self.frame = 0
+        self.origins, self.directions = pixel_rays(self.intrinsics, self.orthographic, np.arange(self.width) + 0.5,
+                                                   np.arange(self.height) + 0.5)
+        """(H, W, 3) camera-frame origins (zeros for a perspective camera) and unit directions of the
+        pixel-centre rays."""
+        self._fixed = self._pixel_rays(precision)
+        # the cast rays, float64 and in the kernel's precision (the benchmarks cast them bare)
+        self._rays, self._cast_rays = self._fixed.rays, self._fixed.directions
+
+    def _place(self, camera, body, site, pos, quat, width, height, lens: dict) -> None:
+        """The camera's mount, image size (pixels) and intrinsics: a model camera's, or its own ``lens``."""
         if body is not None and site is not None:
             raise ValueError("a DepthCamera mounts on a camera, body= or site=: give body= or site=, not both")
         frame = ("body", body) if body is not None else ("site", site) if site is not None else None
-        lens = {k: v for k, v in (("fovy", fovy), ("sensorsize", sensorsize), ("focal", focal),
-                                  ("principal", principal)) if v is not None}
         if camera is None:
             if frame is None:
                 raise ValueError("a DepthCamera needs a model camera, or body= or site= with its own intrinsics "
                                  "(fovy=, or sensorsize= and focal=)")
             self.camid = None
-            self.mount = Mount(model, *frame, pos, quat)
+            self.mount = Mount(self.model, *frame, pos, quat)
             self.name = self.mount.name
             self.orthographic = False
             self.width, self.height = resolution_size((1, 1), width, height)
-            lens_args = _check_lens(**lens)
-        else:
-            if lens:
-                raise ValueError(f"{', '.join(lens)}: a model camera has its own intrinsics; these are for a camera "
-                                 "without one (camera=None, on body= or site=)")
-            self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
-            self.name = model.camera(self.camid).name or str(self.camid)
-            self.mount = Mount(model, *(frame or ("camera", self.camid)), pos, quat)
-            self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
-            self.width, self.height = image_size(model, self.camid, width, height)
-        self.model = model
-        self.scene = Scene(model, geomgroup, flg_static, precision=precision, device=device)
-        self._exclusion(bodyexclude, subtree, geomexclude)
-        self.min_range = _check_real("min_range", min_range, allow_none=True)
-        self.max_range = _check_real("max_range", max_range, allow_none=True, positive=True)
-        if self.min_range is not None and not self.min_range >= 0:
-            raise ValueError(f"min_range must be >= 0, got {min_range}")
-        self.no_hit = _check_real("no_hit", no_hit)
-        if isinstance(supersample, (bool, np.bool_)) or not isinstance(supersample, (int, np.integer)):
-            raise TypeError(f"supersample must be an int >= 1, got {type(supersample).__name__}")
-        if supersample < 1:
-            raise ValueError(f"supersample must be >= 1, got {supersample}")
-        self.supersample = int(supersample)
-        self.intrinsics = (intrinsics(model, self.camid, self.width, self.height) if self.camid is not None else
-                           lens_intrinsics(self.width, self.height, **lens_args))
-        self.motion, effects = split_motion(effects)
-        self.effects = prepare(model, effects, seed, precision=precision, device=device,
-                               camera=None if self.orthographic else (*self.intrinsics, self.width))
+            self.intrinsics = lens_intrinsics(self.width, self.height, **_check_lens(**lens))
+            return
+        if lens:
+            raise ValueError(f"{', '.join(lens)}: a model camera has its own intrinsics; these are for a camera "
+                             "without one (camera=None, on body= or site=)")
+        model = self.model
+        self.camid = object_id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera, "camera")
+        self.name = model.camera(self.camid).name or str(self.camid)
+        self.mount = Mount(model, *(frame or ("camera", self.camid)), pos, quat)
+        self.orthographic = bool(model.cam_projection[self.camid] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
+        self.width, self.height = image_size(model, self.camid, width, height)
+        self.intrinsics = intrinsics(model, self.camid, self.width, self.height)
+
+    def _check_effects(self) -> None:
+        """Refuse effects this camera cannot combine."""
         if self.motion is not None:
             if self.motion.readout_time is None:
                 raise ValueError("a DepthCamera's MotionDistortion takes readout_time (seconds), not rotation_rate")
@@ -407,33 +383,35 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
                                          or self.no_hit != np.inf):
             raise ValueError("min_range/max_range/no_hit: with effects, give them as RangeLimits(min_range=..., "
                              "max_range=..., no_return=...) in effects")
-        self.frame = 0
 
-        k = self.supersample
-        self.origins, self.directions = pixel_rays(self.intrinsics, self.orthographic, np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
-        """(H, W, 3) camera-frame origins (zeros for a perspective camera) and unit directions of the
-        pixel-centre rays."""
+    def _pixel_rays(self, precision: str) -> Rays:
+        """The cast rays, row-major by pixel, each pixel's sub-rays consecutive: its k x k supersampling
+        grid, or with BeamDivergence its cone about the pixel-centre ray."""
+        k, width, height = self.supersample, self.width, self.height
         sub = (np.arange(k) + 0.5) / k
-        rays = pixel_rays(self.intrinsics, self.orthographic, (np.arange(self.width)[:, None] + sub).ravel(),
-                                (np.arange(self.height)[:, None] + sub).ravel())
-        # (H*k, W*k, 3) -> (H, W, k, k, 3): the cast rays, a pixel's sub-rays contiguous
-        self._origins, self._rays = (
-            a.reshape(self.height, k, self.width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in rays)
-        self._nsub = k * k  # cast rays per pixel
+        grid = pixel_rays(self.intrinsics, self.orthographic, (np.arange(width)[:, None] + sub).ravel(),
+                          (np.arange(height)[:, None] + sub).ravel())
+        # (H*k, W*k, 3) -> (H, W, k, k, 3): a pixel's sub-rays contiguous
+        origins, rays = (a.reshape(height, k, width, k, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 3) for a in grid)
+        nsub = k * k  # cast rays per pixel
         div = None if self.effects is None else self.effects.divergence
         if div is not None:  # each pixel's sub-rays in its divergence cone
             if k > 1:
                 raise ValueError("supersample: with BeamDivergence each pixel already casts its sub-rays; use 1")
-            self._rays, self._origins = cone_rays(self._rays, div), np.repeat(self._origins, div.subrays, axis=0)
-            self._nsub = div.subrays
-        self._cos = -self._rays[:, 2]  # depth = range * cos
+            rays, origins, nsub = cone_rays(rays, div), np.repeat(origins, div.subrays, axis=0), div.subrays
+        cos = -rays[:, 2]  # depth = range * cos
         # one ray per pixel: their cosines in the output precision (for depth)
-        self._cos_image = (self._cos.reshape(self.height, self.width).astype(PRECISIONS[precision][1])
-                           if self._nsub == 1 else None)
-        self._cast_rays = self._rays.astype(PRECISIONS[precision][1])  # in the kernel's precision, converted once
+        self._cos_image = cos.reshape(height, width).astype(PRECISIONS[precision][1]) if nsub == 1 else None
+        offsets = group = None
         if self.motion is not None:  # a rolling shutter: the rows read top to bottom; each cast ray's row
-            self._offsets = np.arange(self.height) / self.height * self.motion.readout_time
-            self._row_of_ray = np.arange(len(self._rays)) // self._nsub // self.width
+            offsets = np.arange(height) / height * self.motion.readout_time
+            group = np.arange(len(rays)) // nsub // width
+        return Rays(origins, rays, precision, subrays=nsub, axial=cos, image_width=width * nsub, offsets=offsets,
+                    group=group, runs=True)
+
+    def _rays_at(self, frame: int) -> Rays:
+        """The pixel rays, the same every frame."""
+        return self._fixed
 
     def render(self, data: mujoco.MjData | Sequence[mujoco.MjData], *, end=None, world=None,
                worlds: Sequence[int] | None = None, threads: int | None = None) -> DepthFrame:
@@ -447,128 +425,22 @@ class DepthCamera(MountedSensor, RebuildOnLoad):
         environments that reset), in that order -> (len(worlds), H, W) fields, each as in the whole
         batch. threads: as :meth:`Scene.cast`.
         """
-        if worlds is not None:
-            data, world, end = select_worlds(data, worlds, world, end)
-        batched = not isinstance(data, mujoco.MjData)
-        worlds = list(data) if batched else [data]
-        if self.motion is None and end is not None:
-            raise ValueError("end is for a DepthCamera with MotionDistortion among its effects")
-        keys = world_indices(world, len(worlds), batched)
-        pos, rot = self._check_worlds(worlds)  # (B, 3), (B, 3, 3)
-        excluded = self._excluded(worlds, pos)
-        count, self.frame = self.frame, self.frame + 1
-        times = world_dirs = None
-        if self.motion is not None:  # each row cast from the camera's pose at its time, the geoms posed then
-            fraction, pos, rot, times = sweep_poses(worlds, end, self._offsets, lambda d: self.mount.pose(d)[0],
-                                                    lambda d: self.mount.pose(d)[1])  # per row
-            ends = [end] if isinstance(end, mujoco.MjData) else list(end)
-            self._check_worlds(ends)
-            rows = (self.height, -1, 3)  # the cast rays by row: each row a group
-            pnt, world_dirs = (a.reshape(len(worlds), -1, 3) for a in
-                               sweep_rays(pos, rot, self._origins.reshape(rows), self._rays.reshape(rows)))
-            hits = cast_excluding(self.scene, worlds, ends, batched, excluded, lambda i, poses: self.scene.cast(
-                pnt[i], world_dirs[i], poses=poses, time=fraction[self._row_of_ray], threads=threads))
-            times = np.repeat(times, self.width, axis=1)
+        return self._sense(data, end, world, worlds, threads)
+
+    def _result(self, returns: Returns, batched: bool) -> DepthFrame:
+        """The DepthFrame of a render's returns, StereoDepth's edge dropout applied on the image."""
+        r, rays = returns, returns.rays
+        shape = (len(r.dist), self.height, self.width, *r.dist.shape[2:])
+        dist, geomid, normal = r.dist.reshape(shape), r.geomid.reshape(shape), r.normal.reshape(*shape, 3)
+        status, intensity, time = (None if a is None else a.reshape(shape) for a in (r.status, r.intensity, r.time))
+        if r.ray is None:  # one ray a pixel: the same in every world
+            directions, origins, cos = rays.rays, rays.origins, self._cos_image
+            image = (self.height, self.width, 3)
         else:
-            if self.orthographic:  # parallel rays from the image plane: one origin per ray
-                pnt = pos[:, None] + self._origins @ rot.transpose(0, 2, 1)
-                vec = np.broadcast_to(-rot[:, None, :, 2], pnt.shape)
-                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses: self.scene.cast(
-                    pnt[i], vec[i], poses=poses, threads=threads))
-            elif self._nsub == 1 and self.effects is not None and self.effects.divergence is None:
-                # one ray a pixel: the effects applied in the cast kernel, as each ray is written
-                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
-                                      self.scene.cast_frame_readings(
-                                          pos[i], rot[i], self._cast_rays, self.effects, keys[i], count, poses=poses, image_width=self.width, threads=threads))
-            else:
-                hits = cast_excluding(self.scene, worlds, None, batched, excluded, lambda i, poses:
-                                      self.scene.cast_frame(pos[i], rot[i], self._cast_rays, poses=poses,
-                                                            image_width=self.width * self._nsub, threads=threads))
-        return self._finish(hits, pos, rot, keys, count, batched, threads, world_dirs, times)
-
-    def frame_cast(self, data: mujoco.MjData, world: int = 0):
-        """This camera's part of a cast of several sensors of one MjData in one launch
-        (:meth:`Scene.cast_frames`): ``(frame, effects, finish)``, where ``frame`` is the cast's frame tuple and
-        ``finish(hits)`` makes the :class:`DepthFrame` from its hits (as :meth:`render` would, the
-        frame counter advanced here), with ``effects`` between them: what the cast applies for it (or
-        None); None where this camera casts on its own (MotionDistortion, or an orthographic
-        projection)."""
-        if self.motion is not None or self.orthographic:
-            return None
-        keys = world_indices(world, 1, False)
-        pos, rot = self._check_worlds([data])
-        excluded = self._excluded([data], pos)[0]
-        count, self.frame = self.frame, self.frame + 1
-        fused = self._nsub == 1 and self.effects is not None and self.effects.divergence is None
-        return ((pos[0], rot[0], self._cast_rays, -1, self.width * self._nsub),
-                (self.effects, keys[0], count) if fused else None,
-                lambda hits: self._finish(hits, pos, rot, keys, count, False, None), excluded)
-
-    def _finish(self, hits, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, count: int, batched: bool,
-                threads: int | None, world_dirs: np.ndarray | None = None, times: np.ndarray | None = None
-                ) -> DepthFrame:
-        """The DepthFrame of a cast's hits of B worlds (RayHits, or Readings with the effects applied):
-        sub-rays picked, and the effects applied where the cast did not."""
-        B, P, k2 = len(pos), self.height * self.width, self._nsub
-        # the cast's fresh output arrays become the frame's (edited in place); misses already read
-        # geomid -1 and normal 0
-        dist, geomid = hits[0].reshape(B, P, k2), hits.geomid.reshape(B, P, k2)  # RayHits.dist or Readings.range
-        normal = hits.normal.reshape(B, P, k2, 3)
-        if self.min_range is not None or self.max_range is not None:
-            lost = (dist < (self.min_range or 0.0)) | (dist > (np.inf if self.max_range is None else self.max_range))
-            geomid[lost], normal[lost] = -1, 0
-        rays, starts = self._rays, self._origins if self.orthographic else None  # (P * k2, 3)
-        shape = (B, self.height, self.width)
-        if k2 > 1:  # each pixel's nearest hitting sub-ray (or the returns divergence picks), by flat index
-            if self.effects is None or self.effects.divergence is None:
-                sub = np.argmin(np.where(geomid < 0, np.inf, dist * self._cos.reshape(P, k2)), axis=-1)
-                pick, found = np.arange(B * P) * k2 + sub.ravel(), None
-            else:
-                pick, found = self.effects.pick_returns(dist.reshape(B, -1), geomid.reshape(B, -1),
-                                                        normal.reshape(B, -1, 3), self._cast_rays, rot, threads)
-                if self.effects.divergence.returns is not None:  # a trailing axis of returns
-                    shape = (*shape, self.effects.divergence.returns)
-                pick = pick.ravel()
-            dist, geomid = np.take(dist, pick), np.take(geomid, pick)
-            normal = np.take(normal.reshape(-1, 3), pick, axis=0)
-            if found is not None:
-                geomid[~found.ravel()], normal[~found.ravel()] = -1, 0
-            ray = pick % (P * k2)
-            rays, starts = np.take(rays, ray, axis=0), None if starts is None else np.take(starts, ray, axis=0)
-        status = intensity = None
-        if isinstance(hits, Readings):  # the effects were applied in the cast
-            status = hits.status.reshape(shape)
-            intensity = hits.intensity.reshape(shape) if self.effects.intensity else None
-        elif self.effects is not None and world_dirs is not None:  # world-frame directions: no rotation
-            chosen = world_dirs.reshape(B, P, k2, 3)[:, :, 0] if k2 == 1 else \
-                np.take(world_dirs.reshape(-1, 3), pick, axis=0)
-            dist, status, intensity = self.effects.apply(
-                dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
-                chosen.reshape(-1, 3).astype(self._cast_rays.dtype), P, np.eye(3)[None], 0, keys, count,
-                threads=threads)
-        elif self.effects is not None:
-            shared = k2 == 1  # one pixel ray each: the same in every world
-            dist, status, intensity = self.effects.apply(
-                dist.reshape(B, -1), geomid.reshape(B, -1), normal.reshape(B, -1, 3),
-                self._cast_rays if shared else rays, 0 if shared else dist.size // B, rot, 1, keys, count,
-                threads=threads)
-        image = (self.height, self.width, 3) if k2 == 1 else (*shape, 3)
-        cos = self._cos_image if k2 == 1 else (-rays[:, 2]).astype(dist.dtype).reshape(shape)
+            directions, origins = np.take(rays.rays, r.ray, axis=0), np.take(rays.origins, r.ray, axis=0)
+            cos, image = (-directions[:, 2]).astype(dist.dtype).reshape(shape), (*shape, 3)
         if status is not None:
-            self.effects.drop_shadow(dist.reshape(shape), status.reshape(shape), geomid.reshape(shape),
-                                     normal.reshape(*shape, 3), None if intensity is None else intensity.reshape(shape),
-                                     cos)
-        return DepthFrame(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3), rays.reshape(image),
-                          cos, None if starts is None else starts.reshape(image), pos, rot, self.no_hit, batched,
-                          None if status is None else status.reshape(shape),
-                          None if intensity is None else intensity.reshape(shape),
-                          None if times is None else times.reshape(shape), model=self.model)
-
-
-def world_pixel_rays(model: mujoco.MjModel, data: mujoco.MjData, camera: int | str, width: int, height: int,
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(pnt, vec), each (height*width, 3): world-frame origins and unit directions of the pixel-centre
-    rays of ``camera``, row-major from the top-left, as :class:`DepthCamera` casts them."""
-    cam = DepthCamera(model, camera, width, height)
-    rot = data.cam_xmat[cam.camid].reshape(3, 3)
-    return data.cam_xpos[cam.camid] + cam.origins.reshape(-1, 3) @ rot.T, cam.directions.reshape(-1, 3) @ rot.T
+            self.effects.drop_shadow(dist, status, geomid, normal, intensity, cos)
+        return DepthFrame(dist, geomid, normal, directions.reshape(image), cos,
+                          origins.reshape(image) if self.orthographic else None, r.pos, r.rot, self.no_hit, batched,
+                          status, intensity, time, model=self.model)
