@@ -233,6 +233,13 @@ class Lidar(CastSensor, RebuildOnLoad):
         self._exclusion(bodyexclude, subtree, geomexclude)
         self.motion, effects = split_motion(effects)
         self.effects = prepare(model, effects, seed, precision=precision, device=device)
+        self._check_effects()
+        self.frame = 0
+        self._precision = precision
+        self._fixed = self._prepare_rays(self.pattern)
+
+    def _check_effects(self) -> None:
+        """Refuse effects this lidar cannot combine."""
         if self.motion is not None:
             if self.motion.readout_time is not None:
                 raise ValueError("a Lidar's MotionDistortion takes rotation_rate (Hz) or the pattern's time, "
@@ -240,13 +247,10 @@ class Lidar(CastSensor, RebuildOnLoad):
             if self.motion.rotation_rate is None and self.pattern.time is None:
                 raise ValueError("MotionDistortion() without rotation_rate needs a pattern with per-ray time "
                                  "(a raysensor.patterns.ScanSequence)")
-            if alignment != "site" or (self.effects is not None and self.effects.divergence is not None):
+            if self.alignment != "site" or (self.effects is not None and self.effects.divergence is not None):
                 raise ValueError("MotionDistortion works with alignment='site' and without BeamDivergence")
-        if self.effects is not None and (min_range is not None or max_range is not None):
+        if self.effects is not None and (self.min_range is not None or self.max_range is not None):
             raise ValueError("min_range/max_range: with effects, give the limits as RangeLimits(...) in effects")
-        self.frame = 0
-        self._precision = precision
-        self._fixed = self._prepare_rays(self.pattern)
 
     def _prepare_rays(self, pattern: Pattern) -> Rays:
         """The cast rays of ``pattern``: its own, or with BeamDivergence each beam's sub-rays (beam-major)."""

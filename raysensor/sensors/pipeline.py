@@ -224,8 +224,8 @@ class CastSensor(MountedSensor):
 
     def _returns(self, hits: RayHits | Readings, rays: Rays, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray,
                  frame: int, threads: int | None, sweep: Sweep | None) -> Returns:
-        """The cast's hits of W worlds as returns: range limits, each beam's sub-ray picked, the effects
-        applied where the cast did not apply them."""
+        """The cast's hits of W worlds as returns: range limits, each beam's return(s) picked among its
+        sub-rays, then the effects, where the cast did not apply them."""
         W, M = len(keys), len(rays)
         if sweep is not None:
             pos, rot = sweep.pos, sweep.rot
@@ -249,19 +249,25 @@ class CastSensor(MountedSensor):
                 geomid[~found], normal[~found] = -1, 0
         status = intensity = None
         if self.effects is not None:
-            if sweep is not None:  # world-frame directions: no rotation
-                vec = sweep.vec.reshape(-1, 3) if pick is None else np.take(sweep.vec.reshape(-1, 3), pick, axis=0)
-                vec, turn = vec.astype(rays.directions.dtype), (dist.size // W, np.eye(3)[None], 0)
-            else:
-                vec = rays.directions if pick is None else np.take(rays.directions, pick % M, axis=0)
-                turn = (0 if pick is None else dist.size // W, rot.reshape(-1, 3, 3), 1)
-            dist, status, intensity = self.effects.apply(dist.reshape(W, -1), geomid.reshape(W, -1),
-                                                         normal.reshape(W, -1, 3), vec, *turn, keys, frame,
-                                                         threads=threads)
+            dist, status, intensity = self._effects(dist, geomid, normal, pick, rays, rot, keys, frame, threads, sweep)
         return Returns(dist.reshape(shape), geomid.reshape(shape), normal.reshape(*shape, 3),
                        None if status is None else status.reshape(shape),
                        None if intensity is None else intensity.reshape(shape),
                        None if pick is None else pick % M, pos, rot, time, rays)
+
+    def _effects(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, pick: np.ndarray | None, rays: Rays,
+                 rot: np.ndarray, keys: np.ndarray, frame: int, threads: int | None, sweep: Sweep | None) -> tuple:
+        """:meth:`Effects.apply` on the returns of W worlds (flat or (W, n)), each along its cast ray
+        (``pick``: their flat indices into the (W, M) cast, None: one ray a beam)."""
+        W = len(keys)
+        if sweep is not None:  # world-frame directions: no rotation
+            vec = sweep.vec.reshape(-1, 3) if pick is None else np.take(sweep.vec.reshape(-1, 3), pick, axis=0)
+            vec, turn = vec.astype(rays.directions.dtype), (dist.size // W, np.eye(3)[None], 0)
+        else:
+            vec = rays.directions if pick is None else np.take(rays.directions, pick % len(rays), axis=0)
+            turn = (0 if pick is None else dist.size // W, rot.reshape(-1, 3, 3), 1)
+        return self.effects.apply(dist.reshape(W, -1), geomid.reshape(W, -1), normal.reshape(W, -1, 3), vec, *turn,
+                                  keys, frame, threads=threads)
 
     def _pick(self, dist: np.ndarray, geomid: np.ndarray, normal: np.ndarray, rays: Rays, rot: np.ndarray,
               threads: int | None) -> tuple[np.ndarray, np.ndarray | None]:
