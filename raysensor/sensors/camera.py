@@ -20,7 +20,7 @@ from .rays import cone_rays, intrinsics, lens_intrinsics, pixel_rays
 DEFAULT_SIZE = (320, 240)  # mujoco.Renderer's default (width, height)
 
 
-class DepthFrame:
+class DepthFrame(cloud.Labels):
     """One rendered image, (H, W) per field; a batch of worlds adds a leading world axis.
 
     depth: distance along the camera's optical axis (-z of ``cam_xmat``), as MuJoCo's renderer
@@ -93,22 +93,6 @@ class DepthFrame:
     def time(self) -> np.ndarray | None:
         """(H, W) each pixel's time in seconds with MotionDistortion (a rolling shutter), else None."""
         return self._one(self._time)
-
-    @property
-    def bodyid(self) -> np.ndarray:
-        """(H, W) int32 body id (``geom_bodyid``) of each pixel's geom, -1 where nothing is hit."""
-        return cloud.label(self.model, self.geomid, "bodyid")
-
-    @property
-    def matid(self) -> np.ndarray:
-        """(H, W) int32 material id (``geom_matid``) of each pixel's geom, -1 where nothing is hit or it has
-        none."""
-        return cloud.label(self.model, self.geomid, "matid")
-
-    @property
-    def group(self) -> np.ndarray:
-        """(H, W) int32 geom group (``geom_group``) of each pixel's geom, -1 where nothing is hit."""
-        return cloud.label(self.model, self.geomid, "group")
 
     @property
     def hit(self) -> np.ndarray:

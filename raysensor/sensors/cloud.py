@@ -21,6 +21,28 @@ def label(model: mujoco.MjModel, geomid: np.ndarray, name: str) -> np.ndarray:
     return np.where(hit, table[np.where(hit, geomid, 0)], -1).astype(np.int32)
 
 
+class Labels:
+    """A result's per-return labels from its ``geomid`` (shaped like it) and ``model``."""
+
+    model: mujoco.MjModel
+    geomid: np.ndarray
+
+    @property
+    def bodyid(self) -> np.ndarray:
+        """int32 body id (``geom_bodyid``) of each return's geom, -1 where there is no return."""
+        return label(self.model, self.geomid, "bodyid")
+
+    @property
+    def matid(self) -> np.ndarray:
+        """int32 material id (``geom_matid``) of each return's geom, -1 where there is none."""
+        return label(self.model, self.geomid, "matid")
+
+    @property
+    def group(self) -> np.ndarray:
+        """int32 geom group (``geom_group``) of each return's geom, -1 where there is no return."""
+        return label(self.model, self.geomid, "group")
+
+
 def check_options(frame: str, misses: str, labels) -> tuple[str, ...]:
     """Refuse a bad ``frame`` ("sensor" or "world"), ``misses`` ("drop" or "nan") or ``labels``; return
     ``labels`` as a tuple of distinct label names."""

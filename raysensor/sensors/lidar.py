@@ -21,7 +21,7 @@ from .rays import cone_rays
 ALIGNMENTS = ("site", "yaw", "world")
 
 
-class Scan:
+class Scan(cloud.Labels):
     """One scan, shaped (N,) for one MjData or (W, N) for a sequence of W.
 
     range: metres along each ray; ``+inf`` where there is no return (a miss, or a hit nearer than
@@ -100,21 +100,6 @@ class Scan:
     def ring(self) -> np.ndarray:
         """(N,) the pattern's ring (a Livox pattern's laser) of each ray."""
         return self.pattern.ring
-
-    @property
-    def bodyid(self) -> np.ndarray:
-        """int32 body id (``geom_bodyid``) of each return's geom, -1 where there is no return."""
-        return cloud.label(self.model, self.geomid, "bodyid")
-
-    @property
-    def matid(self) -> np.ndarray:
-        """int32 material id (``geom_matid``) of each return's geom, -1 where there is none."""
-        return cloud.label(self.model, self.geomid, "matid")
-
-    @property
-    def group(self) -> np.ndarray:
-        """int32 geom group (``geom_group``) of each return's geom, -1 where there is no return."""
-        return cloud.label(self.model, self.geomid, "group")
 
     def cloud(self, frame: str = "sensor", misses: str = "drop", labels=(), world: int | None = None) -> np.ndarray:
         """The returns as a (M,) numpy structured array with a ROS PointCloud2's Velodyne/Ouster fields:
