@@ -168,7 +168,7 @@ class CastSensor(MountedSensor):
                               self._caster(rays, pos, rot, keys, frame, threads, sweep))
         return self._result(self._returns(hits, rays, pos, rot, keys, frame, threads, sweep), batched)
 
-    def frame_cast(self, data: mujoco.MjData, world: int = 0):
+    def frame_cast(self, data: mujoco.MjData, world: int = 0) -> tuple | None:
         """This sensor's part of a cast of several sensors of one MjData in one launch
         (:meth:`Scene.cast_frames`): ``(frame, effects, finish, excluded)``: the cast's frame tuple, what
         the cast applies for it (or None), ``finish(hits)`` that makes the result from its hits (as one
