@@ -15,14 +15,15 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from . import bench, mjcf, patterns
+from . import bench, mjcf
 from .bench.common import multiray
 from .bench.models import demo_model
-from .camera import DepthCamera, image_size
 from .check import check, compare, mj_ray_reference
 from .effects import Intensity
 from .io import save_depth_npy, save_depth_png, save_depth_preview, save_image, save_pcd, save_ply, save_scan_topview
-from .lidar import Lidar
+from .sensors import patterns
+from .sensors.camera import DepthCamera, image_size
+from .sensors.lidar import Lidar
 from .mount import KINDS as MOUNT_KINDS
 from .scene import RayHits, Scene, _check_geomgroup, object_id
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera, world_pixel_rays as pixel_rays
+from ..sensors.camera import DepthCamera
+from ..sensors.rays import world_pixel_rays as pixel_rays
 from ..check import IN_BAND, compare, mj_ray_reference
 from ..scene import Scene
 from .common import best_times, format_table

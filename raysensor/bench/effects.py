@@ -8,7 +8,7 @@ import functools
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera
+from ..sensors.camera import DepthCamera
 from .common import best_times, format_table
 from .models import spheres_model
 
@@ -30,8 +30,8 @@ def effects(args: argparse.Namespace) -> int:
     """Cost of the sensor effects: the bare cast (``Scene.update`` + ``Scene.cast_frame``), the sensor
     without effects and with each effect alone, on the same rays, alternating in one process."""
     from ..effects import MotionDistortion, StereoDepth
-    from ..lidar import Lidar
-    from ..patterns import rosette, spinning
+    from ..sensors.lidar import Lidar
+    from ..sensors.patterns import rosette, spinning
 
     repeat = args.repeat if args.repeat is not None else 3 if args.quick else 15
     model = spheres_model(30)

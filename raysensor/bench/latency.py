@@ -9,7 +9,7 @@ import functools
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera
+from ..sensors.camera import DepthCamera
 from ..scene import Scene
 from .common import best_times, format_table, multiray, round_times
 from .models import capsule_robots_model, spheres_model, spheres_xml
@@ -39,7 +39,7 @@ def latency(args: argparse.Namespace) -> int:
     (medians of alternating calls on a floor and 13 spheres), then how a 640x480 camera scales from one
     thread to two."""
     from .. import Lidar, Rangefinders, ray
-    from ..patterns import spinning
+    from ..sensors.patterns import spinning
 
     repeat = 50 if args.quick else args.repeat
     model = rangefinder_model()

@@ -9,7 +9,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera, world_pixel_rays as pixel_rays
+from ..sensors.camera import DepthCamera
+from ..sensors.rays import world_pixel_rays as pixel_rays
 from .common import format_table, multiray, round_times
 
 
@@ -136,8 +137,8 @@ def _moving_table(paths: list[str], repeat: int) -> None:
     """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
     of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
     little, then mj_kinematics, untimed) before each scan."""
-    from ..lidar import Lidar
-    from ..patterns import spinning
+    from ..sensors.lidar import Lidar
+    from ..sensors.patterns import spinning
 
     print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, all geom groups; "
           f"microseconds, median of {repeat * 10} scans")

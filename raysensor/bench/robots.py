@@ -10,7 +10,8 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from ..camera import DepthCamera, world_pixel_rays as pixel_rays
+from ..sensors.camera import DepthCamera
+from ..sensors.rays import world_pixel_rays as pixel_rays
 from ..check import without_geoms
 from .common import format_table, geom_tests_per_ray, multiray, rates, round_times
 from .models import capsule_robots_model, mesh_robots_model, terrain_model

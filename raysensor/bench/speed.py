@@ -10,7 +10,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera, world_pixel_rays as pixel_rays
+from ..sensors.camera import DepthCamera
+from ..sensors.rays import world_pixel_rays as pixel_rays
 from .common import format_table, geom_tests_per_ray, multiray, rates, round_times
 from .meshes import mesh_table
 from .models import spheres_model, spheres_xml
@@ -57,8 +58,8 @@ def speed(args: argparse.Namespace) -> int:
     same rays, alternating in one process; best / median of the rounds. Sphere scenes, then robot
     scenes (capsules, a height field, meshes; meshes also against Warp's ``mesh_query_ray``); with
     ``--model FILE`` only that model's camera."""
-    from ..lidar import Lidar
-    from ..patterns import spinning
+    from ..sensors.lidar import Lidar
+    from ..sensors.patterns import spinning
 
     repeat = 3 if args.quick else args.repeat
     counts = (10, 100) if args.quick else (10, 100, 1000)

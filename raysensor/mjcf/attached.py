@@ -10,8 +10,8 @@ from collections.abc import Iterator, Mapping
 import mujoco
 import numpy as np
 
-from ..camera import DepthCamera
-from ..lidar import Lidar
+from ..sensors.camera import DepthCamera
+from ..sensors.lidar import Lidar
 from .callback import HOOK, warn
 from .declare import Declaration, declarations, values
 from .keys import PREFIX

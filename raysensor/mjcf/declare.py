@@ -11,9 +11,9 @@ import mujoco
 import numpy as np
 
 from .. import effects as fx
-from .. import patterns
-from ..camera import DepthCamera, DepthFrame, resolution_size
-from ..lidar import Lidar, Scan
+from ..sensors import patterns
+from ..sensors.camera import DepthCamera, DepthFrame, resolution_size
+from ..sensors.lidar import Lidar, Scan
 from .keys import (EFFECTS, FILLS, KEYS, KIND_MOUNTS, KIND_OUTPUTS, MOUNTS, OUTPUT_DIMS, PAIRS, PATTERN_KEYS, PATTERNS,
                    PREFIX, Parser, effect_params)
 

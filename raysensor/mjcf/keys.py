@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from .. import effects as fx
-from .. import patterns
+from ..sensors import patterns
 
 PREFIX = "raysensor:"
 _OBJ = mujoco.mjtObj

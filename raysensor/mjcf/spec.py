@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from .. import effects as fx
-from .. import patterns
+from ..sensors import patterns
 from .declare import naming, parse, ray_count
 from .keys import EFFECTS, OUTPUT_DIMS, PATTERN_KEYS, PREFIX, effect_params, format_value, snake_case
 
