@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from raysensor.models import demo_model
+from raysensor.bench.models import demo_model
 from raysensor.sensors.pipeline import Rays, batch
 
 

@@ -6,7 +6,7 @@ import pytest
 
 import raysensor as rs
 from raysensor import effects as fx
-from raysensor.models import demo_model
+from raysensor.bench.models import demo_model
 from raysensor.sensors.rays import cone_rays, world_pixel_rays
 
 
