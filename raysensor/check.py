@@ -35,7 +35,8 @@ import numpy as np
 
 from .intersect import (GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE,
                         GEOM_SPHERE, GEOM_TYPES)
-from .scene import RayHits, _check_bodyexclude, _check_directions, _check_geomgroup
+from .checks import check_bodyexclude, check_directions, check_geomgroup
+from .scene import RayHits
 
 U32 = 2.0**-24
 U64 = 2.0**-53
@@ -93,12 +94,12 @@ def mj_ray_reference(model: mujoco.MjModel, data: mujoco.MjData, pnt, vec, geomg
     ``ValueError`` here instead of reaching mj_ray, which would end the process. ``geomexclude``:
     geom ids skipped as well (a sensor's :meth:`excluded_geoms`; see :func:`without_geoms`)."""
     vec = np.asarray(vec, dtype=np.float64)
-    _check_directions(vec)
+    check_directions(vec)
     shape = vec.shape[:-1]
     vec = vec.reshape(-1, 3)
     pnt = np.broadcast_to(np.asarray(pnt, dtype=np.float64), (*shape, 3)).reshape(-1, 3)
-    group = _check_geomgroup(geomgroup)
-    bodyexclude = _check_bodyexclude(model, bodyexclude)
+    group = check_geomgroup(geomgroup)
+    bodyexclude = check_bodyexclude(model, bodyexclude)
     model = without_geoms(model, geomexclude)
     dist = np.empty(len(vec))
     geomid = np.empty(len(vec), np.int32)

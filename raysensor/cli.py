@@ -25,7 +25,8 @@ from .sensors import patterns
 from .sensors.camera import DepthCamera, image_size
 from .sensors.lidar import Lidar
 from .mount import KINDS as MOUNT_KINDS
-from .scene import RayHits, Scene, _check_geomgroup, object_id
+from .checks import check_geomgroup, object_id
+from .scene import RayHits, Scene
 
 MAX_PIXELS = 1 << 26  # render's image size limit (8192 x 8192): its arrays take ~100 bytes per pixel
 
@@ -185,7 +186,7 @@ def _filters(args: argparse.Namespace) -> dict:
             raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}") from None
         if not groups or any(not 0 <= g <= 5 for g in groups):
             raise ValueError(f"--geomgroup must be comma-separated group numbers 0-5, got {args.geomgroup!r}")
-        geomgroup = _check_geomgroup([int(g in groups) for g in range(6)])
+        geomgroup = check_geomgroup([int(g in groups) for g in range(6)])
     return dict(geomgroup=geomgroup, flg_static=not args.no_static)
 
 

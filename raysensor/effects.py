@@ -42,7 +42,7 @@ import numpy as np
 import warp as wp
 
 from .launch import PRECISIONS, launch_sliced
-from .guards import check_threads
+from .checks import check_threads
 
 
 class Status(IntEnum):

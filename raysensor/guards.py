@@ -1,5 +1,5 @@
-"""Guards for sensors in a simulation loop: pickling, argument and pose checks, and
-warnings that point at the user's line."""
+"""Guards for sensors in a simulation loop: pickling, the model a data belongs to, and warnings that
+point at the user's line (argument checks: :mod:`raysensor.checks`)."""
 
 from __future__ import annotations
 
@@ -29,44 +29,6 @@ def warn(message: str, category: type[Warning] = UserWarning) -> None:
     while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE_DIR):
         frame, level = frame.f_back, level + 1
     warnings.warn(message, category, stacklevel=level)
-
-
-def check_threads(threads) -> int | None:
-    """``threads``: None (one per CPU core) or an int >= 1."""
-    if threads is None:
-        return None
-    if isinstance(threads, (bool, np.bool_)) or not isinstance(threads, (int, np.integer)):
-        raise TypeError(f"threads must be None or an int >= 1, got {type(threads).__name__} {threads!r}")
-    if threads < 1:
-        raise ValueError(f"threads must be None or an int >= 1, got {threads}")
-    return int(threads)
-
-
-def check_pose(what: str, name: str, xpos: np.ndarray, xmat: np.ndarray) -> None:
-    """Refuse a frame pose that ``mj_forward`` never filled or that diverged: ``xpos`` (W, 3) must be
-    finite and ``xmat`` (W, 9) finite and non-zero. ``what`` is e.g. "camera", ``name`` its name."""
-    xpos, xmat = np.asarray(xpos).reshape(-1, 3), np.asarray(xmat).reshape(-1, 9)
-    if np.isfinite(xpos.sum() + xmat.sum()) and np.any(xmat != 0, axis=1).all():  # the usual case, in few passes
-        return
-    bad = ~(np.isfinite(xpos).all(axis=1) & np.isfinite(xmat).all(axis=1) & np.any(xmat != 0, axis=1))
-    if bad.any():
-        w = int(np.flatnonzero(bad)[0])
-        where = f" in world {w}" if len(bad) > 1 else ""
-        prefix = {"camera": "cam_", "body": ""}.get(what, what + "_")  # MjData's fields: cam_xpos, xpos, site_xpos
-        raise ValueError(f"{what} {name!r} has no valid pose{where} ({prefix}xpos = {xpos[w].tolist()}, "
-                         f"{prefix}xmat = {xmat[w].tolist()}): call mujoco.mj_forward(model, data) or "
-                         "mujoco.mj_kinematics(model, data) after setting the state, and check that it is finite")
-
-
-def check_vector(name: str, value, size: int) -> np.ndarray:
-    """``value`` as ``size`` finite float64s; TypeError or ValueError naming ``name`` otherwise."""
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be {size} numbers, got {value!r}") from None
-    if v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
-    return v
 
 
 class RebuildOnLoad:

@@ -6,15 +6,13 @@ returns the exit point; a sensor outside every geom of its body must still see t
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import mujoco
 import numpy as np
 
 from .intersect import (GEOM_BOX as _BOX, GEOM_CAPSULE as _CAPSULE, GEOM_CYLINDER as _CYLINDER,
                         GEOM_ELLIPSOID as _ELLIPSOID, GEOM_HFIELD as _HFIELD, GEOM_MESH as _MESH, GEOM_PLANE,
                         GEOM_SPHERE as _SPHERE, GEOM_TYPES)
-from .scene import RayHits, Scene, geom_mask
+from .scene import Scene, geom_mask
 
 _SDF = int(mujoco.mjtGeom.mjGEOM_SDF)
 
@@ -185,28 +183,3 @@ def _reach(model: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray:
         _REACH.pop(next(iter(_REACH)), None)
     _REACH[key] = (model, model.geom_size.copy(), model.geom_rbound.copy(), reach)
     return reach
-
-
-def cast_excluding(scene: Scene, worlds: list[mujoco.MjData], ends: list[mujoco.MjData] | None, batched: bool,
-                   excluded: list[tuple[int, ...]], cast: Callable) -> RayHits:
-    """Pose the worlds (and their ``ends``) without each world's ``excluded`` geoms and cast them with
-    ``cast(index, poses)``, where ``index`` picks the worlds' rows of per-world inputs (0 for one
-    MjData). Worlds that skip different geoms are cast in separate calls (a pose's geom table is
-    shared by its worlds). The poses are the call's own, not the Scene's last update, so that threads
-    sharing a sensor do not see each other's."""
-    groups = sorted(set(excluded))
-    if len(groups) == 1:
-        poses = scene.posed(worlds if batched else worlds[0], None if ends is None else ends if batched else ends[0],
-                            geomexclude=groups[0])
-        return cast(slice(None) if batched else 0, poses)
-    out = None
-    for skip in groups:
-        idx = np.array([w for w, e in enumerate(excluded) if e == skip])
-        poses = scene.posed([worlds[i] for i in idx], None if ends is None else [ends[i] for i in idx],
-                            geomexclude=skip)
-        hits = cast(idx, poses)
-        if out is None:  # RayHits, or Readings
-            out = type(hits)(*(np.empty((len(worlds), *a.shape[1:]), a.dtype) for a in hits))
-        for whole, part in zip(out, hits):
-            whole[idx] = part
-    return out

@@ -7,9 +7,10 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from .guards import check_pose, check_vector as _vector, warn
+from .checks import check_pose, check_vector as _vector
+from .guards import warn
 from .inside import auto_candidates, auto_geoms, exclusion
-from .scene import object_id
+from .checks import object_id
 
 # kind -> (object type, MjData position field, MjData orientation field)
 KINDS = {"site": (mujoco.mjtObj.mjOBJ_SITE, "site_xpos", "site_xmat"),
@@ -59,7 +60,7 @@ class Mount:
 
     def poses(self, worlds: Sequence[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`pose` of each world, (W, 3) and (W, 3, 3), refusing worlds where the object's pose
-        is not finite (see :func:`raysensor.guards.check_pose`)."""
+        is not finite (see :func:`raysensor.checks.check_pose`)."""
         if len(worlds) == 1:
             xpos = getattr(worlds[0], self._xpos)[self.id][None]
             xmat = getattr(worlds[0], self._xmat)[self.id].reshape(1, 3, 3)
@@ -106,7 +107,7 @@ class MountedSensor:
         if not worlds:
             raise ValueError("data must hold at least one MjData")
         for d in worlds:
-            self.scene._check_data(d)
+            self.scene.check_data(d)
         return self.mount.poses(worlds)
 
     def _excluded(self, worlds: list[mujoco.MjData], pos: np.ndarray) -> list[tuple[int, ...]]:

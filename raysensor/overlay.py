@@ -10,7 +10,7 @@ import numpy as np
 from .sensors.camera import DepthCamera
 from .sensors.rays import intrinsics
 from .io import colourise
-from .scene import object_id
+from .checks import object_id
 
 FRUSTUM_RGB = (255, 255, 255)
 

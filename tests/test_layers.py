@@ -4,13 +4,14 @@ Every import counts, at the top of a module or inside a function. Modules are na
 the package (``mjcf.callback``; a package's ``__init__.py`` by the package's name, the top one as
 ``__init__``), and a layer lists modules or whole subpackages. The layers, lowest first:
 
-1. base: ``guards`` (argument and pose checks, pickling, warnings), ``intersect`` (the ray-geom
-   numerics), ``launch`` (precisions, recorded and sliced launches, the thread pool): they import
-   nothing of raysensor;
+1. base: ``checks`` (argument checks), ``guards`` (pickling, the model a data belongs to, warnings),
+   ``intersect`` (the ray-geom numerics), ``launch`` (precisions, recorded and sliced launches, the
+   thread pool): they import nothing of raysensor;
 2. kernels: ``assets`` (mesh and height-field tables), ``effects`` (the effects' configs and
    kernel), ``cast`` (the cast kernel factory, which compiles the effects in);
-3. scene: ``scene`` (geom tables, poses, casting), ``inside`` (which geoms contain a point, casting
-   with exclusions), ``mount`` (a sensor's frame and what it skips);
+3. scene: the ``scene`` subpackage (``scene.tables``, the model side; ``scene.poses``, the data
+   side; ``scene.casting``, one cast; ``scene.scene``, the Scene facade), ``inside`` (which geoms
+   contain a point), ``mount`` (a sensor's frame and what it skips);
 4. sensors: the ``sensors`` subpackage (``sensors.pipeline``, the one path of a sensor's frame;
    ``sensors.rays``, ray generation; ``sensors.camera``, ``sensors.lidar``, ``sensors.rangefinder``,
    ``sensors.patterns``, ``sensors.cloud``), and ``io`` (saving files);
@@ -29,7 +30,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "raysensor"
 LAYERS = (
-    ("base", {"guards", "intersect", "launch"}),
+    ("base", {"checks", "guards", "intersect", "launch"}),
     ("kernels", {"assets", "effects", "cast"}),
     ("scene", {"scene", "inside", "mount"}),
     ("sensors", {"sensors", "io"}),

@@ -100,7 +100,7 @@ def test_attach_refuses_a_model_without_declarations_and_a_model_attached_twice(
 
 
 def test_a_models_sensors_are_cast_in_one_launch_per_stage(monkeypatch):
-    from raysensor import scene as scene_module
+    from raysensor.scene import casting as scene_module
 
     model = world(ISSUE_SENSORS + user("side", 720),
                   ISSUE_TEXTS + text("side", "lidar pattern=spinning channels=2 horizontal_samples=360 "

@@ -154,9 +154,9 @@ def test_scene_reuses_kernel_and_reads_new_poses(one):
     d2 = mujoco.MjData(model)
     d2.qpos[:3] = [2, 0, 3]
     mujoco.mj_forward(model, d2)
-    table = scene._table()
+    table = scene.geometry.table()
     scene.update(d2)
-    assert scene._table() is table  # the same geom table and kernel
+    assert scene.geometry.table() is table  # the same geom table and kernel
     assert before == 8.5 and scene.cast([2, 0, 10], [[0, 0, -1]]).dist[0] == 6.5
 
 
@@ -256,7 +256,7 @@ def test_culling_changes_nothing(nsphere):
     scene = rs.Scene(model)
 
     def use(cull):
-        scene._table().cull = cull
+        scene.geometry.table().cull = cull
         scene.update(data)
 
     use(True)
@@ -445,7 +445,7 @@ def test_a_refitted_tree_changes_nothing():
         fresh = rs.Scene(model)
         fresh.update(data)
         assert kept._poses.data["node_sphere"].shape == fresh._poses.data["node_sphere"].shape
-        assert kept._table().cull
+        assert kept.geometry.table().cull
         for a, b in zip(kept.cast(pnt, vec), fresh.cast(pnt, vec)):
             np.testing.assert_array_equal(a, b)
     assert not np.array_equal(kept._poses.data["tree_geom"], fresh._poses.data["tree_geom"])  # the orders did part

@@ -198,6 +198,7 @@ def _plot(rows: list[Row], out: Path) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``raysensor bench accuracy``."""
     parser.add_argument("model", nargs="?", help="MJCF file with a camera (default: spheres_model(30), camera 'cam')")
     parser.add_argument("--out", help="folder for the plot accuracy.png (needs matplotlib)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 64x48 pixels, 200 rays per family")

@@ -64,10 +64,10 @@ def geom_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarr
 
     scene = Scene(model)
     # room for either tiling (the scene picks runs or blocks); unused entries stay 0
-    scene._tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0), tile_count(1, len(vec))), dtype=wp.int32)
+    scene.geometry.tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0), tile_count(1, len(vec))), dtype=wp.int32)
     scene.update(data)
     scene.cast_frame(pnt, np.eye(3), vec, image_width=image_width)
-    return float(scene._tests.numpy().sum()) / len(vec)
+    return float(scene.geometry.tests.numpy().sum()) / len(vec)
 
 
 def rates(nray: int, times: np.ndarray) -> str:

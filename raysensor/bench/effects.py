@@ -88,5 +88,6 @@ def effects(args: argparse.Namespace) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``raysensor bench effects``."""
     parser.add_argument("--repeat", type=int, default=None, help="rounds (default 15; 3 with --quick)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 16x256 lidar, 64x48 camera")

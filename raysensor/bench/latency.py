@@ -92,5 +92,6 @@ def latency(args: argparse.Namespace) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``raysensor bench latency``."""
     parser.add_argument("--repeat", type=int, default=300, help="rounds (default 300)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 50 rounds, 160x120, 10 and 100 spheres")

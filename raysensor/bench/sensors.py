@@ -106,5 +106,6 @@ def _rated(samples: int, width: int, height: int, repeat: int, by_hand: float) -
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``raysensor bench sensors``."""
     parser.add_argument("--repeat", type=int, default=15, help="rounds (default 15)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 16x360 lidar, 64x48 camera, 5 steps")

@@ -133,6 +133,7 @@ def speed(args: argparse.Namespace) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``raysensor bench speed``."""
     parser.add_argument("--repeat", type=int, default=7, help="rounds (default 7)")
     parser.add_argument("--quick", action="store_true", help="a tiny run: 160x120, 10 and 100 spheres, small robot scenes")
     parser.add_argument("--model", metavar="FILE", help="benchmark only this MJCF model's camera (a 640x480 DepthCamera "
@@ -144,7 +145,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _speed_of_file(args: argparse.Namespace, repeat: int, width: int, height: int) -> int:
     """``bench speed --model FILE [--camera NAME]``: the robot table's row for the user's model."""
-    from ..scene import object_id
+    from ..checks import object_id
 
     try:
         try:

@@ -9,10 +9,11 @@ import mujoco
 import numpy as np
 
 from ..effects import Status, prepare, split_motion
-from ..guards import RebuildOnLoad, check_vector
+from ..guards import RebuildOnLoad
 from ..launch import PRECISIONS
 from ..mount import Mount
-from ..scene import Scene, object_id
+from ..checks import check_vector, object_id
+from ..scene import Scene
 from . import cloud
 from .pipeline import CastSensor, Returns, Rays
 from .rays import cone_rays, intrinsics, lens_intrinsics, pixel_rays

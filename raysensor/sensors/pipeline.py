@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 
 from ..effects import Effects, MotionDistortion, select_worlds, world_indices
-from ..inside import cast_excluding
 from ..launch import PRECISIONS
 from ..mount import MountedSensor
 from ..scene import RayHits, Readings
@@ -164,8 +163,8 @@ class CastSensor(MountedSensor):
         sweep = self._sweep(data, end, rays) if self.motion is not None else None
         rot = self._aligned(rot)
         frame, self.frame = self.frame, self.frame + 1
-        hits = cast_excluding(self.scene, data, None if sweep is None else sweep.ends, batched, excluded,
-                              self._caster(rays, pos, rot, keys, frame, threads, sweep))
+        hits = self.scene.cast_excluding(data, None if sweep is None else sweep.ends, batched, excluded,
+                                         self._caster(rays, pos, rot, keys, frame, threads, sweep))
         return self._result(self._returns(hits, rays, pos, rot, keys, frame, threads, sweep), batched)
 
     def frame_cast(self, data: mujoco.MjData, world: int = 0) -> tuple | None:
@@ -208,7 +207,7 @@ class CastSensor(MountedSensor):
 
     def _caster(self, rays: Rays, pos: np.ndarray, rot: np.ndarray, keys: np.ndarray, frame: int,
                 threads: int | None, sweep: Sweep | None) -> Callable:
-        """The cast of the worlds ``i`` against ``poses`` (see :func:`raysensor.inside.cast_excluding`)."""
+        """The cast of the worlds ``i`` against ``poses`` (see :meth:`raysensor.Scene.cast_excluding`)."""
         scene, width = self.scene, rays.image_width
         if sweep is not None:
             return lambda i, poses: scene.cast(sweep.pnt[i], sweep.vec[i], poses=poses, time=sweep.time,

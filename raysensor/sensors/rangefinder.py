@@ -35,9 +35,10 @@ import mujoco
 import numpy as np
 
 from ..effects import RangeNoise, Status, check_seed, prepare
-from ..guards import RebuildOnLoad, check_pose
+from ..guards import RebuildOnLoad
 from ..launch import PRECISIONS
-from ..scene import Scene, check_device, check_precision
+from ..checks import check_device, check_pose, check_precision
+from ..scene import Scene
 from .pipeline import batch
 from .rays import pixel_rays
 

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 
 from ..effects import BeamDivergence
-from ..scene import object_id
+from ..checks import object_id
 
 def intrinsics(model: mujoco.MjModel, camid: int, width: int, height: int) -> tuple[float, float, float, float]:
     """Pixel focal lengths and principal point ``(fx, fy, cx, cy)`` as MuJoCo's renderer draws the camera.
