@@ -82,9 +82,9 @@ class CastStructs(NamedTuple):
 @functools.cache
 def cast_structs(precision: str) -> CastStructs:
     """The structs the cast kernel takes, in one precision, named like the MuJoCo fields they carry.
-    Table order is the scene's: planes first, then the bounded geoms. Positions are float64 in the
-    world frame; the kernel recentres them on each world's reference point ``Rays.ref`` (in float64),
-    so that float32 error grows with the distance from the rays, not from the world's origin."""
+    Table order is the scene's: planes first, then the bounded geoms. Positions are in the world frame
+    recentred on each world's reference point (on the host, in float64), so that float32 error grows
+    with the distance from the rays, not from the world's origin."""
     scalar = PRECISIONS[precision][0]
     fn = geom_funcs(scalar)
     vec3, mat33, quat = fn.vec3, fn.mat33, wp.types.quaternion(scalar)
@@ -106,23 +106,25 @@ def cast_structs(precision: str) -> CastStructs:
 
     @wp.struct
     class Data:
-        """The geoms' poses per (world, table index), and the culling tree over the bounded ones."""
+        """The geoms' poses per (world, table index), about the world's reference point, and the culling
+        tree over the bounded ones."""
 
-        geom_xpos: wp.array2d(dtype=wp.vec3d)
+        geom_xpos: wp.array2d(dtype=vec3)
         geom_rot: wp.array2d(dtype=mat33)  # rows: local x, y, z axes in the world frame (geom_xmat transposed)
-        geom_xpos_end: wp.array2d(dtype=wp.vec3d)  # with two states (moving): the second
+        geom_xpos_end: wp.array2d(dtype=vec3)  # with two states (moving): the second
         geom_xquat: wp.array2d(dtype=quat)  # ... orientations at the first state
         geom_xquat_end: wp.array2d(dtype=quat)  # ... and at the second
         tree_geom: wp.array2d(dtype=wp.int32)  # (world, k): the bounded geoms' table indices in tree order
-        tree_sphere: wp.array2d(dtype=wp.vec4d)  # (world, k): their bounding spheres (centre, radius)
-        node_sphere: wp.array2d(dtype=wp.vec4d)  # (world, node): the tree's, heap order; radius < 0: empty
+        tree_pos: wp.array2d(dtype=vec3)  # (world, k): their bounding spheres
+        tree_radius: wp.array2d(dtype=scalar)
+        node_pos: wp.array2d(dtype=vec3)  # (world, node): the tree's, heap order
+        node_radius: wp.array2d(dtype=scalar)  # < 0: an empty node
 
     @wp.struct
     class Rays:
-        """One cast's rays: ray i of world w starts at ``ref[w] + pnt[w pnt_wstride + i pnt_nstride]``
-        and runs along ``xmat[w xmat_wstride] vec[w vec_wstride + i]``."""
+        """One cast's rays: ray i of world w starts at ``pnt[w pnt_wstride + i pnt_nstride]`` (about the
+        world's reference point) and runs along ``xmat[w xmat_wstride] vec[w vec_wstride + i]``."""
 
-        ref: wp.array(dtype=wp.vec3d)  # per world: the reference point coordinates are recentred on
         pnt: wp.array(dtype=vec3)
         pnt_wstride: int
         pnt_nstride: int
@@ -132,7 +134,7 @@ def cast_structs(precision: str) -> CastStructs:
         xmat_wstride: int
         bodyexclude: wp.array(dtype=wp.int32)  # with exclude_per_ray: the body each ray skips, -1 none
         time: wp.array(dtype=scalar)  # with moving: each ray's time between the states, in [0, 1]
-        geom_gap: wp.array2d(dtype=scalar)  # with sphere_gap: (world, table index) |centre - ref| - radius, float64 on the host
+        geom_gap: wp.array2d(dtype=scalar)  # with sphere_gap: (world, table index) |centre| - radius, float64 on the host
         nray: int
         image_width: int  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
         ntile: int  # tiles per world: tile_count(1, nray, image_width)
@@ -185,7 +187,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     effects to each ray as it is written: ``dist`` then holds the range, ``status`` and ``intensity``
     are written too, and ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the
     effects kernel would after the cast, without a second pass); ``segmented=True`` casts worlds that
-    each have rays of their own about one world's geometry (a model's sensors cast in one launch):
+    each have rays of their own (a model's sensors cast in one launch, each a world of its own
+    recentred geometry):
     world w's tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``bodyexclude``
     and the outputs), its image width is ``seg_width[w]`` and, with ``effects`` (the frames' effects
     together), its effects' parameters and frame counter are ``seg_params[w]`` and ``seg_frame[w]``
@@ -223,19 +226,21 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     grow = scalar(1.0 + 1e-4)
 
     @wp.func
-    def lane_pixel(tile: int, l: int, image_width: int) -> wp.vec2i:
-        """(row, column) of lane l of an image's tile."""
+    def tile_block(tile: int, nray: int, image_width: int) -> wp.vec4i:
+        """Where an image's tile lies, worked out once per tile: (first row, first column, last row,
+        last column) of its block of pixels."""
         across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
         ty = tile // across
-        return wp.vec2i(ty * wp.static(TILE_ROWS) + l // wp.static(TILE_COLS),
-                        (tile - ty * across) * wp.static(TILE_COLS) + l % wp.static(TILE_COLS))
+        return wp.vec4i(ty * wp.static(TILE_ROWS), (tile - ty * across) * wp.static(TILE_COLS),
+                        nray // image_width - 1, image_width - 1)
 
     @wp.func
-    def lane_ray(tile: int, l: int, nray: int, image_width: int) -> int:
-        """The ray of lane l; lanes past the last ray (or the image's edge) repeat a ray inside."""
+    def lane_ray(tile: int, block: wp.vec4i, l: int, nray: int, image_width: int) -> int:
+        """The ray of lane l of a tile (an image's tile: ``block`` of :func:`tile_block`); lanes past the
+        last ray (or the image's edge) repeat a ray inside."""
         if image_width > 0:
-            rc = lane_pixel(tile, l, image_width)
-            return wp.min(rc[0], nray // image_width - 1) * image_width + wp.min(rc[1], image_width - 1)
+            return (wp.min(block[0] + l // wp.static(TILE_COLS), block[2]) * image_width
+                    + wp.min(block[1] + l % wp.static(TILE_COLS), block[3]))
         return wp.min(tile * wp.static(TILE) + l, nray - 1)
 
     @wp.func
@@ -259,10 +264,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         return p * p + q * q <= reach * reach  # nearest point is the apex
 
     @wp.func
-    def pose_at(data: S.Data, w: int, j: int, ref: wp.vec3d, tau: scalar):
-        """Geom j's pose at time tau between the two states: (centre about ref, rows = local axes)."""
-        p = vec3(data.geom_xpos[w, j] - ref)
-        return p + tau * (vec3(data.geom_xpos_end[w, j] - ref) - p), wp.transpose(wp.quat_to_matrix(wp.quat_slerp(data.geom_xquat[w, j], data.geom_xquat_end[w, j], tau)))
+    def pose_at(data: S.Data, w: int, j: int, tau: scalar):
+        """Geom j's pose at time tau between the two states: (centre, rows = local axes)."""
+        p = data.geom_xpos[w, j]
+        q = wp.quat_slerp(data.geom_xquat[w, j], data.geom_xquat_end[w, j], tau)
+        return p + tau * (data.geom_xpos_end[w, j] - p), wp.transpose(wp.quat_to_matrix(q))
 
     @wp.func
     def settle(t: scalar, part: int, o: vec3, u: vec3, p: vec3, cut: scalar, skip: int, body: int, g: int,
@@ -297,7 +303,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             width = rays.seg_width[w]
             first_vec = first_ray
             first_body = first_ray
-            dw = int(0)  # every segment casts against the one world's geometry
         else:
             w = tile_id // rays.ntile
             tile = tile_id - w * rays.ntile  # within the world
@@ -306,8 +311,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             width = rays.image_width
             first_vec = w * rays.vec_wstride
             first_body = int(0)  # shared by the worlds
-            dw = w
-        ref = rays.ref[w]
         assets = model.assets
         ox = lanes()
         oy = lanes()
@@ -325,8 +328,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         length_sum = zero  # inf or NaN if any |vec| is
         length_min = inf
         frame = rays.xmat[w * rays.xmat_wstride]
+        block = wp.vec4i()
+        if width > 0:
+            block = tile_block(tile, world_nray, width)
         for l in range(TILE):
-            i = lane_ray(tile, l, world_nray, width)
+            i = lane_ray(tile, block, l, world_nray, width)
             o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
             v = frame * rays.vec[first_vec + i]
             n = wp.length(v)
@@ -366,7 +372,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
                 cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-            nleaf = data.node_sphere.shape[1] // 2
+            nleaf = data.node_radius.shape[1] // 2
             far = inf
         ntest = int(0)
         stack = stack_t()  # nodes still to visit: depth first, nearer child first
@@ -381,16 +387,13 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 first = 0
                 last = nbounded
                 if wp.static(cull and has_bounded):
-                    sphere = data.node_sphere[dw, node]
-                    visit = sphere[3] >= wp.float64(0.0)
+                    visit = data.node_radius[w, node] >= zero
                     if visit:
-                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, vec3(wp.vec3d(sphere[0], sphere[1], sphere[2]) - ref),
-                                             scalar(sphere[3]))
+                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, data.node_pos[w, node],
+                                             data.node_radius[w, node])
                     if visit and node < nleaf:
                         near = 2 * node
-                        s0 = data.node_sphere[dw, near]
-                        s1 = data.node_sphere[dw, near + 1]
-                        if wp.dot(vec3(wp.vec3d(s1[0] - s0[0], s1[1] - s0[1], s1[2] - s0[2])), axis) < zero:
+                        if wp.dot(data.node_pos[w, near + 1] - data.node_pos[w, near], axis) < zero:
                             near += 1
                         stack[depth] = near ^ 1  # its sibling, for later
                         depth += 1
@@ -403,12 +406,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 if node > 0:
                     # the geom's bounding sphere, in tree order (a moving geom's path stays inside it)
                     if wp.static(cull and has_bounded):
-                        sphere = data.tree_sphere[dw, k]
-                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far,
-                                            vec3(wp.vec3d(sphere[0], sphere[1], sphere[2]) - ref), scalar(sphere[3])):
+                        if not cone_may_hit(axis, cos_b, sin_b, oc, rho, far, data.tree_pos[w, k], data.tree_radius[w, k]):
                             continue
-                    j = data.tree_geom[dw, k]
-                p = vec3(data.geom_xpos[dw, j] - ref)
+                    j = data.tree_geom[w, k]
+                p = data.geom_xpos[w, j]
                 gt = model.geom_type[j]
                 g = model.geom_id[j]
                 size = model.geom_size[j]
@@ -421,7 +422,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     body = model.geom_bodyid[j]
                 if wp.static(count_tests):
                     ntest += TILE
-                r = data.geom_rot[dw, j]
+                r = data.geom_rot[w, j]
                 cut = model.geom_rbound[j]
                 if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
                     # the tile's rays in the mesh's frame walk its BVH together
@@ -436,7 +437,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     reached = int(0)
                     for l in range(TILE):
                         if wp.static(moving):
-                            p, r = pose_at(data, dw, j, ref, tau[l])
+                            p, r = pose_at(data, w, j, tau[l])
                         dx = ox[l] - p[0]
                         dy = oy[l] - p[1]
                         dz = oz[l] - p[2]
@@ -457,7 +458,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
                     for l in range(TILE):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
-                            p, r = pose_at(data, dw, j, ref, tau[l])
+                            p, r = pose_at(data, w, j, tau[l])
                         bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),
                                             p, cut, skip_body[l], body, g, best[l], best_geom[l], best_part[l])
                         best[l] = bt
@@ -466,7 +467,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     continue
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
-                        p, r = pose_at(data, dw, j, ref, tau[l])
+                        p, r = pose_at(data, w, j, tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
                                        p, r, size, data_id, assets)
                     bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut,
@@ -503,16 +504,16 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
-            i = lane_ray(tile, l, world_nray, width)
+            i = lane_ray(tile, block, l, world_nray, width)
             k = first_ray + i
             j = model.geom_table[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
             if best_geom[l] >= 0:
-                p = vec3(data.geom_xpos[dw, j] - ref)
-                r = data.geom_rot[dw, j]
+                p = data.geom_xpos[w, j]
+                r = data.geom_rot[w, j]
                 if wp.static(moving):
-                    p, r = pose_at(data, dw, j, ref, tau[l])
+                    p, r = pose_at(data, w, j, tau[l])
                 nrm = geom_normal(model.geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p,
                                   r, model.geom_size[j], best_part[l], model.geom_dataid[j], assets)
                 d = best[l] / length[l]
@@ -559,16 +560,17 @@ def tree_leaves(n: int) -> int:
 
 @wp.kernel(enable_backward=False)
 def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
-                tree_sphere: wp.array2d(dtype=wp.vec4d), node_sphere: wp.array2d(dtype=wp.vec4d), start: int, stride: int):
+                tree_pos: wp.array2d(dtype=wp.vec3d), tree_radius: wp.array2d(dtype=wp.float64),
+                node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
     """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
     node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
     merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
     w = wp.tid() * stride + start
     n = order.shape[1]
     for k in range(n):
-        p = pos[w, order[w, k]]
-        tree_sphere[w, k] = wp.vec4d(p[0], p[1], p[2], radius[w, order[w, k]])
-    nleaf = node_sphere.shape[1] // 2
+        tree_pos[w, k] = pos[w, order[w, k]]
+        tree_radius[w, k] = radius[w, order[w, k]]
+    nleaf = node_radius.shape[1] // 2
     level = int(nleaf)
     size = int(wp.static(LEAF))
     while level >= 1:
@@ -578,35 +580,35 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
             centre = wp.vec3d()
             count = int(0)
             for k in range(first, last):
-                if tree_sphere[w, k][3] > wp.float64(-1.0e308):
-                    centre += wp.vec3d(tree_sphere[w, k][0], tree_sphere[w, k][1], tree_sphere[w, k][2])
+                if tree_radius[w, k] > wp.float64(-1.0e308):
+                    centre += tree_pos[w, k]
                     count += 1
             reach = wp.float64(-1.0)
             if count > 0:
                 centre = centre / wp.float64(count)
                 reach = wp.float64(0.0)
                 for k in range(first, last):
-                    m = tree_sphere[w, k]
-                    if m[3] > wp.float64(-1.0e308):
-                        reach = wp.max(reach, wp.length(wp.vec3d(m[0], m[1], m[2]) - centre) + m[3])
-            node_sphere[w, node] = wp.vec4d(centre[0], centre[1], centre[2], reach)
+                    if tree_radius[w, k] > wp.float64(-1.0e308):
+                        reach = wp.max(reach, wp.length(tree_pos[w, k] - centre) + tree_radius[w, k])
+            node_pos[w, node] = centre
+            node_radius[w, node] = reach
         level = level // 2
         size = size * 2
 
 
-def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
     """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
-    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (the
-    spheres in that order (W, n, 4) as centre and radius, the nodes' (W, 2L, 4) in heap order: node k
-    has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
+    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
+    (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos (W, 2L, 3) and node_radius
+    (W, 2L), the nodes' in heap order: node k has children 2k and 2k + 1, leaf j is node L + j and
+    holds members [j LEAF, (j+1) LEAF))."""
     nworld, n = order.shape
     nleaf = tree_leaves(n)
-    tree_sphere = np.empty((nworld, n, 4))
-    node_sphere = np.zeros((nworld, 2 * nleaf, 4))
-    node_sphere[..., 3] = -1.0
+    tree_pos, tree_radius = np.empty((nworld, n, 3)), np.empty((nworld, n))
+    node_pos, node_radius = np.zeros((nworld, 2 * nleaf, 3)), np.full((nworld, 2 * nleaf), -1.0)
     launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
-                  [tree_sphere, node_sphere], wp.get_device("cpu"), threads=1)
-    return tree_sphere, node_sphere
+                  [tree_pos, tree_radius, node_pos, node_radius], wp.get_device("cpu"), threads=1)
+    return tree_pos, tree_radius, node_pos, node_radius
 
 
 def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:

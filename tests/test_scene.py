@@ -444,7 +444,7 @@ def test_a_refitted_tree_changes_nothing():
         kept.update(data)
         fresh = rs.Scene(model)
         fresh.update(data)
-        assert kept._poses.data["node_sphere"].shape == fresh._poses.data["node_sphere"].shape
+        assert kept._poses.data["node_pos"].shape == fresh._poses.data["node_pos"].shape
         assert kept.geometry.table().cull
         for a, b in zip(kept.cast(pnt, vec), fresh.cast(pnt, vec)):
             np.testing.assert_array_equal(a, b)

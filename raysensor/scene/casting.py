@@ -123,9 +123,7 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
                                 clipped=state.clipped, sphere_gap=gap is not None,
                                 effects=flags, segmented=segments is not None)
     ntile = tile_count(1, nray, image_width)
-    if len(ref) != state.nworld and segments is None:  # one reference point for all worlds
-        ref = np.repeat(ref, state.nworld, axis=0)
-    rays = dict(ref=ref, pnt=origins, pnt_wstride=pnt_wstride, pnt_nstride=pnt_nstride, vec=dirs,
+    rays = dict(pnt=origins, pnt_wstride=pnt_wstride, pnt_nstride=pnt_nstride, vec=dirs,
                 vec_wstride=vec_wstride, xmat=rot, xmat_wstride=rot_wstride, nray=nray, image_width=image_width,
                 ntile=ntile)
     for name, value in (("bodyexclude", ray_body), ("time", ray_time), ("geom_gap", gap)):
@@ -134,12 +132,27 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
     if segments is not None:
         rays["seg_tile"], rays["seg_ray"], rays["seg_width"] = segments
     total = state.nworld * ntile if segments is None else int(segments[0][-1])
-    launch_sliced(kernel, total, [state.model, state.data, rays, readout], [out], dev, threads, owner=geometry)
+    launch_sliced(kernel, total, [state.model, recentred(state, ref, segments is not None), rays, readout], [out], dev,
+                  threads, owner=geometry)
     if not on_cpu:
         for name, arr in out.items():
             if hosts.get(name) is not None:
                 hosts[name][...] = arr.numpy()
     return bool(bad[0])
+
+
+def recentred(state: Poses, ref: np.ndarray, segmented: bool) -> dict:
+    """The kernel's Data fields for a cast about each world's reference point ``ref`` (W, 3), or one
+    for all (1, 3): the positions recentred in float64 (the kernel reads them rounded to its
+    precision). A segmented cast's one world is cast once per row of ``ref``."""
+    data, r = dict(state.data), ref[:, None]
+    for name in ("geom_xpos", "geom_xpos_end", "tree_pos", "node_pos"):
+        if name in data:
+            data[name] = data[name] - r
+    if segmented:  # the one world's other fields, for each segment
+        for name in ("geom_rot", "tree_geom", "tree_radius", "node_radius"):
+            data[name] = np.broadcast_to(data[name], (len(ref), *data[name].shape[1:]))
+    return data
 
 
 def sphere_gaps(precision: str, state: Poses, ref: np.ndarray) -> np.ndarray | None:

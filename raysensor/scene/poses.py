@@ -53,9 +53,9 @@ class Posing:
             quat, quat_end = warp_quats(xmat), warp_quats(xmat_end)
         if finite is not None:
             self._warn_nonfinite(ids[~finite.all(axis=0)])
-        tree_geom, tree_sphere, node_sphere = self.tree(table, xpos, xpos_end, shape.own, finite)
-        state = dict(geom_xpos=xpos, geom_rot=np.swapaxes(xmat, -1, -2), tree_geom=tree_geom, tree_sphere=tree_sphere,
-                     node_sphere=node_sphere)
+        tree_geom, tree_pos, tree_radius, node_pos, node_radius = self.tree(table, xpos, xpos_end, shape.own, finite)
+        state = dict(geom_xpos=xpos, geom_rot=np.swapaxes(xmat, -1, -2), tree_geom=tree_geom, tree_pos=tree_pos,
+                     tree_radius=tree_radius, node_pos=node_pos, node_radius=node_radius)
         if ends is not None:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
@@ -85,10 +85,10 @@ class Posing:
 
     def tree(self, table: GeomTable, xpos, xpos_end, rbound, finite) -> tuple:
         """The bounded geoms' culling tree, as the kernel's Data holds it: (tree_geom (W, nb) table
-        indices in tree order, tree_sphere (W, nb) their bounding spheres, node_sphere (W, 2L) the
-        nodes'); a trivial one without culling. The leaf order is made once per table and world
-        count (along a Morton curve of the first poses) and the spheres refitted to each state: kept
-        while the geoms stand still."""
+        indices in tree order, their bounding spheres' centres (W, nb, 3) and radii (W, nb), the
+        nodes' (W, 2L, 3) and (W, 2L)); a trivial one without culling. The leaf order is made once
+        per table and world count (along a Morton curve of the first poses) and the spheres refitted
+        to each state: kept while the geoms stand still."""
         nw, k0 = len(xpos), table.nplane
         if not table.cull:
             return table.flat_tree(nw)

@@ -81,10 +81,8 @@ class GeomTable:
         """The tree of a table that does not cull, in :meth:`~raysensor.scene.poses.Posing.tree`'s form: every bounded geom in
         table order, no nodes."""
         k0, nb = self.nplane, self.nbounded
-        node = np.zeros((nworld, 2, 4))
-        node[..., 3] = -1.0
-        return np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))), \
-            np.zeros((nworld, 0, 4)), node
+        return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))),
+                np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)), np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0))
 
     def kernel(self, geometry: "Geometry", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
