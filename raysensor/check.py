@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .intersect import (GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE,
+from .kernels.types import (GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE,
                         GEOM_SPHERE, GEOM_TYPES)
 from .scene import RayHits, _check_bodyexclude, _check_directions, _check_geomgroup
 
@@ -62,7 +62,7 @@ def mj_ray_geom(model: mujoco.MjModel, data: mujoco.MjData, geom: int, pnt, vec)
     -1 on a miss."""
     pnt, vec = np.asarray(pnt, np.float64), np.asarray(vec, np.float64)
     rbound = model.geom_rbound[geom]
-    if rbound > 0:  # mj_ray's bounding-sphere test (raysensor.intersect's within_rbound)
+    if rbound > 0:  # mj_ray's bounding-sphere test (raysensor.kernels.primitives.within_rbound)
         f = data.geom_xpos[geom] - pnt
         along = f @ vec / np.linalg.norm(vec)
         if f @ f - along * along > rbound * rbound or along < -rbound:
@@ -275,7 +275,7 @@ class _Geometry:
 
 def _near_mesh_edge(model: mujoco.MjModel, data: mujoco.MjData, geom: int, point: np.ndarray, width: float) -> bool:
     """Whether a world-frame point lies within ``width`` of an edge (or vertex) of mesh geom ``geom``."""
-    from .assets import mesh_triangles
+    from .kernels.assets import mesh_triangles
 
     vert, face = mesh_triangles(model, int(model.geom_dataid[geom]))
     local = data.geom_xmat[geom].reshape(3, 3).T @ (point - data.geom_xpos[geom])

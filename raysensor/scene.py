@@ -12,12 +12,15 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from .assets import TriangleSets
 from .guards import RebuildOnLoad, check_threads, same_model, warn
-from .cast import BLOCKS_BELOW_WIDTH, CULL_ABOVE, METHODS, cast_structs, morton_order, ray_kernel, refit_tree, tile_count
-from .effects import params_struct
-from .intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
-from .launch import PRECISIONS, launch_sliced
+from .kernels.assets import TriangleSets, assets_struct
+from .kernels.bvh import morton_order, refit_tree
+from .kernels.cast import cast_structs, ray_kernel, tile_count
+from .kernels.effects import params_struct
+from .kernels.geoms import METHODS
+from .kernels.launch import launch_sliced
+from .kernels.types import BLOCKS_BELOW_WIDTH, CULL_ABOVE, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, \
+    PRECISIONS, geom_name
 
 NGROUP = mujoco.mjNGROUP  # 6
 
@@ -247,7 +250,7 @@ class Scene(RebuildOnLoad):
         self.flg_static = bool(flg_static)
         self.bodyexclude = _check_bodyexclude(model, bodyexclude)
         self._scalar, self._np_dtype = PRECISIONS[self.precision]
-        self._sets = TriangleSets(model, geom_funcs(self._scalar).assets, self._scalar, self.device)
+        self._sets = TriangleSets(model, assets_struct(self._scalar), self._scalar, self.device)
         self._tables: dict[bytes, _Table] = {}
         self._tests = None  # the benchmark's per-tile test counts (see bench.common.geom_tests_per_ray)
         self._tree_cache: dict = {}  # table -> (leaf order, key, tree): its culling tree and the poses it fits

@@ -6,7 +6,7 @@ import pytest
 import warp as wp
 
 import raysensor as rs
-from raysensor import assets
+from raysensor.kernels import assets
 from raysensor.check import compare, mj_ray_reference
 
 
@@ -64,22 +64,22 @@ def test_rays_through_vertices_hit_as_mj_ray(precision):
 def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[float, float]:
     """The nearest hit of one ray (in the mesh's frame) by a triangle set's BVH: walked by one ray
     (with mj_ray's geom_size box test), and by a whole tile of lanes holding that ray."""
-    from raysensor.cast import TILE
-    from raysensor.intersect import GEOM_MESH, geom_funcs, triangle_lanes
+    from raysensor.kernels.bvh import ray_triangles_tile as tile
+    from raysensor.kernels.geoms import ray_mesh as one_ray
+    from raysensor.kernels.types import GEOM_MESH, TILE
 
     scalar = wp.float64 if precision == "float64" else wp.float32
-    fn = geom_funcs(scalar)
-    sets = assets.TriangleSets(model, fn.assets, scalar, wp.get_device("cpu"))
+    vec3, mat33, Assets = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar), assets.assets_struct(scalar)
+    sets = assets.TriangleSets(model, Assets, scalar, wp.get_device("cpu"))
     geom = int(np.flatnonzero((model.geom_type == GEOM_MESH) & (model.geom_dataid == mesh))[0])
     slot = sets.slot(geom)
-    one_ray, tile = fn.ray[GEOM_MESH], triangle_lanes(scalar, TILE)
     lanes = wp.types.vector(TILE, scalar)
 
     @wp.kernel(module="unique", enable_backward=False)
-    def query(o: fn.vec3, u: fn.vec3, size: fn.vec3, slot: int, a: fn.assets, t: wp.array(dtype=scalar)):
-        rot = fn.mat33(scalar(1.0), scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0), scalar(0.0), scalar(0.0),
+    def query(o: vec3, u: vec3, size: vec3, slot: int, a: Assets, t: wp.array(dtype=scalar)):
+        rot = mat33(scalar(1.0), scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0), scalar(0.0), scalar(0.0),
                        scalar(0.0), scalar(1.0))
-        d, face = one_ray(o, u, scalar(1.0), scalar(wp.inf), fn.vec3(), rot, size, slot, a)
+        d, face = one_ray(o, u, scalar(1.0), scalar(wp.inf), vec3(), rot, size, slot, a)
         t[0] = d
         inf = lanes()
         for l in range(TILE):
@@ -88,7 +88,7 @@ def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[flo
         t[1] = ts[TILE - 1]
 
     t = wp.zeros(2, dtype=scalar)
-    wp.launch(query, 1, inputs=[fn.vec3(*start), fn.vec3(*direction), fn.vec3(*model.geom_size[geom]), slot, sets.assets(), t])
+    wp.launch(query, 1, inputs=[vec3(*start), vec3(*direction), vec3(*model.geom_size[geom]), slot, sets.assets(), t])
     return tuple(float(x) for x in t.numpy())
 
 

@@ -6,8 +6,8 @@ import pytest
 import warp as wp
 
 import raysensor as rs
-from raysensor.cast import ray_kernel
-from raysensor.intersect import GEOM_TYPES
+from raysensor.kernels.cast import ray_kernel
+from raysensor.kernels.types import GEOM_TYPES
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])

@@ -1,4 +1,4 @@
-"""Recorded launches (launch.launch_sliced) and rs.ray's kept Scenes must never change a result: each
+"""Recorded launches (kernels.launch.launch_sliced) and rs.ray's kept Scenes must never change a result: each
 cast reads the arrays it is given now, whoever cast before it, on whichever thread."""
 
 import threading
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import raysensor as rs
-from raysensor import launch
+from raysensor.kernels import launch
 from raysensor.bench.models import spheres_model
 from raysensor.check import mj_ray_reference
 

@@ -4,11 +4,13 @@ Every import counts, at the top of a module or inside a function. Modules are na
 the package (``mjcf.callback``; a package's ``__init__.py`` by the package's name, the top one as
 ``__init__``), and a layer lists modules or whole subpackages. The layers, lowest first:
 
-1. base: ``guards`` (argument and pose checks, pickling, warnings), ``intersect`` (the ray-geom
-   numerics), ``launch`` (precisions, recorded and sliced launches, the thread pool): they import
-   nothing of raysensor;
-2. kernels: ``assets`` (mesh and height-field tables), ``effects`` (the effects' configs and
-   kernel), ``cast`` (the cast kernel factory, which compiles the effects in);
+1. base: ``guards`` (argument and pose checks, pickling, warnings): it imports nothing of raysensor;
+2. kernels: the ``kernels`` subpackage, everything that runs in Warp (``kernels.types``, geom ids,
+   precisions and tile sizes; ``kernels.primitives``, the shared math; ``kernels.geoms``, one
+   ``ray_<type>`` / ``normal_<type>`` pair per geom type; ``kernels.assets`` and ``kernels.bvh``, the
+   acceleration structures; ``kernels.effects``, the effects' Warp code; ``kernels.cast``, the cast
+   kernel factory; ``kernels.launch``, launching and the thread pool), and ``effects`` (the effects'
+   configs and runtime);
 3. scene: ``scene`` (geom tables, poses, casting), ``inside`` (which geoms contain a point, casting
    with exclusions), ``mount`` (a sensor's frame and what it skips);
 4. sensors: the ``sensors`` subpackage (``sensors.pipeline``, the one path of a sensor's frame;
@@ -29,8 +31,8 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "raysensor"
 LAYERS = (
-    ("base", {"guards", "intersect", "launch"}),
-    ("kernels", {"assets", "effects", "cast"}),
+    ("base", {"guards"}),
+    ("kernels", {"kernels", "effects"}),
     ("scene", {"scene", "inside", "mount"}),
     ("sensors", {"sensors", "io"}),
     ("model files and checks", {"mjcf", "check"}),
@@ -133,8 +135,14 @@ def test_no_import_circle():
 
 
 def test_the_check_sees_every_form_of_import():
-    source = "import raysensor\nimport raysensor.scene\ndef f():\n    from .cast import TILE\n    from . import Lidar, io\n"
-    assert imports(source, "x") == {"__init__": 1, "scene": 2, "cast": 4, "io": 5}
+    source = "import raysensor\nimport raysensor.scene\ndef f():\n    from .kernels.cast import TILE\n    from . import Lidar, io\n"
+    assert imports(source, "x") == {"__init__": 1, "scene": 2, "kernels.cast": 4, "io": 5}
+
+
+def test_the_kernels_import_nothing_outside_their_package():
+    outside = [f"{module}:{line} imports {dep}" for module, deps in GRAPH.items() if module.split(".")[0] == "kernels"
+               for dep, line in deps.items() if dep.split(".")[0] != "kernels"]
+    assert not outside, "\n".join(outside)
 
 
 def test_the_check_resolves_a_subpackage(monkeypatch):

@@ -3,15 +3,15 @@
 Each benchmark is a module with a function ``name(args) -> int`` (exit status) and one that adds its
 arguments, registered in :data:`BENCHMARKS`; they share the small helpers of :mod:`.common`
 (interleaved best-of timing, Markdown tables). The hard-case families that ``bench accuracy``
-reports live in :mod:`.hard_cases`, the built-in scenes in :mod:`.models`. The core never imports
-this package.
+reports live in :mod:`.hard_cases`, the built-in scenes in :mod:`.models`, and the textbook sphere
+that ``Scene(method="textbook")`` casts with in :mod:`.textbook`. The core never imports this package.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from . import accuracy, effects, latency, sensors, speed
+from . import accuracy, effects, latency, sensors, speed, textbook  # textbook: registers Scene(method="textbook")
 
 # name -> (function(args) -> exit status, function adding its arguments to a parser, help)
 BENCHMARKS = {

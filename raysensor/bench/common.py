@@ -60,7 +60,7 @@ def geom_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarr
                        image_width: int | None = None) -> float:
     """Ray-geom tests the kernel actually runs per ray (brute force would run one per geom), for rays
     from one origin, cast as the camera casts them (in blocks of pixels with ``image_width``)."""
-    from ..cast import tile_count
+    from ..kernels.cast import tile_count
 
     scene = Scene(model)
     # room for either tiling (the scene picks runs or blocks); unused entries stay 0

@@ -46,7 +46,7 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
         import open3d as o3d
     except ImportError:
         return None
-    from ..assets import mesh_triangles
+    from ..kernels.assets import mesh_triangles
     from ..scene import geom_mask
 
     verts, faces, n = [], [], 0

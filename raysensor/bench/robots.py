@@ -43,7 +43,7 @@ def world_triangles(model: mujoco.MjModel, data: mujoco.MjData, plane_half: floa
     """Every mesh geom's triangles moved into the world frame (as posed by ``data``) and each plane as
     two triangles of a ``plane_half``-wide square: (vertices (V, 3), faces (F, 3), geom id per face),
     or None if the model has geoms of other types (the Warp peer would not see them)."""
-    from ..assets import mesh_triangles
+    from ..kernels.assets import mesh_triangles
 
     verts, faces, owner, n = [], [], [], 0
     for g in range(model.ngeom):
@@ -69,7 +69,7 @@ def warp_mesh_peer(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, 
     a minimal kernel (a run of 32 rays per thread; distance, face and normal out), launched as one launch on
     one CPU thread (``threads=1``) or split over ``threads`` threads as raysensor splits its launches.
     (cast(), geomid()) or None when the model has geoms other than meshes and planes."""
-    from ..launch import launch_sliced
+    from ..kernels.launch import launch_sliced
 
     tris = world_triangles(model, data)
     if tris is None:

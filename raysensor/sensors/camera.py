@@ -10,7 +10,7 @@ import numpy as np
 
 from ..effects import Status, prepare, split_motion
 from ..guards import RebuildOnLoad, check_vector
-from ..launch import PRECISIONS
+from ..kernels.types import PRECISIONS
 from ..mount import Mount
 from ..scene import Scene, object_id
 from . import cloud

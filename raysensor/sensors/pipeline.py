@@ -21,7 +21,7 @@ import numpy as np
 
 from ..effects import Effects, MotionDistortion, select_worlds, world_indices
 from ..inside import cast_excluding
-from ..launch import PRECISIONS
+from ..kernels.types import PRECISIONS
 from ..mount import MountedSensor
 from ..scene import RayHits, Readings
 from .rays import sweep_poses, sweep_rays

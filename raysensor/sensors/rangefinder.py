@@ -36,7 +36,7 @@ import numpy as np
 
 from ..effects import RangeNoise, Status, check_seed, prepare
 from ..guards import RebuildOnLoad, check_pose
-from ..launch import PRECISIONS
+from ..kernels.types import PRECISIONS
 from ..scene import Scene, check_device, check_precision
 from .pipeline import batch
 from .rays import pixel_rays

@@ -1,19 +1,19 @@
-"""Kernel factory and launching.
+"""The cast kernel factory and the structs it takes.
 
 One thread handles a tile of ``TILE`` rays of one world — consecutive ones, or a block of an image's
 pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
 lanes is what the CPU vectorises; its arithmetic is kept in scalar components where vec3 code would
 not vectorise).
 Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
-go through one function per type, :mod:`raysensor.intersect`). The bounded geoms' bounding spheres
+go through one function per type, :mod:`.geoms`). The bounded geoms' bounding spheres
 are sorted per world along a Morton curve (once, at the first pose) and grouped into leaves of
 ``LEAF``; a complete binary tree of bounding spheres sits over the leaves (heap order: node k has
-children 2k and 2k+1), refitted to each pose by :func:`refit_tree`. A tile tests the planes first,
+children 2k and 2k+1), refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first,
 then walks the tree depth first, nearer child first, descending only into nodes whose bounding
 sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it tests
 each member geom of a reached leaf the same way, and only then runs the lane test. A mesh's lane
 test is the second level: the tile's rays, moved into the mesh's frame, walk its own BVH together
-(:func:`raysensor.intersect.triangle_lanes`). Culling is conservative — it never drops a geom that
+(:func:`.bvh.ray_triangles_tile`). Culling is conservative — it never drops a geom that
 a ray of the tile can touch — so results are identical with and without it, and whatever pose the
 leaf order was made at (tested). The hit's normal is computed once per ray, at the end.
 
@@ -26,23 +26,15 @@ import functools
 import typing
 from typing import NamedTuple
 
-import numpy as np
 import warp as wp
 
-from .assets import spread_bits
+from .assets import assets_struct
+from .bvh import ray_triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
-from .intersect import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL, geom_funcs, triangle_lanes
-from .launch import PRECISIONS, launch_sliced
-
-METHODS = ("stable", "textbook")
-TILE = 32  # rays per thread (lanes): 32 beat 16 and 64 on a 640x480 camera at 10-1000 spheres
-# An image's tile can be a block of TILE pixels, whose rays make a narrower cone than a row's: it culls
-# better in images narrower than BLOCKS_BELOW_WIDTH (in wider ones the rows' loads cost more).
-# The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
-TILE_COLS, TILE_ROWS = 8, 4
-BLOCKS_BELOW_WIDTH = 320
-LEAF = 4  # geoms per leaf of the culling tree
-CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geoms testing all in lanes is faster
+from .geoms import METHODS, NORMALS, RAYS, ray_sphere_gap
+from .primitives import slab_entry, slab_inverse, within_rbound
+from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
+    PRECISIONS, TILE, TILE_COLS, TILE_ROWS
 
 
 def _dispatch(funcs: dict, types: tuple):
@@ -86,8 +78,7 @@ def cast_structs(precision: str) -> CastStructs:
     world frame; the kernel recentres them on each world's reference point ``Rays.ref`` (in float64),
     so that float32 error grows with the distance from the rays, not from the world's origin."""
     scalar = PRECISIONS[precision][0]
-    fn = geom_funcs(scalar)
-    vec3, mat33, quat = fn.vec3, fn.mat33, wp.types.quaternion(scalar)
+    vec3, mat33, quat = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar), wp.types.quaternion(scalar)
     Params = params_struct(precision)
 
     @wp.struct
@@ -102,7 +93,7 @@ def cast_structs(precision: str) -> CastStructs:
         geom_dataid: wp.array(dtype=wp.int32)  # triangle set of a mesh or height field, else -1
         geom_size: wp.array(dtype=vec3)
         geom_rbound: wp.array(dtype=scalar)  # >= 0 where mj_ray's bounding-sphere test can clip the geom, else -1
-        assets: fn.assets
+        assets: assets_struct(scalar)
 
     @wp.struct
     class Data:
@@ -181,7 +172,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     bounding-sphere test to the geoms with ``geom_rbound >= 0`` (geoms that outgrew their geom_rbound
     at run time); ``sphere_gap=True`` casts spheres with their float64 gap to the surface from the
     host (``rays.geom_gap``), for scenes with a sphere huge next to its distance from the rays;
-    ``effects`` (the flags of :func:`raysensor.effects.effects_func`) applies a sensor's per-ray
+    ``effects`` (the flags of :func:`.effects.effects_func`) applies a sensor's per-ray
     effects to each ray as it is written: ``dist`` then holds the range, ``status`` and ``intensity``
     are written too, and ``geomid`` / ``normal`` read -1 / zeros where the status is not a hit (as the
     effects kernel would after the cast, without a second pass); ``segmented=True`` casts worlds that
@@ -191,23 +182,20 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     together), its effects' parameters and frame counter are ``seg_params[w]`` and ``seg_frame[w]``
     (``mask`` 0: none)."""
     scalar = PRECISIONS[precision][0]
-    fn = geom_funcs(scalar)
-    vec3, mat33 = fn.vec3, fn.mat33
+    vec3, mat33 = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar)
     S = cast_structs(precision)
     apply_effects = effects_func(precision, *(effects or (False,) * 7), masked=segmented)
     fx_intensity = bool(effects and effects[5])
     hit = wp.uint8(int(Status.HIT))
-    rays = dict(fn.ray)
-    if method == "textbook":
-        rays[GEOM_SPHERE] = fn.sphere_textbook
+    rays = dict(RAYS)
+    if method != "stable":
+        rays.update(METHODS[method])
     elif sphere_gap:
-        rays[GEOM_SPHERE] = fn.sphere_gap
+        rays[GEOM_SPHERE] = ray_sphere_gap
     # meshes walk their BVH as a tile, outside the lane loop: kept out of its dispatch, whose other
     # branches then vectorise
     ray_geom = _dispatch(rays, tuple(t for t in types if t != GEOM_MESH) or types)
-    within_rbound, slab_entry, slab_inverse = fn.within_rbound, fn.slab_entry, fn.slab_inverse
-    geom_normal = _dispatch(fn.normal, types)
-    mesh_lanes = triangle_lanes(scalar, TILE)
+    geom_normal = _dispatch(NORMALS, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
     lanes = wp.types.vector(TILE, scalar)
@@ -413,7 +401,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 g = model.geom_id[j]
                 size = model.geom_size[j]
                 if wp.static(sphere_gap and GEOM_SPHERE in types):
-                    if gt == GEOM_SPHERE:  # a sphere's unused size[1] carries its gap (intersect.ray_sphere)
+                    if gt == GEOM_SPHERE:  # a sphere's unused size[1] carries its gap (geoms.ray_sphere_gap)
                         size = vec3(size[0], rays.geom_gap[w, j], zero)
                 data_id = model.geom_dataid[j]
                 body = int(-2)
@@ -454,7 +442,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         reached += wp.where(entry <= best[l] and not flat, 1, 0)
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
-                    mesh_t, mesh_face = mesh_lanes(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
+                    mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
                     for l in range(TILE):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
                             p, r = pose_at(data, dw, j, ref, tau[l])
@@ -537,76 +525,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             out.normal[k] = nrm
 
     return cast
-
-
-def morton_order(pos: np.ndarray) -> np.ndarray:
-    """(W, n) the order of each world's points ``pos`` (W, n, 3) along a Morton curve (for the culling
-    tree's leaves: near geoms share a leaf)."""
-    nworld, n = pos.shape[:2]
-    if n <= LEAF:
-        return np.ascontiguousarray(np.broadcast_to(np.arange(n), (nworld, n)), dtype=np.int32)
-    lo, hi = pos.min(axis=1, keepdims=True), pos.max(axis=1, keepdims=True)
-    cells = ((pos - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.uint64)  # 10 bits per axis
-    order = np.argsort(spread_bits(cells[..., 0]) | spread_bits(cells[..., 1]) << np.uint64(1)
-                       | spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
-    return order.astype(np.int32)
-
-
-def tree_leaves(n: int) -> int:
-    """Leaves of the culling tree over n geoms: a power of two, LEAF geoms each."""
-    return 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
-
-
-@wp.kernel(enable_backward=False)
-def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
-                tree_sphere: wp.array2d(dtype=wp.vec4d), node_sphere: wp.array2d(dtype=wp.vec4d), start: int, stride: int):
-    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
-    node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
-    merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
-    w = wp.tid() * stride + start
-    n = order.shape[1]
-    for k in range(n):
-        p = pos[w, order[w, k]]
-        tree_sphere[w, k] = wp.vec4d(p[0], p[1], p[2], radius[w, order[w, k]])
-    nleaf = node_sphere.shape[1] // 2
-    level = int(nleaf)
-    size = int(wp.static(LEAF))
-    while level >= 1:
-        for node in range(level, 2 * level):
-            first = (node - level) * size
-            last = wp.min(first + size, n)
-            centre = wp.vec3d()
-            count = int(0)
-            for k in range(first, last):
-                if tree_sphere[w, k][3] > wp.float64(-1.0e308):
-                    centre += wp.vec3d(tree_sphere[w, k][0], tree_sphere[w, k][1], tree_sphere[w, k][2])
-                    count += 1
-            reach = wp.float64(-1.0)
-            if count > 0:
-                centre = centre / wp.float64(count)
-                reach = wp.float64(0.0)
-                for k in range(first, last):
-                    m = tree_sphere[w, k]
-                    if m[3] > wp.float64(-1.0e308):
-                        reach = wp.max(reach, wp.length(wp.vec3d(m[0], m[1], m[2]) - centre) + m[3])
-            node_sphere[w, node] = wp.vec4d(centre[0], centre[1], centre[2], reach)
-        level = level // 2
-        size = size * 2
-
-
-def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
-    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (the
-    spheres in that order (W, n, 4) as centre and radius, the nodes' (W, 2L, 4) in heap order: node k
-    has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
-    nworld, n = order.shape
-    nleaf = tree_leaves(n)
-    tree_sphere = np.empty((nworld, n, 4))
-    node_sphere = np.zeros((nworld, 2 * nleaf, 4))
-    node_sphere[..., 3] = -1.0
-    launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
-                  [tree_sphere, node_sphere], wp.get_device("cpu"), threads=1)
-    return tree_sphere, node_sphere
 
 
 def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:

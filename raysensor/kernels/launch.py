@@ -1,6 +1,6 @@
-"""Launching: the precisions, and :func:`launch_sliced`, which replays recorded launches and splits a
-CPU launch into slices run by a thread pool (one Warp CPU launch runs on one core). Imports nothing
-else of raysensor: the cast, the effects and the culling tree's refit all launch through it."""
+"""Launching: :func:`launch_sliced`, which replays recorded launches and splits a CPU launch into
+slices run by a thread pool (one Warp CPU launch runs on one core), and the pool's fork hook. The
+cast, the effects and the culling tree's refit all launch through it."""
 
 import functools
 import os
@@ -10,7 +10,6 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
 MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (docs/benchmarks.md)
 CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
 

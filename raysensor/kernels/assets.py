@@ -1,21 +1,52 @@
-"""Mesh and height-field assets, in their geom's frame: a mesh's triangles with a BVH, a height
-field's samples with a min/max pyramid.
+"""Mesh and height-field assets, in their geom's frame, built on the host: a mesh's triangles with a
+BVH, a height field's samples with a min/max pyramid, and the ``Assets`` struct that carries them to
+the kernel (walked by :mod:`.bvh`).
 
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
 are moved into that frame and the set is never refitted as the geom moves. A height field's set is
 its top surface, two triangles per cell as mj_ray splits them; its base box and sides are analytic
-(:func:`raysensor.intersect.geom_funcs`). A height field whose samples or size the user changes at
+(:func:`.geoms.ray_hfield`). A height field whose samples or size the user changes at
 run time is rebuilt on the next update.
 """
 
-from __future__ import annotations
+import functools
 
 import mujoco
 import numpy as np
 import warp as wp
 
-from .intersect import BOX_PAD, GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+from .primitives import BOX_PAD
+from .types import GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+
+
+@functools.cache
+def assets_struct(scalar: type) -> type:
+    """The kernel's ``Assets`` struct for one scalar type (``wp.float32`` or ``wp.float64``)."""
+    vec3, vec4 = wp.types.vector(3, scalar), wp.types.vector(4, scalar)
+
+    @wp.struct
+    class Assets:
+        """Triangle sets (one per mesh asset, one per height field), in their geom's local frame."""
+
+        bvh_nleaf: wp.array(dtype=wp.int32)  # per set: leaves of its BVH (see triangle_bvh)
+        bvh_node_adr: wp.array(dtype=wp.int32)  # per set: its node 0 in bvh_lower / bvh_upper
+        bvh_tri_adr: wp.array(dtype=wp.int32)  # per set: its first triangle slot in bvh_tri_face
+        bvh_lower: wp.array(dtype=vec3)  # node boxes, heap order
+        bvh_upper: wp.array(dtype=vec3)
+        bvh_tri: wp.array(dtype=vec3)  # three vertices per triangle slot, in tree order
+        bvh_tri_face: wp.array(dtype=wp.int32)  # the slot's face in its set, -1 empty
+        face_adr: wp.array(dtype=wp.int32)  # per set: its first face in ``face``
+        vert: wp.array(dtype=vec3)  # every set's vertices
+        face: wp.array(dtype=wp.vec3i)  # every set's faces: indices into ``vert``, MuJoCo's winding
+        hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
+        hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
+        hfield_data: wp.array(dtype=scalar)  # elevation samples in [0, 1], row-major
+        hfield_pyramid: wp.array(dtype=wp.vec2i)  # per set (height fields): first node, levels K (hfield_pyramid)
+        hfield_zmin: wp.array(dtype=scalar)  # per node: its cells' lowest and highest sample (local z)
+        hfield_zmax: wp.array(dtype=scalar)
+
+    return Assets
 
 
 def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,339 @@
+"""The acceleration structures the kernel walks: a triangle set's BVH (one ray, or a tile of rays in
+lanes), a height field's min/max pyramid (built in :mod:`.assets`), and the culling tree over a world's
+bounded geoms (built here, refitted to each pose). Device functions are generic over float32 and
+float64 (see :mod:`.primitives`); ``assets`` is an ``Assets`` struct of :func:`.assets.assets_struct`,
+``data`` a set's index in it."""
+
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from .assets import spread_bits
+from .launch import launch_sliced
+from .primitives import BOX_PAD, inverse, plane_distance, ray_basis, refines_in_plane, slab_entry, slab_grow, \
+    slab_inverse, triangle_distance
+from .types import LEAF, LEAF_TRIANGLES, TILE
+
+stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
+hfield_stack_t = wp.types.vector(48, wp.int32)  # 3 per level of a pyramid up to 8192 cells a side, and one
+lanes_int = wp.types.vector(TILE, wp.int32)
+
+
+@wp.func
+def triangle(assets: Any, data: int, face: int):
+    """The vertices of face ``face`` of mesh set ``data``, in its geom's frame."""
+    idx = assets.face[assets.face_adr[data] + face]
+    return assets.vert[idx[0]], assets.vert[idx[1]], assets.vert[idx[2]]
+
+
+@wp.func
+def triangle_normal(assets: Any, data: int, face: int) -> Any:
+    v0, v1, v2 = triangle(assets, data, face)
+    return wp.normalize(wp.cross(v0 - v2, v1 - v2))  # mj_ray's: by winding, not toward the ray
+
+
+@wp.func
+def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
+    """Nearest triangle of mesh set ``data`` nearer than ``limit`` or tied with it (two-sided,
+    watertight: :func:`.primitives.triangle_distance`), one ray (lo, unit lu, in the set's frame)
+    walking the set's BVH nearer child first: (t, face); ties go to the lowest face, as mj_ray scans
+    them."""
+    t = type(limit)(wp.inf)
+    face = int(-1)
+    inv = slab_inverse(lu)
+    e1, e2 = ray_basis(lu)
+    nleaf = assets.bvh_nleaf[data]
+    base = assets.bvh_node_adr[data]
+    stack = stack_t()
+    depth = int(0)
+    node = int(1)
+    while node != 0:
+        reach = wp.min(t, limit)
+        if slab_entry(lo, inv, assets.bvh_lower[base + node], assets.bvh_upper[base + node]) <= reach:
+            if node >= nleaf:
+                slot = assets.bvh_tri_adr[data] + (node - nleaf) * wp.static(LEAF_TRIANGLES)
+                for k in range(slot, slot + wp.static(LEAF_TRIANGLES)):
+                    f = assets.bvh_tri_face[k]
+                    if f >= 0:
+                        d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0],
+                                              e2[1], e2[2], assets.bvh_tri[3 * k], assets.bvh_tri[3 * k + 1],
+                                              assets.bvh_tri[3 * k + 2])
+                        if d <= limit and (d < t or (d == t and f < face)):
+                            t = d
+                            face = f
+                node = 0
+            else:
+                near = 2 * node
+                c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
+                c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                if wp.dot(c1 - c0, lu) < type(limit)(0.0):
+                    near += 1
+                stack[depth] = near ^ 1
+                depth += 1
+                node = near
+                continue
+        else:
+            node = 0
+        if depth > 0:
+            depth -= 1
+            node = stack[depth]
+    if refines_in_plane(limit) and face >= 0:
+        v0, v1, v2 = triangle(assets, data, face)
+        t = plane_distance(lo, lu, t, v0, v1, v2)
+    return t, face
+
+
+@wp.func
+def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, limit: Any, data: int, assets: Any):
+    """:func:`ray_triangles` for the ``TILE`` rays of a tile at once (origins and unit directions per
+    lane, in the set's frame, as lane vectors): (t, face) per lane. The lanes walk the BVH together: a
+    node is entered when any lane's ray meets its box nearer than that lane's nearest hit, and each box
+    and triangle is tested for every lane in one loop, which the CPU vectorises."""
+    zero = type(ox[0])(0.0)
+    inf = type(ox[0])(wp.inf)
+    grow = slab_grow(zero)
+    t = type(ox)()
+    face = lanes_int()
+    ix = type(ox)()
+    iy = type(ox)()
+    iz = type(ox)()
+    e1x = type(ox)()
+    e1y = type(ox)()
+    e1z = type(ox)()
+    e2x = type(ox)()
+    e2y = type(ox)()
+    e2z = type(ox)()
+    mx = zero
+    my = zero
+    mz = zero
+    for l in range(TILE):
+        t[l] = inf
+        face[l] = -1
+        e1, e2 = ray_basis(wp.vector(ux[l], uy[l], uz[l]))
+        e1x[l] = e1[0]
+        e1y[l] = e1[1]
+        e1z[l] = e1[2]
+        e2x[l] = e2[0]
+        e2y[l] = e2[1]
+        e2z[l] = e2[2]
+        ix[l] = inverse(ux[l])
+        iy[l] = inverse(uy[l])
+        iz[l] = inverse(uz[l])
+        mx += ux[l]
+        my += uy[l]
+        mz += uz[l]
+    nleaf = assets.bvh_nleaf[data]
+    base = assets.bvh_node_adr[data]
+    slots = assets.bvh_tri_adr[data] - nleaf * wp.static(LEAF_TRIANGLES)
+    stack = stack_t()
+    depth = int(0)
+    node = int(1)
+    while node != 0:
+        lo = assets.bvh_lower[base + node]
+        hi = assets.bvh_upper[base + node]
+        reached = int(0)
+        for l in range(TILE):
+            x0 = (lo[0] - ox[l]) * ix[l]
+            x1 = (hi[0] - ox[l]) * ix[l]
+            y0 = (lo[1] - oy[l]) * iy[l]
+            y1 = (hi[1] - oy[l]) * iy[l]
+            z0 = (lo[2] - oz[l]) * iz[l]
+            z1 = (hi[2] - oz[l]) * iz[l]
+            enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), zero))
+            leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.max(z0, z1))
+            reached += wp.where(enter <= leave * grow and enter <= wp.min(t[l], limit[l]), 1, 0)
+        if reached > 0:
+            if node >= nleaf:
+                first = slots + node * wp.static(LEAF_TRIANGLES)
+                for k in range(first, first + wp.static(LEAF_TRIANGLES)):
+                    f = assets.bvh_tri_face[k]
+                    if f < 0:
+                        continue
+                    v0 = assets.bvh_tri[3 * k]
+                    v1 = assets.bvh_tri[3 * k + 1]
+                    v2 = assets.bvh_tri[3 * k + 2]
+                    for l in range(TILE):
+                        d = triangle_distance(ox[l], oy[l], oz[l], ux[l], uy[l], uz[l], e1x[l], e1y[l], e1z[l],
+                                              e2x[l], e2y[l], e2z[l], v0, v1, v2)
+                        better = d <= limit[l] and (d < t[l] or (d == t[l] and f < face[l]))
+                        t[l] = wp.where(better, d, t[l])
+                        face[l] = wp.where(better, f, face[l])
+            else:
+                near = 2 * node
+                c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
+                c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                if (c1[0] - c0[0]) * mx + (c1[1] - c0[1]) * my + (c1[2] - c0[2]) * mz < zero:
+                    near += 1
+                stack[depth] = near ^ 1
+                depth += 1
+                node = near
+                continue
+        node = 0
+        if depth > 0:
+            depth -= 1
+            node = stack[depth]
+    if refines_in_plane(zero):
+        for l in range(TILE):
+            if face[l] >= 0:
+                v0, v1, v2 = triangle(assets, data, face[l])
+                t[l] = plane_distance(wp.vector(ox[l], oy[l], oz[l]), wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
+    return t, face
+
+
+@wp.func
+def hfield_vertex(assets: Any, data: int, r: int, c: int) -> Any:
+    """Sample (row r, column c) of height field set ``data`` in its geom's frame."""
+    hs = assets.hfield_size[data]
+    shape = assets.hfield_shape[data]
+    two = type(hs[0])(2.0)
+    return wp.vector(type(hs[0])(c) * (two * hs[0] / type(hs[0])(shape[1] - 1)) - hs[0],
+                     type(hs[0])(r) * (two * hs[1] / type(hs[0])(shape[0] - 1)) - hs[1],
+                     assets.hfield_data[shape[2] + r * shape[1] + c] * hs[2])
+
+
+@wp.func
+def hfield_triangle(assets: Any, data: int, face: int):
+    """Triangle ``face`` of a height field: cell (r, c) = divmod(face // 2, ncol - 1) split as mj_ray
+    splits it, (c, r) (c+1, r) (c+1, r+1) and (c, r) (c+1, r+1) (c, r+1), wound so the normal points up."""
+    ncell = assets.hfield_shape[data][1] - 1
+    r = (face // 2) // ncell
+    c = (face // 2) % ncell
+    a = hfield_vertex(assets, data, r, c)
+    d = hfield_vertex(assets, data, r + 1, c + 1)
+    if face % 2 == 0:
+        return a, hfield_vertex(assets, data, r, c + 1), d
+    return a, d, hfield_vertex(assets, data, r + 1, c)
+
+
+@wp.func
+def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp.vec4i):
+    """Nearest triangle of height field set ``data`` among the cells [cells[0], cells[1]) x rows
+    [cells[2], cells[3]) nearer than ``limit`` or tied with it (watertight: see
+    :func:`.primitives.triangle_distance`): (t, face), ties to the lowest face. One ray walks the set's
+    min/max pyramid, nearer quadrant first, entering a node when the ray meets its box (its cells,
+    their lowest to highest sample)."""
+    zero = type(limit)(0.0)
+    t = type(limit)(wp.inf)
+    face = int(-1)
+    hs = assets.hfield_size[data]
+    shape = assets.hfield_shape[data]
+    first, levels = assets.hfield_pyramid[data][0], assets.hfield_pyramid[data][1]
+    dx = type(limit)(2.0) * hs[0] / type(limit)(shape[1] - 1)
+    dy = type(limit)(2.0) * hs[1] / type(limit)(shape[0] - 1)
+    pad = type(limit)(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), hs[2])
+    inv = slab_inverse(lu)
+    e1, e2 = ray_basis(lu)
+    near_i = wp.where(lu[1] >= zero, 0, 1)  # the quadrant the ray meets first, by its direction
+    near_j = wp.where(lu[0] >= zero, 0, 1)
+    stack = hfield_stack_t()
+    stack[0] = 0  # (level k, row i, column j) packed as k << 26 | i << 13 | j
+    depth = int(1)
+    while depth > 0:
+        depth -= 1
+        k = stack[depth] >> 26
+        i = (stack[depth] >> 13) & 8191
+        j = stack[depth] & 8191
+        span = 1 << (levels - k)  # cells per side of the node
+        c0 = wp.max(j * span, cells[0])
+        c1 = wp.min((j + 1) * span, cells[1])
+        r0 = wp.max(i * span, cells[2])
+        r1 = wp.min((i + 1) * span, cells[3])
+        if c0 >= c1 or r0 >= r1:
+            continue
+        node = first + ((1 << (2 * k)) - 1) // 3 + (i << k) + j
+        lower = wp.vector(type(limit)(c0) * dx - hs[0] - pad, type(limit)(r0) * dy - hs[1] - pad,
+                          assets.hfield_zmin[node] - pad)
+        upper = wp.vector(type(limit)(c1) * dx - hs[0] + pad, type(limit)(r1) * dy - hs[1] + pad,
+                          assets.hfield_zmax[node] + pad)
+        if slab_entry(lo, inv, lower, upper) > wp.min(t, limit):
+            continue
+        if k == levels:  # a cell: its two triangles
+            for half_cell in range(2):
+                f = 2 * (i * (shape[1] - 1) + j) + half_cell
+                v0, v1, v2 = hfield_triangle(assets, data, f)
+                d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
+                                      e2[2], v0, v1, v2)
+                if d <= limit and (d < t or (d == t and f < face)):
+                    t = d
+                    face = f
+            continue
+        for q in range(4):  # farthest quadrant pushed first, the nearest popped first
+            qi = wp.where(q < 2, 1 - near_i, near_i)
+            qj = wp.where(q % 2 == 0, 1 - near_j, near_j)
+            stack[depth] = ((k + 1) << 26) | ((2 * i + qi) << 13) | (2 * j + qj)
+            depth += 1
+    if refines_in_plane(limit) and face >= 0:
+        v0, v1, v2 = hfield_triangle(assets, data, face)
+        t = plane_distance(lo, lu, t, v0, v1, v2)
+    return t, face
+
+
+def morton_order(pos: np.ndarray) -> np.ndarray:
+    """(W, n) the order of each world's points ``pos`` (W, n, 3) along a Morton curve (for the culling
+    tree's leaves: near geoms share a leaf)."""
+    nworld, n = pos.shape[:2]
+    if n <= LEAF:
+        return np.ascontiguousarray(np.broadcast_to(np.arange(n), (nworld, n)), dtype=np.int32)
+    lo, hi = pos.min(axis=1, keepdims=True), pos.max(axis=1, keepdims=True)
+    cells = ((pos - lo) / np.maximum(hi - lo, 1e-300) * 1023).astype(np.uint64)  # 10 bits per axis
+    order = np.argsort(spread_bits(cells[..., 0]) | spread_bits(cells[..., 1]) << np.uint64(1)
+                       | spread_bits(cells[..., 2]) << np.uint64(2), axis=1, kind="stable")
+    return order.astype(np.int32)
+
+
+def tree_leaves(n: int) -> int:
+    """Leaves of the culling tree over n geoms: a power of two, LEAF geoms each."""
+    return 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
+
+
+@wp.kernel(enable_backward=False)
+def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
+                tree_sphere: wp.array2d(dtype=wp.vec4d), node_sphere: wp.array2d(dtype=wp.vec4d), start: int, stride: int):
+    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
+    node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
+    merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
+    w = wp.tid() * stride + start
+    n = order.shape[1]
+    for k in range(n):
+        p = pos[w, order[w, k]]
+        tree_sphere[w, k] = wp.vec4d(p[0], p[1], p[2], radius[w, order[w, k]])
+    nleaf = node_sphere.shape[1] // 2
+    level = int(nleaf)
+    size = int(wp.static(LEAF))
+    while level >= 1:
+        for node in range(level, 2 * level):
+            first = (node - level) * size
+            last = wp.min(first + size, n)
+            centre = wp.vec3d()
+            count = int(0)
+            for k in range(first, last):
+                if tree_sphere[w, k][3] > wp.float64(-1.0e308):
+                    centre += wp.vec3d(tree_sphere[w, k][0], tree_sphere[w, k][1], tree_sphere[w, k][2])
+                    count += 1
+            reach = wp.float64(-1.0)
+            if count > 0:
+                centre = centre / wp.float64(count)
+                reach = wp.float64(0.0)
+                for k in range(first, last):
+                    m = tree_sphere[w, k]
+                    if m[3] > wp.float64(-1.0e308):
+                        reach = wp.max(reach, wp.length(wp.vec3d(m[0], m[1], m[2]) - centre) + m[3])
+            node_sphere[w, node] = wp.vec4d(centre[0], centre[1], centre[2], reach)
+        level = level // 2
+        size = size * 2
+
+
+def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
+    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (the
+    spheres in that order (W, n, 4) as centre and radius, the nodes' (W, 2L, 4) in heap order: node k
+    has children 2k and 2k + 1, leaf j is node L + j and holds members [j LEAF, (j+1) LEAF))."""
+    nworld, n = order.shape
+    nleaf = tree_leaves(n)
+    tree_sphere = np.empty((nworld, n, 4))
+    node_sphere = np.zeros((nworld, 2 * nleaf, 4))
+    node_sphere[..., 3] = -1.0
+    launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
+                  [tree_sphere, node_sphere], wp.get_device("cpu"), threads=1)
+    return tree_sphere, node_sphere

@@ -1,0 +1,294 @@
+"""Ray/geom intersection for every geom type mj_ray casts against: one intersection function and one
+normal function per geom type, all with one signature, generic over float32 and float64:
+
+    ray_<type>(o, u, length, limit, pos, rot, size, data, assets) -> (t, part)
+    normal_<type>(o, u, t, pos, rot, size, part, data, assets) -> unit world-frame normal
+
+``o`` is the ray's origin, ``u`` its unit direction and ``length`` = |vec| (mj_ray's thresholds are
+on the unscaled direction), all in the cast's recentred world frame; ``pos`` the geom's centre in that
+frame and ``rot`` its orientation with the local axes as rows (``geom_xmat`` transposed); ``size`` is
+``geom_size``; ``data`` indexes the triangle sets in ``assets`` (meshes and height fields); ``limit``
+is the nearest hit so far (triangle sets search no farther). ``t`` is the distance along ``u`` or
+``+inf`` on a miss; ``part`` says which face, cap or triangle was hit, for the normal. The rules are
+mj_ray's (MuJoCo 4.0.1); the formulations are the ones that stay accurate in float32 (README,
+"Numerics"). Quadric roots use the geometric discriminant and the stable root; faces are tested as
+mj_ray tests them, the strictly nearer one winning, in mj_ray's order.
+
+:data:`RAYS` and :data:`NORMALS` map each geom type to its functions (the kernel factory dispatches on
+them); :data:`METHODS` holds the intersection methods a Scene may name, each a set of replacements
+for :data:`RAYS` (``"stable"``: none); :func:`register_method` adds one (the benchmark's textbook
+sphere).
+"""
+
+from typing import Any
+
+import warp as wp
+
+from .bvh import hfield_cells, hfield_triangle, ray_triangles, triangle_normal
+from .primitives import box_face, box_face_normal, nearest_root, quadric_roots, ray_box_local, roundoff, slab_entry, \
+    slab_inverse, sphere_distance, sphere_gap_distance, to_local, to_world
+from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, \
+    GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL
+
+
+@wp.func
+def ray_plane(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """One-sided: only rays against local +z hit; size[0], size[1] > 0 bound it (edges inclusive)."""
+    zero = type(length)(0.0)
+    inf = type(length)(wp.inf)
+    w = pos - o  # subtract first: the Hesse form n.o - dist loses digits far from the origin
+    nu = wp.dot(rot[2], u)
+    t = wp.dot(rot[2], w) / nu
+    x = wp.abs(t * wp.dot(rot[0], u) - wp.dot(rot[0], w))
+    y = wp.abs(t * wp.dot(rot[1], u) - wp.dot(rot[1], w))
+    inside = (size[0] <= zero or x <= size[0]) and (size[1] <= zero or y <= size[1])
+    return wp.where(nu * length <= -type(length)(MJ_MINVAL) and t >= zero and t < inf and inside, t, inf), int(0)
+
+
+@wp.func
+def normal_plane(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    return rot[2]
+
+
+@wp.func
+def ray_sphere(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    return sphere_distance(o, u, pos, size[0]), int(0)
+
+
+@wp.func
+def ray_sphere_gap(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The sphere with its gap (see :func:`.primitives.sphere_gap_distance`), which the kernel passes
+    in geom_size's unused second slot: size = (radius, gap, 0)."""
+    return sphere_gap_distance(o, u, pos, size[0], size[1]), int(0)
+
+
+@wp.func
+def normal_sphere(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    return wp.normalize((o - pos) + t * u)
+
+
+@wp.func
+def ray_capsule(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The side's nearest root within |z| <= half-length, and each cap's roots beyond it."""
+    zero = type(length)(0.0)
+    lo, lu = to_local(o, u, pos, rot)
+    r = size[0]
+    h = size[1]
+    real, s0, s1 = quadric_roots(wp.vector(lo[0], lo[1], zero), wp.vector(lu[0], lu[1], zero), r, length)
+    side = nearest_root(real, s0, s1)
+    seam = roundoff(r) * wp.max(wp.length(lo), wp.max(r, h))  # the parts overlap by the rounding
+    t = wp.where(wp.abs(lo[2] + side * lu[2]) <= h + seam, side, type(length)(wp.inf))
+    for cap in range(2):
+        z = type(length)(2 * cap - 1) * h  # bottom, then top
+        real, c0, c1 = quadric_roots(lo - wp.vector(zero, zero, z), lu, r, length)
+        for root in range(2):
+            c = wp.where(root == 0, c0, c1)
+            z_hit = lo[2] + c * lu[2]
+            beyond = wp.where(cap == 1, z_hit >= h - seam, z_hit <= -h + seam)
+            if real and c >= zero and beyond and c < t:
+                t = c
+    return t, int(0)
+
+
+@wp.func
+def normal_capsule(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    lo, lu = to_local(o, u, pos, rot)
+    p = lo + t * lu
+    return to_world(rot, wp.normalize(p - wp.vector(type(t)(0.0), type(t)(0.0), wp.clamp(p[2], -size[1], size[1]))))
+
+
+@wp.func
+def ray_ellipsoid(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """Scaled to the unit sphere, per axis (exact in relative terms, however flat)."""
+    lo, lu = to_local(o, u, pos, rot)
+    f = wp.cw_div(lo, size)
+    d = wp.cw_div(lu, size)
+    real, t0, t1 = quadric_roots(f, d, type(length)(1.0), length)
+    return nearest_root(real, t0, t1), int(0)
+
+
+@wp.func
+def normal_ellipsoid(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    lo, lu = to_local(o, u, pos, rot)
+    p = lo + t * lu
+    return to_world(rot, wp.normalize(wp.cw_div(wp.cw_div(p, size), size)))
+
+
+@wp.func
+def ray_cylinder(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The caps (bottom, top; within the radius, inclusive), then the side's nearest root within
+    |z| <= half-length. part: -1 bottom, 1 top, 0 side."""
+    zero = type(length)(0.0)
+    lo, lu = to_local(o, u, pos, rot)
+    r = size[0]
+    t = type(length)(wp.inf)
+    part = int(0)
+    slack = roundoff(r)
+    seam = slack * wp.max(wp.length(lo), wp.max(r, size[1]))  # the parts overlap by the rounding
+    for cap in range(2):
+        side = type(length)(2 * cap - 1)
+        sol = box_face(lo, lu, length, wp.vector(r, r, size[1]), 2, side, slack)  # the cap's plane, then its disc:
+        x = lo[0] + sol * lu[0]
+        y = lo[1] + sol * lu[1]
+        if sol < t and wp.sqrt(x * x + y * y) <= r + seam:
+            t = sol
+            part = 2 * cap - 1
+    real, s0, s1 = quadric_roots(wp.vector(lo[0], lo[1], zero), wp.vector(lu[0], lu[1], zero), r, length)
+    sol = nearest_root(real, s0, s1)
+    if sol < t and wp.abs(lo[2] + sol * lu[2]) <= size[1] + seam:
+        t = sol
+        part = 0
+    return t, part
+
+
+@wp.func
+def normal_cylinder(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    zero = type(t)(0.0)
+    lo, lu = to_local(o, u, pos, rot)
+    p = lo + t * lu
+    n = wp.where(part == 0, wp.normalize(wp.vector(p[0], p[1], zero)), wp.vector(zero, zero, type(t)(part)))
+    return to_world(rot, n)
+
+
+@wp.func
+def ray_box(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    lo, lu = to_local(o, u, pos, rot)
+    return ray_box_local(lo, lu, length, size, roundoff(length))
+
+
+@wp.func
+def normal_box(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    return to_world(rot, box_face_normal(part, u))
+
+
+@wp.func
+def ray_mesh(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The mesh's own triangles, two-sided; part: the face. Only for a ray that meets the box of
+    half-sizes ``geom_size``, as mj_ray tests first (a vertex may stand out of it by a rounding, or far
+    where a size shrank at run time); a flat box holds no mesh."""
+    zero = type(length)(0.0)
+    lo, lu = to_local(o, u, pos, rot)
+    if (slab_entry(lo, slab_inverse(lu), -size, size) == type(length)(wp.inf) or size[0] <= zero or size[1] <= zero
+            or size[2] <= zero):
+        return type(length)(wp.inf), int(-1)
+    return ray_triangles(lo, lu, limit, data, assets)
+
+
+@wp.func
+def normal_mesh(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    return to_world(rot, triangle_normal(assets, data, part))
+
+
+@wp.func
+def hfield_side_profile(assets: Any, data: int, face: int, p: Any) -> Any:
+    """Elevation (in [0, 1]) of the terrain's edge on box face ``face`` (x-, x+, y-, y+) above the point
+    p, linear between the edge's samples."""
+    hs = assets.hfield_size[data]
+    shape = assets.hfield_shape[data]
+    nrow = shape[0]
+    ncol = shape[1]
+    two = type(p[0])(2.0)
+    along_x = face >= 2  # faces y-, y+ run along x
+    n = wp.where(along_x, ncol, nrow)
+    s = wp.where(along_x, (p[0] + hs[0]) / (two * hs[0] / type(two)(ncol - 1)),
+                 (p[1] + hs[1]) / (two * hs[1] / type(two)(nrow - 1)))
+    k = wp.clamp(int(wp.floor(s)), 0, n - 2)
+    edge = wp.where(face == 0, 0, wp.where(face == 1, ncol - 1, wp.where(face == 2, 0, (nrow - 1) * ncol)))
+    step = wp.where(along_x, 1, ncol)
+    z0 = assets.hfield_data[shape[2] + edge + k * step]
+    z1 = assets.hfield_data[shape[2] + edge + (k + 1) * step]
+    return z0 * (type(two)(k + 1) - s) + z1 * (s - type(two)(k))
+
+
+@wp.func
+def hfield_top_cells(lo: Any, lu: Any, t_top: Any, length: Any, top_o: Any, top_half: Any, shape: wp.vec3i,
+                     hs: Any) -> wp.vec4i:
+    """The cells mj_ray tests for a ray that enters the top box at t_top: a rectangle of them under the
+    ray's segment in the top box, one cell wider (columns [0], [1], rows [2], [3])."""
+    zero = type(length)(0.0)
+    slack = roundoff(length)
+    leave = t_top
+    for f in range(6):
+        sol = box_face(top_o, lu, length, top_half, f // 2, type(length)(2 * (f % 2) - 1), slack)
+        if sol < type(length)(wp.inf):
+            leave = wp.max(leave, sol)
+    s0 = wp.where(leave > t_top, t_top, zero)
+    s1 = wp.where(leave > t_top, leave, t_top)
+    dx = type(length)(2.0) * hs[0] / type(length)(shape[1] - 1)
+    dy = type(length)(2.0) * hs[1] / type(length)(shape[0] - 1)
+    x0 = (lo[0] + s0 * lu[0] + hs[0]) / dx
+    x1 = (lo[0] + s1 * lu[0] + hs[0]) / dx
+    y0 = (lo[1] + s0 * lu[1] + hs[1]) / dy
+    y1 = (lo[1] + s1 * lu[1] + hs[1]) / dy
+    return wp.vec4i(wp.max(0, int(wp.floor(wp.min(x0, x1))) - 1), wp.min(shape[1] - 1, int(wp.ceil(wp.max(x0, x1))) + 1),
+                    wp.max(0, int(wp.floor(wp.min(y0, y1))) - 1), wp.min(shape[0] - 1, int(wp.ceil(wp.max(y0, y1))) + 1))
+
+
+@wp.func
+def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """mj_ray's height field: the base box (z in [-base, 0]), then, if the ray meets the top box (z in
+    [0, top]), its triangles and the top box's sides where the point lies below the edge's profile.
+    part: a triangle (>= 0), or -1 - box face (base box, or a side of the top box)."""
+    zero = type(length)(0.0)
+    half = type(length)(0.5)
+    slack = roundoff(length)
+    lo, lu = to_local(o, u, pos, rot)
+    hs = assets.hfield_size[data]
+    base = half * hs[3]
+    t, bface = ray_box_local(lo + wp.vector(zero, zero, base), lu, length, wp.vector(hs[0], hs[1], base), slack)
+    part = -1 - bface
+    top = half * hs[2]
+    top_half = wp.vector(hs[0], hs[1], top)
+    top_o = lo - wp.vector(zero, zero, top)
+    t_top, top_face = ray_box_local(top_o, lu, length, top_half, slack)
+    if t_top < type(length)(wp.inf):
+        # a triangle raised past the top (a sample above 1) is hit only in the cells mj_ray tests
+        cells = hfield_top_cells(lo, lu, t_top, length, top_o, top_half, assets.hfield_shape[data], hs)
+        tt, face = hfield_cells(lo, lu, wp.min(t, limit), data, assets, cells)
+        if tt < t:
+            t = tt
+            part = face
+        for f in range(4):
+            sol = box_face(top_o, lu, length, top_half, f // 2, type(length)(2 * (f % 2) - 1), slack)
+            if sol < t:
+                p = lo + sol * lu
+                # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
+                seam = slack * wp.max(wp.max(wp.length(lo), sol), hs[2])
+                if p[2] < hs[2] * hfield_side_profile(assets, data, f, p) + seam:
+                    t = sol
+                    part = -1 - f
+    return t, part
+
+
+@wp.func
+def normal_hfield(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    n = type(u)()
+    if part >= 0:
+        v0, v1, v2 = hfield_triangle(assets, data, part)
+        n = wp.normalize(wp.cross(v0 - v2, v1 - v2))
+    else:
+        n = box_face_normal(-1 - part, u)
+    return to_world(rot, n)
+
+
+RAYS: dict[int, wp.Function] = {
+    GEOM_PLANE: ray_plane, GEOM_SPHERE: ray_sphere, GEOM_CAPSULE: ray_capsule, GEOM_ELLIPSOID: ray_ellipsoid,
+    GEOM_CYLINDER: ray_cylinder, GEOM_BOX: ray_box, GEOM_MESH: ray_mesh, GEOM_HFIELD: ray_hfield}
+NORMALS: dict[int, wp.Function] = {
+    GEOM_PLANE: normal_plane, GEOM_SPHERE: normal_sphere, GEOM_CAPSULE: normal_capsule,
+    GEOM_ELLIPSOID: normal_ellipsoid, GEOM_CYLINDER: normal_cylinder, GEOM_BOX: normal_box, GEOM_MESH: normal_mesh,
+    GEOM_HFIELD: normal_hfield}
+assert RAYS.keys() == NORMALS.keys() == GEOM_TYPES.keys()
+
+METHODS: dict[str, dict[int, wp.Function]] = {"stable": {}}
+
+
+def register_method(name: str, rays: dict[int, wp.Function]) -> None:
+    """Make ``Scene(method=name)`` cast with ``rays`` (geom type -> a function of ``ray_<type>``'s
+    signature) in place of :data:`RAYS`' functions for those types."""
+    if name in METHODS and METHODS[name] is not rays:
+        raise ValueError(f"method {name!r} is registered already")
+    unknown = set(rays) - set(RAYS)
+    if unknown:
+        raise ValueError(f"register_method: unknown geom types {sorted(unknown)}")
+    METHODS[name] = rays

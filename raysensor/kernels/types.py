@@ -1,0 +1,60 @@
+"""The constants every kernel module shares: MuJoCo's geom-type ids and the registry of the types
+raysensor casts against, mj_ray's thresholds, the precisions and the tile sizes."""
+
+from typing import Callable, NamedTuple
+
+import mujoco
+import numpy as np
+import warp as wp
+
+PRECISIONS = {"float32": (wp.float32, np.float32), "float64": (wp.float64, np.float64)}
+
+# mj_ray rejects a face (plane, box slab, cylinder cap) unless vec's component along its normal
+# exceeds mjMINVAL, and a quadric whose leading coefficient is below it.
+MJ_MINVAL = 1e-15
+
+GEOM_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+GEOM_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
+GEOM_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+GEOM_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+GEOM_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+GEOM_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+GEOM_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+GEOM_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
+
+
+class GeomType(NamedTuple):
+    name: str
+    bounded: bool  # False: tested by every ray (planes); True: culled by a bounding sphere
+    # host: bounding-sphere radius about geom_xpos from geom_size (n, 3) and each geom's triangle-set
+    # radius (n,) (meshes and height fields; 0 for the others)
+    rbound: Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+GEOM_TYPES: dict[int, GeomType] = {
+    GEOM_PLANE: GeomType("plane", False, lambda s, r: np.full(len(s), np.inf)),
+    GEOM_SPHERE: GeomType("sphere", True, lambda s, r: s[:, 0]),
+    GEOM_CAPSULE: GeomType("capsule", True, lambda s, r: s[:, 0] + s[:, 1]),
+    GEOM_ELLIPSOID: GeomType("ellipsoid", True, lambda s, r: s.max(axis=1)),
+    GEOM_CYLINDER: GeomType("cylinder", True, lambda s, r: np.hypot(s[:, 0], s[:, 1])),
+    GEOM_BOX: GeomType("box", True, lambda s, r: np.linalg.norm(s, axis=1)),
+    GEOM_MESH: GeomType("mesh", True, lambda s, r: r),
+    GEOM_HFIELD: GeomType("hfield", True, lambda s, r: r),
+}
+
+
+def geom_name(geom_type: int) -> str:
+    return mujoco.mjtGeom(geom_type).name.removeprefix("mjGEOM_").lower()
+
+
+# Tile sizes. The cast: TILE rays per thread (lanes); 32 beat 16 and 64 on a 640x480 camera at 10-1000
+# spheres. An image's tile can be a block of TILE pixels, whose rays make a narrower cone than a row's:
+# it culls better in images narrower than BLOCKS_BELOW_WIDTH (in wider ones the rows' loads cost more).
+# The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
+TILE = 32
+TILE_COLS, TILE_ROWS = 8, 4
+BLOCKS_BELOW_WIDTH = 320
+EFFECTS_TILE = 16  # rays per thread of the effects kernel
+LEAF = 4  # geoms per leaf of the culling tree
+CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geoms testing all in lanes is faster
+LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
