@@ -11,8 +11,8 @@ import warp as wp
 
 from .assets import spread_bits
 from .launch import launch_sliced
-from .primitives import BOX_PAD, inverse, plane_distance, ray_basis, refines_in_plane, slab_entry, slab_grow, \
-    slab_inverse, triangle_distance
+from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis, slab_entry, slab_grow, slab_inverse, \
+    triangle_distance
 from .types import LEAF, LEAF_TRIANGLES, TILE
 
 stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
@@ -78,7 +78,7 @@ def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
         if depth > 0:
             depth -= 1
             node = stack[depth]
-    if refines_in_plane(limit) and face >= 0:
+    if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
         v0, v1, v2 = triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)
     return t, face
@@ -173,7 +173,7 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
         if depth > 0:
             depth -= 1
             node = stack[depth]
-    if refines_in_plane(zero):
+    if is_float64(zero):  # the distance from the hit face's plane, which rounds less
         for l in range(TILE):
             if face[l] >= 0:
                 v0, v1, v2 = triangle(assets, data, face[l])
@@ -263,7 +263,7 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
             qj = wp.where(q % 2 == 0, 1 - near_j, near_j)
             stack[depth] = ((k + 1) << 26) | ((2 * i + qi) << 13) | (2 * j + qj)
             depth += 1
-    if refines_in_plane(limit) and face >= 0:
+    if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
         v0, v1, v2 = hfield_triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)
     return t, face

@@ -1,7 +1,7 @@
 """The math the geom functions share: quadric roots, box faces and slab tests, the frame change, the
 watertight triangle test. Every function is generic over float32 and float64 (``typing.Any``
 arguments; ``type(x)(c)`` is the constant c in x's precision); the constants that depend on the
-precision come from the overloads :func:`unit_roundoff`, :func:`tiny` and :func:`refines_in_plane`.
+precision come from the overloaded :func:`unit_roundoff` (:func:`is_float64` tells them apart).
 """
 
 from typing import Any
@@ -42,26 +42,15 @@ def roundoff(x: Any) -> Any:
 
 
 @wp.func
-def tiny(x: wp.float32) -> wp.float32:
+def is_float64(x: Any) -> bool:
+    """True in float64 (whose unit of rounding is below float32's)."""
+    return unit_roundoff(x) < type(x)(UNIT_ROUNDOFF_32)
+
+
+@wp.func
+def tiny(x: Any) -> Any:
     """A direction component taken for a zero one (slab tests): small, its inverse still finite."""
-    return wp.float32(TINY_32)
-
-
-@wp.func
-def tiny(x: wp.float64) -> wp.float64:  # noqa: F811 (the float64 overload)
-    return wp.float64(TINY_64)
-
-
-@wp.func
-def refines_in_plane(x: wp.float32) -> bool:
-    """Is a triangle's hit distance taken again from its plane (:func:`plane_distance`)? In float64 only,
-    whose tolerance is tight."""
-    return False
-
-
-@wp.func
-def refines_in_plane(x: wp.float64) -> bool:  # noqa: F811 (the float64 overload)
-    return True
+    return wp.where(is_float64(x), type(x)(TINY_64), type(x)(TINY_32))
 
 
 @wp.func
@@ -277,7 +266,7 @@ def triangle_distance(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, e1x:
 @wp.func
 def plane_distance(lo: Any, lu: Any, t: Any, v0: Any, v1: Any, v2: Any) -> Any:
     """The distance to the plane of the triangle hit at t (by :func:`triangle_distance`), which rounds
-    less (taken in float64, see :func:`refines_in_plane`), unless the face grazes the ray."""
+    less (taken in float64 only, whose tolerance is tight), unless the face grazes the ray."""
     n = wp.cross(v0 - v2, v1 - v2)
     cos = wp.dot(n, lu)
     d = wp.dot(n, v2 - lo) / cos
