@@ -24,7 +24,7 @@ does not use is not compiled in. Warp caches compiled kernels on disk.
 
 import functools
 import typing
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import warp as wp
 
@@ -35,6 +35,52 @@ from .geoms import METHODS, NORMALS, RAYS, ray_sphere_gap
 from .primitives import slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
     PRECISIONS, TILE, TILE_COLS, TILE_ROWS
+
+
+# Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
+# far beyond the rounding of the cone test, so a geom that can be hit is never culled.
+CULL_SLACK = 1e-4
+CULL_GROW = 1.0 + 1e-4
+
+
+@wp.func
+def lane_pixel(tile: int, l: int, image_width: int) -> wp.vec2i:
+    """(row, column) of lane l of an image's tile."""
+    across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
+    ty = tile // across
+    return wp.vec2i(ty * wp.static(TILE_ROWS) + l // wp.static(TILE_COLS),
+                    (tile - ty * across) * wp.static(TILE_COLS) + l % wp.static(TILE_COLS))
+
+
+@wp.func
+def lane_ray(tile: int, l: int, nray: int, image_width: int) -> int:
+    """The ray of lane l; lanes past the last ray (or the image's edge) repeat a ray inside."""
+    if image_width > 0:
+        rc = lane_pixel(tile, l, image_width)
+        return wp.min(rc[0], nray // image_width - 1) * image_width + wp.min(rc[1], image_width - 1)
+    return wp.min(tile * wp.static(TILE) + l, nray - 1)
+
+
+@wp.func
+def cone_may_hit(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any, c: Any, r: Any) -> bool:
+    """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?
+
+    Such a ray, moved to start at oc, touches the sphere (c, r + rho); that sphere must then reach
+    the cone (apex oc, axis, half-angle b): its centre lies within r + rho of the cone's surface.
+    False for a non-finite sphere (a diverged pose): such a geom is never hit, as in mj_ray."""
+    zero = type(r)(0.0)
+    grow = type(r)(CULL_GROW)
+    d = c - oc
+    p = wp.dot(d, axis)  # along the axis
+    q = wp.length(d - p * axis)  # from the axis (from the vector: no cancellation)
+    reach = (r + rho) * grow + type(r)(CULL_SLACK) * (wp.abs(p) + q)
+    if not (wp.max(wp.abs(p), q) - reach <= far * grow):  # beyond every lane's nearest hit so far
+        return False
+    if cos_b <= zero:  # a cone wider than a half-space: no culling
+        return True
+    if p * cos_b + q * sin_b >= zero:  # nearest point of the cone is on its side
+        return q * cos_b - p * sin_b <= reach
+    return p * p + q * q <= reach * reach  # nearest point is the apex
 
 
 def _dispatch(funcs: dict, types: tuple):
@@ -201,50 +247,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     lanes = wp.types.vector(TILE, scalar)
     lanes_int = wp.types.vector(TILE, wp.int32)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
-    quat = wp.types.quaternion(scalar)
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / TILE)
     minval = scalar(MJ_MINVAL)
-    # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
-    # far beyond the rounding of the cone test, so a geom that can be hit is never culled.
-    cos_slack = scalar(1e-4)
-    grow = scalar(1.0 + 1e-4)
-
-    @wp.func
-    def lane_pixel(tile: int, l: int, image_width: int) -> wp.vec2i:
-        """(row, column) of lane l of an image's tile."""
-        across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
-        ty = tile // across
-        return wp.vec2i(ty * wp.static(TILE_ROWS) + l // wp.static(TILE_COLS),
-                        (tile - ty * across) * wp.static(TILE_COLS) + l % wp.static(TILE_COLS))
-
-    @wp.func
-    def lane_ray(tile: int, l: int, nray: int, image_width: int) -> int:
-        """The ray of lane l; lanes past the last ray (or the image's edge) repeat a ray inside."""
-        if image_width > 0:
-            rc = lane_pixel(tile, l, image_width)
-            return wp.min(rc[0], nray // image_width - 1) * image_width + wp.min(rc[1], image_width - 1)
-        return wp.min(tile * wp.static(TILE) + l, nray - 1)
-
-    @wp.func
-    def cone_may_hit(axis: vec3, cos_b: scalar, sin_b: scalar, oc: vec3, rho: scalar, far: scalar, c: vec3,
-                     r: scalar) -> bool:
-        """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?
-
-        Such a ray, moved to start at oc, touches the sphere (c, r + rho); that sphere must then reach
-        the cone (apex oc, axis, half-angle b): its centre lies within r + rho of the cone's surface.
-        False for a non-finite sphere (a diverged pose): such a geom is never hit, as in mj_ray."""
-        d = c - oc
-        p = wp.dot(d, axis)  # along the axis
-        q = wp.length(d - p * axis)  # from the axis (from the vector: no cancellation)
-        reach = (r + rho) * grow + cos_slack * (wp.abs(p) + q)
-        if not (wp.max(wp.abs(p), q) - reach <= far * grow):  # beyond every lane's nearest hit so far
-            return False
-        if cos_b <= zero:  # a cone wider than a half-space: no culling
-            return True
-        if p * cos_b + q * sin_b >= zero:  # nearest point of the cone is on its side
-            return q * cos_b - p * sin_b <= reach
-        return p * p + q * q <= reach * reach  # nearest point is the apex
 
     @wp.func
     def pose_at(data: S.Data, w: int, j: int, ref: wp.vec3d, tau: scalar):
