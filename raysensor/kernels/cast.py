@@ -209,7 +209,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False) -> wp.Kernel:
     """The ray-cast kernel ``cast(model, data, rays, readout, out, start, stride)`` (structs of
     :func:`cast_structs`) for one scene shape (see module docstring): ``types`` are the geom types
-    present (sorted). ``cull=False`` tests every geom (the reference for the culling);
+    present (sorted); ``method`` names the ray functions' replacements in :data:`.geoms.METHODS`
+    (``"stable"``: none). ``cull=False`` tests every geom (the reference for the culling);
     ``count_tests=True`` also writes the number of ray-geom tests each tile ran into
     ``out.tests[tile]`` (for the benchmark); ``exclude_per_ray=True`` skips, for each ray, the geoms of
     the body ``rays.bodyexclude[ray]`` (as mj_ray's bodyexclude, one per ray); ``moving=True`` poses

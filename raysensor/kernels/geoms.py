@@ -286,7 +286,7 @@ METHODS: dict[str, dict[int, wp.Function]] = {"stable": {}}
 def register_method(name: str, rays: dict[int, wp.Function]) -> None:
     """Make ``Scene(method=name)`` cast with ``rays`` (geom type -> a function of ``ray_<type>``'s
     signature) in place of :data:`RAYS`' functions for those types."""
-    if name in METHODS and METHODS[name] is not rays:
+    if name in METHODS:
         raise ValueError(f"method {name!r} is registered already")
     unknown = set(rays) - set(RAYS)
     if unknown:
