@@ -8,11 +8,11 @@ from typing import NamedTuple
 import numpy as np
 import warp as wp
 
-from ..cast import BLOCKS_BELOW_WIDTH, tile_count
 from ..checks import check_directions, check_threads
-from ..effects import params_struct
-from ..intersect import GEOM_MESH
-from ..launch import launch_sliced
+from ..kernels.cast import tile_count
+from ..kernels.effects import params_struct
+from ..kernels.launch import launch_sliced
+from ..kernels.types import BLOCKS_BELOW_WIDTH, GEOM_MESH
 from .poses import Poses
 from .tables import Geometry, GeomTable
 
@@ -47,7 +47,7 @@ class Readings(NamedTuple):
 def image_blocks(table: GeomTable, image_width: int) -> int:
     """The kernel's block width for rays that are an image ``image_width`` wide (0: not an image): the
     width where blocks help, only where the kernel culls and in narrow images (see
-    cast.BLOCKS_BELOW_WIDTH), else 0 (runs of rays)."""
+    kernels.types.BLOCKS_BELOW_WIDTH), else 0 (runs of rays)."""
     blocks = GEOM_MESH in table.types or (table.cull and image_width < BLOCKS_BELOW_WIDTH)
     return image_width if blocks else 0
 

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from ..cast import morton_order, refit_tree
+from ..kernels.bvh import morton_order, refit_tree
 from ..guards import warn
 from .tables import Geometry, GeomTable
 
@@ -24,7 +24,7 @@ class Poses(NamedTuple):
     xpos_end: np.ndarray | None  # with two states: (W, n, 3)
     clipped: bool  # some geom has mj_ray's bounding-sphere test (see Geometry.shape)
     spheres: tuple | None  # the spheres' centres (W, k, 3), radii (k,), squared radii (k,) or (W, k): -inf moving
-    model: object  # the kernel's Model struct (cast.cast_structs) for the model's sizes then
+    model: object  # the kernel's Model struct (kernels.cast.cast_structs) for the model's sizes then
     data: dict  # the kernel's Data fields (numpy arrays): poses and culling tree
 
 
@@ -59,7 +59,7 @@ class Posing:
         if ends is not None:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
-            a.setflags(write=False)  # a state's arrays never change: casts bind each once (launch._Slot)
+            a.setflags(write=False)  # a state's arrays never change: casts bind each once (kernels.launch._Slot)
         return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped, self.spheres(table, xpos, xpos_end),
                      shape.model, state)
 

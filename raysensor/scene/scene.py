@@ -9,7 +9,8 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
-from ..cast import METHODS, tile_count
+from ..kernels.cast import tile_count
+from ..kernels.geoms import METHODS
 from ..checks import (as_float_array, check_bodyexclude, check_device, check_directions, check_geomgroup,
                       check_image_width, check_precision, check_ray_bodies, check_threads, check_time)
 from ..guards import RebuildOnLoad, same_model, warn
@@ -42,7 +43,8 @@ class Scene(RebuildOnLoad):
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if method not in METHODS:
-            raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+            raise ValueError(f"method must be one of {list(METHODS)}, got {method!r} (benchmark-only methods such as "
+                             "'textbook' are registered by importing raysensor.bench)")
         self.model = model
         self.precision = check_precision(precision)
         self.device = check_device(device)

@@ -11,11 +11,10 @@ import mujoco
 import numpy as np
 import warp as wp
 
-from ..assets import TriangleSets
-from ..cast import CULL_ABOVE, cast_structs, ray_kernel
 from ..checks import NGROUP
-from ..intersect import GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, geom_funcs, geom_name
-from ..launch import PRECISIONS
+from ..kernels.assets import TriangleSets, assets_struct
+from ..kernels.cast import cast_structs, ray_kernel
+from ..kernels.types import CULL_ABOVE, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, PRECISIONS, geom_name
 
 
 def geom_mask(model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1) -> np.ndarray:
@@ -87,7 +86,7 @@ class GeomTable:
     def kernel(self, geometry: "Geometry", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
                segmented: bool = False) -> wp.Kernel:
-        """The cast kernel for this table and these options (see :func:`raysensor.cast.ray_kernel`),
+        """The cast kernel for this table and these options (see :func:`raysensor.kernels.cast.ray_kernel`),
         compiled and loaded once."""
         key = (self.cull, geometry.tests is not None, exclude_per_ray, moving, clipped, sphere_gap, effects, segmented)
         kernel = self._kernels.get(key)
@@ -112,7 +111,7 @@ class Geometry:
         self.precision, self.device, self.method = precision, device, method
         self.scalar, self.np_dtype = PRECISIONS[precision]
         self.structs = cast_structs(precision)
-        self.sets = TriangleSets(model, geom_funcs(self.scalar).assets, self.scalar, device)
+        self.sets = TriangleSets(model, assets_struct(self.scalar), self.scalar, device)
         self.tests = None  # the benchmark's per-tile test counts (see bench.common.geom_tests_per_ray)
         self._tables: dict[bytes, GeomTable] = {}
         self._shapes: dict[GeomTable, Shape] = {}
@@ -149,7 +148,7 @@ class Geometry:
             of = np.flatnonzero(types == t)
             own[of] = GEOM_TYPES[t].rbound(size[of], set_radius[of])
         # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray's line misses (see
-        # intersect.within_rbound): a geom grown at run time without its rbound is clipped by it, so it
+        # kernels.primitives.within_rbound): a geom grown at run time without its rbound is clipped by it, so it
         # needs the test (cut); a geom inside its rbound passes it wherever it is hit
         rb = model.geom_rbound[ids]
         cut = np.where((rb > 0) & (rb < own), rb, -1.0)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..effects import Status, prepare, split_motion
 from ..guards import RebuildOnLoad
-from ..launch import PRECISIONS
+from ..kernels.types import PRECISIONS
 from ..mount import Mount
 from ..checks import check_vector, object_id
 from ..scene import Scene

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from ..effects import Effects, MotionDistortion, select_worlds, world_indices
-from ..launch import PRECISIONS
+from ..kernels.types import PRECISIONS
 from ..mount import MountedSensor
 from ..scene import RayHits, Readings
 from .rays import sweep_poses, sweep_rays
