@@ -85,6 +85,18 @@ def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
 
 
 @wp.func
+def nearer(d: Any, f: int, limit: Any, t: Any, face: int):
+    """A lane's nearest triangle (t, face) after triangle ``f`` at distance ``d``: taken if nearer than
+    ``limit`` or tied with it, ties to the lowest face (as mj_ray scans them); an empty slot (f < 0)
+    changes nothing."""
+    better = f >= 0 and d <= limit and (d < t or (d == t and f < face))
+    return wp.where(better, d, t), wp.where(better, f, face)
+
+
+assert LEAF_TRIANGLES == 4, "ray_triangles_tile writes out a leaf's four triangles"
+
+
+@wp.func
 def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, limit: Any, data: int, assets: Any):
     """:func:`ray_triangles` for the ``TILE`` rays of a tile at once (origins and unit directions per
     lane, in the set's frame, as lane vectors): (t, face) per lane. The lanes walk the BVH together: a
@@ -145,20 +157,30 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
             reached += wp.where(enter <= leave * grow and enter <= wp.min(t[l], limit[l]), 1, 0)
         if reached > 0:
             if node >= nleaf:
-                first = slots + node * wp.static(LEAF_TRIANGLES)
-                for k in range(first, first + wp.static(LEAF_TRIANGLES)):
-                    f = assets.bvh_tri_face[k]
-                    if f < 0:
-                        continue
-                    v0 = assets.bvh_tri[3 * k]
-                    v1 = assets.bvh_tri[3 * k + 1]
-                    v2 = assets.bvh_tri[3 * k + 2]
-                    for l in range(TILE):
-                        d = triangle_distance(ox[l], oy[l], oz[l], ux[l], uy[l], uz[l], e1x[l], e1y[l], e1z[l],
-                                              e2x[l], e2y[l], e2z[l], v0, v1, v2)
-                        better = d <= limit[l] and (d < t[l] or (d == t[l] and f < face[l]))
-                        t[l] = wp.where(better, d, t[l])
-                        face[l] = wp.where(better, f, face[l])
+                # the leaf's triangles, written out, so that each lane's nearest stays in registers
+                # across them (a loop over them stored it back after each triangle)
+                k = slots + node * wp.static(LEAF_TRIANGLES)
+                f0 = assets.bvh_tri_face[k]
+                f1 = assets.bvh_tri_face[k + 1]
+                f2 = assets.bvh_tri_face[k + 2]
+                f3 = assets.bvh_tri_face[k + 3]
+                a0, b0, c0 = assets.bvh_tri[3 * k], assets.bvh_tri[3 * k + 1], assets.bvh_tri[3 * k + 2]
+                a1, b1, c1 = assets.bvh_tri[3 * k + 3], assets.bvh_tri[3 * k + 4], assets.bvh_tri[3 * k + 5]
+                a2, b2, c2 = assets.bvh_tri[3 * k + 6], assets.bvh_tri[3 * k + 7], assets.bvh_tri[3 * k + 8]
+                a3, b3, c3 = assets.bvh_tri[3 * k + 9], assets.bvh_tri[3 * k + 10], assets.bvh_tri[3 * k + 11]
+                for l in range(TILE):
+                    o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
+                    p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
+                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0), f0,
+                                    limit[l], t[l], face[l])
+                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1), f1,
+                                    limit[l], bt, bf)
+                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2), f2,
+                                    limit[l], bt, bf)
+                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3), f3,
+                                    limit[l], bt, bf)
+                    t[l] = bt
+                    face[l] = bf
             else:
                 near = 2 * node
                 c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]

@@ -459,6 +459,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         best_geom[l] = bg
                         best_part[l] = bp
                     continue
+                # the answers go to new lanes: stored back over the lanes they select from, they were
+                # compiled to masked stores, which cost sphere frames a few percent here
+                new_best = lanes()
+                new_geom = lanes_int()
+                new_part = lanes_int()
                 for l in range(TILE):
                     if wp.static(moving):  # this ray's geom pose
                         p, r = pose_at(data, w, j, tau[l])
@@ -466,9 +471,12 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                                        p, r, size, data_id, assets)
                     bt, bg, bp = settle(t, part, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), p, cut,
                                         skip_body[l], body, g, best[l], best_geom[l], best_part[l])
-                    best[l] = bt
-                    best_geom[l] = bg
-                    best_part[l] = bp
+                    new_best[l] = bt
+                    new_geom[l] = bg
+                    new_part[l] = bp
+                best = new_best
+                best_geom = new_geom
+                best_part = new_part
             if wp.static(cull and has_bounded):
                 if last > first:
                     far = best[0]
