@@ -29,6 +29,7 @@ def triangle(assets: Any, data: int, face: int):
 
 @wp.func
 def triangle_normal(assets: Any, data: int, face: int) -> Any:
+    """Unit normal of face ``face`` of set ``data`` by its winding (not turned toward the ray, as mj_ray)."""
     v0, v1, v2 = triangle(assets, data, face)
     return wp.normalize(wp.cross(v0 - v2, v1 - v2))  # mj_ray's: by winding, not toward the ray
 

@@ -47,11 +47,13 @@ def ray_plane(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size:
 
 @wp.func
 def normal_plane(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The plane's local +z axis (only rays against it hit)."""
     return rot[2]
 
 
 @wp.func
 def ray_sphere(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The sphere of radius size[0] about pos: its nearest root by mj_ray's rule."""
     return sphere_distance(o, u, pos, size[0]), int(0)
 
 
@@ -64,6 +66,7 @@ def ray_sphere_gap(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, 
 
 @wp.func
 def normal_sphere(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """Outward, from the centre through the hit point."""
     return wp.normalize((o - pos) + t * u)
 
 
@@ -92,6 +95,7 @@ def ray_capsule(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, siz
 
 @wp.func
 def normal_capsule(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """Outward, from the nearest point of the axis segment through the hit point."""
     lo, lu = to_local(o, u, pos, rot)
     p = lo + t * lu
     return to_world(rot, wp.normalize(p - wp.vector(type(t)(0.0), type(t)(0.0), wp.clamp(p[2], -size[1], size[1]))))
@@ -109,6 +113,7 @@ def ray_ellipsoid(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, s
 
 @wp.func
 def normal_ellipsoid(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The gradient of the ellipsoid's equation at the hit point, outward."""
     lo, lu = to_local(o, u, pos, rot)
     p = lo + t * lu
     return to_world(rot, wp.normalize(wp.cw_div(wp.cw_div(p, size), size)))
@@ -143,6 +148,7 @@ def ray_cylinder(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, si
 
 @wp.func
 def normal_cylinder(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The cap's axis (part -1, 1) or the side's radial direction (part 0)."""
     zero = type(t)(0.0)
     lo, lu = to_local(o, u, pos, rot)
     p = lo + t * lu
@@ -152,12 +158,14 @@ def normal_cylinder(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part:
 
 @wp.func
 def ray_box(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """The box of half-sizes ``size``: its first nearest face in mj_ray's order; part: the face."""
     lo, lu = to_local(o, u, pos, rot)
     return ray_box_local(lo, lu, length, size, roundoff(length))
 
 
 @wp.func
 def normal_box(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The hit face's outward normal."""
     return to_world(rot, box_face_normal(part, u))
 
 
@@ -176,6 +184,7 @@ def ray_mesh(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: 
 
 @wp.func
 def normal_mesh(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The hit triangle's normal by its winding, as mj_ray reports it."""
     return to_world(rot, triangle_normal(assets, data, part))
 
 
@@ -262,6 +271,7 @@ def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size
 
 @wp.func
 def normal_hfield(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
+    """The hit triangle's normal (up), or the hit box face's."""
     n = type(u)()
     if part >= 0:
         v0, v1, v2 = hfield_triangle(assets, data, part)

@@ -147,6 +147,7 @@ def to_local(o: Any, u: Any, pos: Any, rot: Any):
 
 @wp.func
 def to_world(rot: Any, n: Any) -> Any:
+    """A local direction n in the world frame (rot: local axes as rows)."""
     return wp.transpose(rot) * n
 
 

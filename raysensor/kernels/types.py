@@ -24,6 +24,8 @@ GEOM_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 
 
 class GeomType(NamedTuple):
+    """What the kernel factory needs to know of a MuJoCo geom type."""
+
     name: str
     bounded: bool  # False: tested by every ray (planes); True: culled by a bounding sphere
     # host: bounding-sphere radius about geom_xpos from geom_size (n, 3) and each geom's triangle-set
@@ -44,6 +46,7 @@ GEOM_TYPES: dict[int, GeomType] = {
 
 
 def geom_name(geom_type: int) -> str:
+    """MuJoCo's name of a geom type, lower case: "sphere", "hfield"."""
     return mujoco.mjtGeom(geom_type).name.removeprefix("mjGEOM_").lower()
 
 
