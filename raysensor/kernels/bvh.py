@@ -307,7 +307,7 @@ def morton_order(pos: np.ndarray) -> np.ndarray:
 
 def tree_leaves(n: int) -> int:
     """Leaves of the culling tree over n geoms: a power of two, LEAF geoms each."""
-    return 1 << max(0, int(np.ceil(np.log2(max(1, -(-n // LEAF))))))
+    return 1 << (max(1, -(-n // LEAF)) - 1).bit_length()
 
 
 @wp.kernel(enable_backward=False)
@@ -349,12 +349,14 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
 
 
 def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
-    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n);
-    -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
+    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n) or
+    (1, n) for all; -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
     (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos (W, 2L, 3) and node_radius
     (W, 2L), the nodes' in heap order: node k has children 2k and 2k + 1, leaf j is node L + j and
     holds members [j LEAF, (j+1) LEAF))."""
     nworld, n = order.shape
+    if radius.shape != (nworld, n):  # one row for every world
+        radius = np.broadcast_to(radius, (nworld, n))
     nleaf = tree_leaves(n)
     tree_pos, tree_radius = np.empty((nworld, n, 3)), np.empty((nworld, n))
     node_pos, node_radius = np.zeros((nworld, 2 * nleaf, 3)), np.full((nworld, 2 * nleaf), -1.0)

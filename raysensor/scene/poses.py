@@ -103,15 +103,21 @@ class Posing:
             return cached[2]
         # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
         # a geom with a non-finite pose is left out of the tree (radius -inf)
-        radius = np.broadcast_to(rbound[k0:], pos.shape[:2])
+        radius = rbound[k0:][None]  # (1, nb): the same for every world
         centre = pos
         if move is not None:
             radius, centre = radius + np.linalg.norm(move, axis=-1) / 2, pos + move / 2
         if finite is not None:
             ok = finite[:, k0:]
             radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
-        order = morton_order(centre) if fresh else cached[0]
-        tree = (order + np.int32(k0), *refit_tree(order, centre, radius))
+        if fresh:
+            order = morton_order(centre)
+            tree_geom = order + np.int32(k0)
+            for a in (order, tree_geom):
+                a.setflags(write=False)  # kept: launches bind them once (kernels.launch._Slot)
+        else:
+            order, tree_geom = cached[0], cached[2][0]
+        tree = (tree_geom, *refit_tree(order, centre, radius))
         self._trees[table] = (order, key, tree)
         return tree
 
