@@ -221,3 +221,10 @@ def test_livox_bad_input():
         patterns.livox("avia").frame(1.5)
     with pytest.raises(ValueError, match="frame must be >= 0"):
         patterns.livox("avia").frame(-1)
+
+
+def test_patterns_import_by_their_module_path():
+    import raysensor
+    from raysensor.patterns import vlp16
+
+    assert vlp16 is raysensor.patterns.vlp16
