@@ -16,8 +16,9 @@ raysensor recentres; n = mj_ray's normal at the hit, cos = |n . d|):
   |n . (o - p)| <= 4 u S (origin on a plane),
   |n . d| <= 8 u (ray parallel to a plane) and within the distance bound of a finite plane's edge;
   for the other types, where mj_ray's own answer for that geom changes when the ray is moved by
-  the band's width (4 u S plus the distance bound; mj_ray's rounding counted 16 times for meshes and
-  height fields, whose triangle test is not watertight) across or along itself: edges, corners,
+  the band's width (4 u S plus the distance bound, plus mj_ray's 4 u |f|^2 / r on curved surfaces;
+  mj_ray's rounding counted 16 times for meshes and height fields, whose triangle test is not
+  watertight) across or along itself: edges, corners,
   rims, silhouettes and origins on the surface, found by probing mj_ray rather than by formula; and
   where our hit on a mesh lies within that width of one of its edges or vertices and mj_ray misses;
 * two different geoms may be reported where their distances agree within the bound (near ties).
@@ -218,7 +219,10 @@ class _Geometry:
             # rounding, so triangle sets are probed at 16 of them.
             ref = 16 * U64 if self.model.geom_type[g] in (GEOM_MESH, GEOM_HFIELD) else U64
             across_bound = bound[i] * self.cos[i] if np.isfinite(bound[i]) else 0.0
-            width = np.sqrt(2) * (4 * (eps + ref) * max(self.S[i], t[i]) + min(across_bound, bound[i]))
+            # mj_ray's quadrics (b^2 - ac) place a curved surface only to about |f|^2 u / r, and the
+            # seams between its parts (a capsule's caps and side) open by as much
+            quadric = 4 * U64 * self.f[i] ** 2 / self.rho[i] if np.isfinite(self.rho[i]) else 0.0
+            width = np.sqrt(2) * (4 * (eps + ref) * max(self.S[i], t[i]) + min(across_bound, bound[i]) + quadric)
             e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(u, e1)

@@ -74,7 +74,7 @@ def plane_rays(model, data, g: int, rng: np.random.Generator, n: int):
 
 
 def scenes():
-    for seed in (0, 1):
+    for seed in (0, 1, 3, 4):
         yield random_geom_scene(seed)
     model = all_types_model()
     data = mujoco.MjData(model)
