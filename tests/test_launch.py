@@ -160,3 +160,21 @@ def test_frames_cast_in_one_launch_equal_each_cast_alone():
             assert type(g) is type(alone)
             for a, b in zip(g, alone):
                 assert np.array_equal(a, b, equal_nan=True), k
+
+
+def test_a_read_only_view_of_edited_rays_is_read_again(world):
+    """Only arrays that own their memory and are read-only (a state's) are bound once: a read-only
+    view of the caller's rays still sees the caller's edits."""
+    model, data = world
+    scene = rs.Scene(model)
+    scene.update(data)
+    pnt, rays = np.array([0.0, 0.0, 1.5]), _rays(40, 0)
+    view = rays.view()
+    view.flags.writeable = False
+    xmat = np.eye(3)
+    first = scene.cast_frame(pnt, xmat, view)
+    rays[:] = _rays(40, 1)  # the same view object, new rays behind it
+    second = scene.cast_frame(pnt, xmat, view)
+    ref = mj_ray_reference(model, data, np.broadcast_to(pnt, rays.shape), rays)
+    np.testing.assert_array_equal(second.geomid, ref.geomid)
+    assert not np.array_equal(first.geomid, second.geomid)

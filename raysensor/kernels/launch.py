@@ -52,13 +52,14 @@ class _Slot:
 
     def bind(self, value) -> np.ndarray | None:
         """Pass ``value``; for a numpy array, the host array the kernel reads or writes (its staging
-        buffer, or its own memory). A read-only array passed again is taken as unchanged."""
+        buffer, or its own memory). A read-only array that owns its memory, passed again, is taken as
+        unchanged (a state's arrays: they are never edited)."""
         if value is self.held:
             return None
         if type(value) is np.ndarray:
             held = self.held
             if isinstance(held, np.ndarray) and held.shape == value.shape:
-                if value is not self._source or value.flags.writeable:
+                if value is not self._source or value.flags.writeable or value.base is not None:
                     np.copyto(held, value, casting="unsafe")
                     self._source = value
                 return held

@@ -54,8 +54,8 @@ class Posing:
         if finite is not None:
             self._warn_nonfinite(ids[~finite.all(axis=0)])
         tree_geom, tree_pos, tree_radius, node_pos, node_radius = self.tree(table, xpos, xpos_end, shape.own, finite)
-        state = dict(geom_xpos=xpos, geom_rot=np.swapaxes(xmat, -1, -2), tree_geom=tree_geom, tree_pos=tree_pos,
-                     tree_radius=tree_radius, node_pos=node_pos, node_radius=node_radius)
+        state = dict(geom_xpos=xpos, geom_rot=np.ascontiguousarray(np.swapaxes(xmat, -1, -2)), tree_geom=tree_geom,
+                     tree_pos=tree_pos, tree_radius=tree_radius, node_pos=node_pos, node_radius=node_radius)
         if ends is not None:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
