@@ -100,7 +100,6 @@ class _Recorded:
                                    for name, var in t.vars.items()})
             else:
                 self.slots.append(_Slot(t, functools.partial(self._set, i), device))
-        self.dicts = [None] * len(values)  # the dict each struct argument was last bound from
         self.device = device
 
     def _set(self, i: int, value) -> None:
@@ -111,9 +110,6 @@ class _Recorded:
         staged_out = []
         for i, v in enumerate([*inputs, *outputs]):
             slot, output = self.slots[i], i >= len(inputs)
-            if type(v) is dict and v is self.dicts[i]:
-                continue
-            self.dicts[i] = v if type(v) is dict and not output else None
             pairs = [(slot[name], field) for name, field in v.items()] if type(v) is dict else [(slot, v)]
             for s, value in pairs:
                 if output and type(value) is np.ndarray and not self.device.is_cpu:
@@ -144,8 +140,7 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
 
     Arguments may be wp.arrays, numbers, structs, on the CPU numpy arrays (the kernel reads them, or
     writes them where they are outputs), and for a struct argument a dict of its fields, each one of
-    these (a field left out keeps what it held: give every field the kernel reads; an input dict
-    passed again, the same object, is taken as unchanged: never edit one after passing it). Launches are
+    these (a field left out keeps what it held: give every field the kernel reads). Launches are
     recorded once per shape and thread and replayed: only arguments that changed are packed again (a
     wp.array or struct that is another object — so a struct must not be edited after it is first
     passed — a number of another value); small numpy arrays go through staging buffers bound once

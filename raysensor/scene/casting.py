@@ -77,13 +77,10 @@ def run(geometry: Geometry, state: Poses, origins, per_world: bool, per_ray: boo
     dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
     status = None if fx is None else np.empty(R, np.uint8)
     intensity = None if fx is None or not fx.intensity else np.empty(R, dt)
-    if R and launch(geometry, state, ref, rel, origins.shape[1] if per_world else 0, 1 if per_ray else 0, dirs,
-                    vec_wstride, rot, rot_wstride, ray_body, ray_time, nray, image_width, dist, geomid, normal,
-                    threads, readings, status, intensity):
-        # the kernel flagged a bad ray: find it on the host for the message
-        check_directions(dirs)
-        raise ValueError(f"vec exceeds the {geometry.precision} range (|vec| must be below ~1e19 in float32); "
-                         "use precision='float64'")
+    if R:
+        launch(geometry, state, ref, rel, origins.shape[1] if per_world else 0, 1 if per_ray else 0, dirs, vec_wstride,
+               rot, rot_wstride, ray_body, ray_time, nray, image_width, dist, geomid, normal, threads, readings, status,
+               intensity)
     hits = RayHits(dist.reshape(out_shape), geomid.reshape(out_shape), normal.reshape(*out_shape, 3))
     if fx is None:
         return hits
@@ -93,8 +90,9 @@ def run(geometry: Geometry, state: Poses, origins, per_world: bool, per_ray: boo
 
 def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstride, dirs, vec_wstride, rot,
            rot_wstride, ray_body, ray_time, nray, image_width, dist, geomid, normal, threads, readings=None,
-           status=None, intensity=None, segments=None) -> bool:
-    """Run the kernel into the given host arrays; True if it found a zero or non-finite ``vec``.
+           status=None, intensity=None, segments=None) -> None:
+    """Run the kernel into the given host arrays; ValueError naming the first zero or non-finite
+    ``vec`` (or one beyond the precision's range) if the kernel flagged one.
     ``segments``: (seg_tile, seg_ray, seg_width) of a segmented cast of one world's state (see
     :meth:`Scene.cast_frames`): the state's geometry is cast once per segment, about its ``ref``."""
     dev, s = geometry.device, geometry.scalar
@@ -138,7 +136,10 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
         for name, arr in out.items():
             if hosts.get(name) is not None:
                 hosts[name][...] = arr.numpy()
-    return bool(bad[0])
+    if bad[0]:  # the kernel flagged a bad ray: find it on the host for the message
+        check_directions(dirs)
+        raise ValueError(f"vec exceeds the {geometry.precision} range (|vec| must be below ~1e19 in float32); "
+                         "use precision='float64'")
 
 
 def recentred(state: Poses, ref: np.ndarray, segmented: bool) -> dict:

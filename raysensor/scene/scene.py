@@ -11,7 +11,7 @@ import numpy as np
 
 from ..kernels.cast import tile_count
 from ..kernels.geoms import METHODS
-from ..checks import (as_float_array, check_bodyexclude, check_device, check_directions, check_geomgroup,
+from ..checks import (as_float_array, check_bodyexclude, check_device, check_geomgroup,
                       check_image_width, check_precision, check_ray_bodies, check_threads, check_time)
 from ..guards import RebuildOnLoad, same_model, warn
 from .casting import RayHits, Readings, image_blocks, launch, run
@@ -194,8 +194,8 @@ class Scene(RebuildOnLoad):
         origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
         vec_wstride = N if (state.batched and vec.ndim == 3) else 0
         return run(self.geometry, state, origins, per_world, per_ray, vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N,
-                         out_shape, threads, check_ray_bodies(self.model, bodyexclude, N),
-                         check_time(state.xpos_end is not None, time, N))
+                   out_shape, threads, check_ray_bodies(self.model, bodyexclude, N),
+                   check_time(state.xpos_end is not None, time, N))
 
     def cast_frame(self, pos, xmat, vec, *, bodyexclude=None, time=None, image_width: int | None = None,
                    threads: int | None = None, poses: Poses | None = None) -> RayHits:
@@ -276,13 +276,10 @@ class Scene(RebuildOnLoad):
         fused = [e for e in effects if e is not None]
         status = np.empty(R if fused else 0, np.uint8)
         intensity = np.empty(R if any(e[0].intensity for e in fused) else 0, dt)
-        if R and launch(self.geometry, state, ref, np.zeros((len(ref), 3)), 1, 0, flat, 0, np.stack(rot), 1, ray_body, None,
-                              0, 0, dist, geomid, normal, threads, effects if fused else None,
-                              status if fused else None, intensity if len(intensity) else None,
-                              segments=(seg_tile, seg_ray, np.array(widths, np.int32))):
-            check_directions(flat)
-            raise ValueError(f"vec exceeds the {self.precision} range (|vec| must be below ~1e19 in float32); "
-                             "use precision='float64'")
+        if R:
+            launch(self.geometry, state, ref, np.zeros((len(ref), 3)), 1, 0, flat, 0, np.stack(rot), 1, ray_body, None,
+                   0, 0, dist, geomid, normal, threads, effects if fused else None, status if fused else None,
+                   intensity if len(intensity) else None, segments=(seg_tile, seg_ray, np.array(widths, np.int32)))
         out = []
         for (a, b), e in zip(zip(seg_ray[:-1], seg_ray[1:]), effects):
             hits = RayHits(dist[a:b], geomid[a:b], normal[a:b])
@@ -304,9 +301,9 @@ class Scene(RebuildOnLoad):
             raise ValueError(f"xmat must have shape {(*lead, 9)} or {(*lead, 3, 3)}, got {xmat.shape}")
         N = vec.shape[0]
         blocks = image_blocks(state.table, check_image_width(image_width, N, "image_width"))
-        return run(self.geometry, state, pos.reshape(-1, 1, 3), True, False, vec, 0, xmat.reshape(-1, 3, 3), 1, N, (*lead, N),
-                         threads, check_ray_bodies(self.model, bodyexclude, N), check_time(state.xpos_end is not None, time, N), blocks,
-                         readings)
+        return run(self.geometry, state, pos.reshape(-1, 1, 3), True, False, vec, 0, xmat.reshape(-1, 3, 3), 1, N,
+                   (*lead, N), threads, check_ray_bodies(self.model, bodyexclude, N),
+                   check_time(state.xpos_end is not None, time, N), blocks, readings)
 
     def _state(self, poses: Poses | None) -> Poses:
         state = self._poses if poses is None else poses
