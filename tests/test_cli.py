@@ -87,7 +87,12 @@ def test_installed_versions_meet_the_declared_floors():
     import mujoco
     import warp
 
-    declared = dict(re.findall(r'"([\w-]+)>=([\d.]+)"', (ROOT / "pyproject.toml").read_text()))
+    text = (ROOT / "pyproject.toml").read_text()
+    declared = dict(re.findall(r'"([\w-]+)>=([\d.]+)', text))
+    ceilings = dict(re.findall(r'"([\w-]+)>=[\d.]+,<([\d.]+)"', text))
     for name, version in (("mujoco", mujoco.__version__), ("warp-lang", warp.config.version)):
         floor = tuple(int(x) for x in declared[name].split("."))
         assert tuple(int(x) for x in version.split(".")[:len(floor)]) >= floor, (name, version)
+        if name in ceilings:
+            ceiling = tuple(int(x) for x in ceilings[name].split("."))
+            assert tuple(int(x) for x in version.split(".")[:len(ceiling)]) < ceiling, (name, version)

@@ -10,7 +10,8 @@ PAGES = ["README.md", *(f"docs/{name}.md" for name in
                         ("scene", "sensors", "effects", "loop", "mjcf", "cli", "semantics", "numerics", "benchmarks"))]
 
 
-def test_python_blocks_run_in_order():
+def test_python_blocks_run_in_order(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the files the blocks write
     namespace = {}
     blocks = [(page, text, block) for page in PAGES for text in [(ROOT / page).read_text()]
               for block in re.finditer(r"```python\n(.*?)```", text, re.S)]
