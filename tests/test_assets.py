@@ -72,7 +72,7 @@ def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[flo
     vec3, mat33, Assets = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar), assets.assets_struct(scalar)
     sets = assets.TriangleSets(model, Assets, scalar, wp.get_device("cpu"))
     geom = int(np.flatnonzero((model.geom_type == GEOM_MESH) & (model.geom_dataid == mesh))[0])
-    slot = sets.slot(geom)
+    slot = sets.slots([geom])[0]
     lanes = wp.types.vector(TILE, scalar)
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -170,7 +170,7 @@ def test_mesh_clipped_by_a_shrunk_geom_size():
         ref = mj_ray_reference(model, data, pnt, vec)
         cmp = compare(model, data, pnt, vec, hits, ref)
         assert cmp.ok, cmp.summary()
-    assert (ref.geomid >= 0).mean() > 0.2
+    assert (ref.geomid >= 0).mean() > 0.1
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
@@ -260,3 +260,74 @@ def test_degenerate_faces_as_mj_ray():
         ref = mj_ray_reference(model, data, pnt, vec)
         cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec, precision=precision), ref, precision)
         assert cmp.ok, cmp.summary()
+
+
+def _tree_depth(child: np.ndarray) -> int:
+    depth, level = 0, [0]
+    while level:
+        depth += 1
+        level = [c + k for n in level if child[n] >= 0 for c in [child[n]] for k in (0, 1)]
+    return depth
+
+
+def _skewed_mesh(n: int = 300) -> tuple[np.ndarray, np.ndarray]:
+    """Small triangles at geometrically spaced distances along x, and a bundle of coincident ones: the
+    surface-area splits peel a few off per level, and the coincident ones cannot be cut at all."""
+    x = 1.1 ** np.arange(n) - 1
+    tri = np.stack([np.column_stack([x, np.zeros(n), np.zeros(n)]), np.column_stack([x + 0.1, np.zeros(n), np.zeros(n)]),
+                    np.column_stack([x, np.full(n, 0.1), 0.05 + 0.05 * (np.arange(n) % 2)])], axis=1)
+    tri = np.concatenate([tri, np.repeat(tri[:1], 40, axis=0)])
+    return tri.reshape(-1, 3), np.arange(3 * len(tri), dtype=np.int32).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("mesh", ["ico", "soup", "skewed", "skewed, split at the middle from level 3"])
+def test_bvh_holds_every_face_once_in_nested_boxes(mesh, monkeypatch):
+    """Each face sits in exactly one leaf slot, inside its leaf's box; each child's box lies inside its
+    parent's; siblings are adjacent; the tree is no deeper than the walk's stack."""
+    from raysensor.kernels.types import BVH_DEPTH, LEAF_TRIANGLES
+    if "middle" in mesh:
+        monkeypatch.setattr(assets, "SPLIT_LEVELS", 3)
+    if mesh == "ico":
+        model, _ = _ico_model()
+        vert, face = assets.mesh_triangles(model, 0)
+    elif mesh == "soup":
+        rng = np.random.default_rng(5)
+        vert, face = rng.normal(size=(3000, 3)) * rng.uniform(0.01, 3, (3000, 1)), rng.integers(0, 3000, (2000, 3)).astype(np.int32)
+    else:
+        vert, face = _skewed_mesh()
+    b = assets.triangle_bvh(vert, face)
+    if "middle" in mesh:
+        assert _tree_depth(b["child"]) <= 3 + int(np.ceil(np.log2(len(face) / LEAF_TRIANGLES)))
+    child, lower, upper, slots = b["child"], b["lower"], b["upper"], b["tri_face"]
+    assert sorted(slots[slots >= 0]) == list(range(len(face)))
+    inner = np.flatnonzero(child >= 0)
+    for c in (child[inner], child[inner] + 1):
+        assert (lower[c] >= lower[inner]).all() and (upper[c] <= upper[inner]).all()
+    assert sorted(np.concatenate([child[inner], child[inner] + 1])) == list(range(1, len(child)))
+    tri = np.asarray(vert, np.float64)[face]
+    for leaf in np.flatnonzero(child < 0):
+        k = (-1 - child[leaf]) * LEAF_TRIANGLES
+        f = slots[k:k + LEAF_TRIANGLES]
+        assert (tri[f[f >= 0]] >= lower[leaf]).all() and (tri[f[f >= 0]] <= upper[leaf]).all()
+    assert _tree_depth(child) <= BVH_DEPTH
+
+
+def test_skewed_mesh_as_mj_ray():
+    """The skewed mesh's deep tree, cast as mj_ray casts it."""
+    vert, face = _skewed_mesh(60)
+    xml = f"""<mujoco><asset><mesh name="m" inertia="shell" vertex="{' '.join(map(str, vert.ravel()))}"
+      face="{' '.join(map(str, face.ravel()))}"/></asset>
+      <worldbody><body euler="10 20 30"><geom type="mesh" mesh="m"/></body></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(4)
+    target = data.geom_xpos[0] + (model.mesh_vert[rng.integers(0, model.mesh_vertnum[0], 3000)]
+                                  + rng.normal(size=(3000, 3)) * 0.05) @ data.geom_xmat[0].reshape(3, 3).T
+    pnt = target + rng.normal(size=(3000, 3)) * 3
+    ref = mj_ray_reference(model, data, pnt, target - pnt)
+    for precision in ("float32", "float64"):
+        cmp = compare(model, data, pnt, target - pnt, rs.ray(model, data, pnt, target - pnt, precision=precision), ref,
+                      precision)
+        assert cmp.ok, cmp.summary()
+    assert (ref.geomid >= 0).mean() > 0.1

@@ -51,7 +51,7 @@ def cast_geom(model, data, g: int, pnt, vec, precision: str, ray_fn=None) -> Ray
     vec3, mat33 = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar)
     gt = int(model.geom_type[g])
     sets = TriangleSets(model, assets_struct(scalar), scalar, wp.get_device("cpu"))
-    slot = sets.slot(g) if model.geom_dataid[g] >= 0 else -1
+    slot = sets.slots([g])[0] if model.geom_dataid[g] >= 0 else -1
     n = len(vec)
     dist, normal = wp.zeros(n, dtype=scalar), wp.zeros(n, dtype=vec3)
     rot = data.geom_xmat[g].reshape(3, 3).T  # rows: the local axes

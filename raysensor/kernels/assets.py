@@ -17,7 +17,10 @@ import numpy as np
 import warp as wp
 
 from .primitives import BOX_PAD
-from .types import GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+
+BINS = 16  # candidate split planes per axis of a node, in the binned surface-area build
+SPLIT_LEVELS = 32  # below this depth a node is split at its middle triangle: depth stays under BVH_DEPTH
 
 
 @functools.cache
@@ -29,11 +32,11 @@ def assets_struct(scalar: type) -> type:
     class Assets:
         """Triangle sets (one per mesh asset, one per height field), in their geom's local frame."""
 
-        bvh_nleaf: wp.array(dtype=wp.int32)  # per set: leaves of its BVH (see triangle_bvh)
-        bvh_node_adr: wp.array(dtype=wp.int32)  # per set: its node 0 in bvh_lower / bvh_upper
+        bvh_node_adr: wp.array(dtype=wp.int32)  # per set: its root in bvh_lower / bvh_upper / bvh_child
         bvh_tri_adr: wp.array(dtype=wp.int32)  # per set: its first triangle slot in bvh_tri_face
-        bvh_lower: wp.array(dtype=vec3)  # node boxes, heap order
+        bvh_lower: wp.array(dtype=vec3)  # node boxes (see triangle_bvh)
         bvh_upper: wp.array(dtype=vec3)
+        bvh_child: wp.array(dtype=wp.int32)  # an inner node's first child (in its set), a leaf's -1 - leaf
         bvh_tri: wp.array(dtype=vec3)  # three vertices per triangle slot, in tree order
         bvh_tri_face: wp.array(dtype=wp.int32)  # the slot's face in its set, -1 empty
         face_adr: wp.array(dtype=wp.int32)  # per set: its first face in ``face``
@@ -78,57 +81,152 @@ def hfield_pyramid(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 
+def box_area(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Surface area of boxes (..., 3); 0 for an empty one (lower > upper)."""
+    d = np.maximum(upper - lower, 0.0)
+    return 2.0 * (d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0])
+
+
+def sah_splits(centre: np.ndarray, low: np.ndarray, high: np.ndarray, seg: np.ndarray, nseg: int):
+    """The binned surface-area split of each of ``nseg`` nodes, whose triangles (centroids ``centre``,
+    boxes ``low``/``high``, node ``seg``, grouped by node) are cut by a plane between bins of their
+    centroids: (per triangle, whether it goes to the first child; per node, whether a cut was found).
+    A child's cost is its area times its leaves (of LEAF_TRIANGLES triangles, as the walk tests them)."""
+    count = np.bincount(seg, minlength=nseg)
+    nbin = BINS
+    first = np.cumsum(count) - count
+    cmin, cmax = np.minimum.reduceat(centre, first), np.maximum.reduceat(centre, first)
+    extent = cmax - cmin
+    scale = np.where(extent > 0, nbin / np.where(extent > 0, extent, 1.0), 0.0)
+    bins = np.minimum(((centre - cmin[seg]) * scale[seg]).astype(np.int64), nbin - 1)  # (n, 3)
+    best_cost = np.full(nseg, np.inf)
+    best_axis = np.zeros(nseg, np.int64)
+    best_bin = np.zeros(nseg, np.int64)
+    for axis in range(3):
+        key = bins[:, axis] * nseg + seg  # bin-major, so that the sweeps below run along the first axis
+        n = np.bincount(key, minlength=nbin * nseg).reshape(nbin, nseg)
+        lo = np.full((nbin * nseg, 3), np.inf)
+        hi = np.full((nbin * nseg, 3), -np.inf)
+        for k in range(3):
+            np.minimum.at(lo[:, k], key, low[:, k])
+            np.maximum.at(hi[:, k], key, high[:, k])
+        lo, hi = lo.reshape(nbin, nseg, 3), hi.reshape(nbin, nseg, 3)
+        left = box_area(np.minimum.accumulate(lo, axis=0), np.maximum.accumulate(hi, axis=0))[:-1]
+        right = box_area(np.minimum.accumulate(lo[::-1], axis=0), np.maximum.accumulate(hi[::-1], axis=0))[-2::-1]
+        nleft = np.cumsum(n, axis=0)[:-1]
+        nright = count - nleft
+        cost = np.where((nleft > 0) & (nright > 0), left * -(-nleft // LEAF_TRIANGLES) + right * -(-nright // LEAF_TRIANGLES),
+                        np.inf)
+        split = np.argmin(cost, axis=0)
+        c = cost[split, np.arange(nseg)]
+        better = c < best_cost
+        best_cost[better], best_axis[better], best_bin[better] = c[better], axis, split[better] + 1
+    goes_first = bins[np.arange(len(seg)), best_axis[seg]] < best_bin[seg]
+    return goes_first, np.isfinite(best_cost)
+
+
 def triangle_bvh(vert: np.ndarray, face: np.ndarray) -> dict:
-    """A BVH over one triangle set (in its geom's frame): the triangles sorted along a Morton curve of
-    their centroids into leaves of ``LEAF_TRIANGLES``, a complete binary tree over the leaves in heap
-    order (node k has children 2k and 2k + 1; leaf j is node L + j of L leaves, a power of two).
+    """The BVH of one triangle set: :func:`triangle_bvhs` of it alone."""
+    return triangle_bvhs([(vert, face)])[0]
 
-    Returns node boxes ``lower``/``upper`` (2L, 3) (node 0 unused; an empty node has lower > upper),
-    the sorted triangles' vertices ``tri`` (L LEAF_TRIANGLES, 3, 3) and their face ids ``tri_face``
-    (-1: an empty slot) and ``nleaf``.
+
+def triangle_bvhs(sets: list[tuple[np.ndarray, np.ndarray]]) -> list[dict]:
+    """A BVH over each triangle set (vertices (V, 3), faces (F, 3), in its geom's frame), built top down
+    by binned surface-area splits (:func:`sah_splits`) until each leaf holds at most ``LEAF_TRIANGLES``
+    triangles; all sets at once, a level of every tree per step. In each tree node 0 is the root; an
+    inner node's children are nodes ``child`` and ``child + 1``; a leaf has ``child = -1 - j`` and its
+    triangles in slots [j LEAF_TRIANGLES, (j + 1) LEAF_TRIANGLES).
+
+    Returns per set: node boxes ``lower``/``upper`` (N, 3) (padded by BOX_PAD of the set's size; an
+    empty set's root is a point no ray reaches), ``child`` (N,), the slots' triangle vertices ``tri``
+    (S, 3, 3) and face ids ``tri_face`` (S,) (-1: an empty slot).
     """
-    tri = vert[face].astype(np.float64)  # (F, 3, 3)
-    nface = len(face)
-    centre = tri.mean(axis=1)
-    lo, hi = centre.min(axis=0, initial=np.inf), centre.max(axis=0, initial=-np.inf)
-    # one scale for all axes, so that the top splits cut a long mesh across its length
-    cells = ((centre - lo) / max(float((hi - lo).max(initial=0.0)), 1e-300) * 1023).astype(np.uint64)
-    order = np.argsort(spread_bits(cells[:, 0]) | spread_bits(cells[:, 1]) << np.uint64(1)
-                       | spread_bits(cells[:, 2]) << np.uint64(2), kind="stable")
-    nleaf = 1 << max(0, int(np.ceil(np.log2(max(1, -(-nface // LEAF_TRIANGLES))))))
-    slots = nleaf * LEAF_TRIANGLES
-    tri_face = np.full(slots, -1, np.int32)
-    tri_face[:nface] = order
-    sorted_tri = np.zeros((slots, 3, 3))
-    sorted_tri[:nface] = tri[order]
-    pad = BOX_PAD * max(float(np.abs(tri).max(initial=0.0)), 1e-30)
-    low = np.full((slots, 3), np.inf)
-    high = np.full((slots, 3), -np.inf)
-    low[:nface], high[:nface] = sorted_tri[:nface].min(axis=1) - pad, sorted_tri[:nface].max(axis=1) + pad
-    lower, upper = np.zeros((2 * nleaf, 3)), np.zeros((2 * nleaf, 3))
-    low, high = low.reshape(nleaf, LEAF_TRIANGLES, 3).min(axis=1), high.reshape(nleaf, LEAF_TRIANGLES, 3).max(axis=1)
-    level = nleaf
-    while level >= 1:
-        lower[level:2 * level], upper[level:2 * level] = low, high
-        level //= 2
-        if level:
-            low, high = low.reshape(level, 2, 3).min(axis=1), high.reshape(level, 2, 3).max(axis=1)
-    empty = ~(lower <= upper).all(axis=1)
-    lower[empty] = upper[empty] = 1e30  # a point no ray reaches
-    return {"lower": lower, "upper": upper, "tri": sorted_tri, "tri_face": tri_face, "nleaf": nleaf}
+    tri = np.concatenate([np.asarray(v, np.float64)[f].reshape(-1, 3, 3) for v, f in sets])  # every set's
+    nface = np.array([len(f) for _, f in sets])
+    face_adr = np.cumsum(nface) - nface
+    low, high, centre = tri.min(axis=1), tri.max(axis=1), tri.mean(axis=1)
+    pad = BOX_PAD * np.maximum(np.array([np.abs(tri[a:a + n]).max(initial=0.0) for a, n in zip(face_adr, nface)]), 1e-30)
+    nmax = len(sets) + 2 * len(tri)
+    lower, upper = np.full((nmax, 3), 1e30), np.full((nmax, 3), 1e30)
+    child = np.full(nmax, -1, np.int64)
+    node_owner = np.zeros(nmax, np.int64)
+    node_owner[:len(sets)] = np.arange(len(sets))
+    leaf_owner, slot_leaf, slot_rank, slot_face = [], [], [], []  # each leaf's set, and its triangles
+    members = np.arange(len(tri))  # the triangles of the nodes being split, grouped by node
+    nodes, count = np.arange(len(sets)), nface.copy()  # those nodes
+    nnode, nleaf, depth = len(sets), 0, 0
+    while len(nodes):
+        depth += 1
+        first = np.cumsum(count) - count
+        seg = np.repeat(np.arange(len(nodes)), count)
+        rank = np.arange(len(members)) - first[seg]
+        full = count > 0
+        node_pad = pad[node_owner[nodes[full]]][:, None]
+        lower[nodes[full]] = np.minimum.reduceat(low[members], first[full]) - node_pad
+        upper[nodes[full]] = np.maximum.reduceat(high[members], first[full]) + node_pad
+        leaf = count <= LEAF_TRIANGLES
+        leaf_id = nleaf + np.cumsum(leaf) - 1
+        child[nodes[leaf]] = -1 - leaf_id[leaf]
+        leaf_owner.append(node_owner[nodes[leaf]])
+        in_leaf = leaf[seg]
+        slot_leaf.append(leaf_id[seg[in_leaf]])
+        slot_rank.append(rank[in_leaf])
+        slot_face.append(members[in_leaf])
+        nleaf += int(leaf.sum())
+        inner = ~leaf
+        keep = ~in_leaf
+        members, seg, rank = members[keep], np.cumsum(inner)[seg[keep]] - 1, rank[keep]
+        nodes, count = nodes[inner], count[inner]
+        if not len(nodes):
+            break
+        if depth < SPLIT_LEVELS:
+            goes_first, cut = sah_splits(centre[members], low[members], high[members], seg, len(nodes))
+            goes_first = np.where(cut[seg], goes_first, rank < count[seg] // 2)
+        else:
+            goes_first = rank < count[seg] // 2
+        nfirst = np.bincount(seg, weights=goes_first, minlength=len(nodes)).astype(np.int64)
+        members = members[np.argsort(seg * 2 + ~goes_first, kind="stable")]
+        child[nodes] = nnode + 2 * np.arange(len(nodes))
+        children = np.stack([child[nodes], child[nodes] + 1], axis=1).ravel()
+        node_owner[children] = np.repeat(node_owner[nodes], 2)
+        nodes, count = children, np.stack([nfirst, count - nfirst], axis=1).ravel()
+        nnode += len(nodes)
+    assert depth <= BVH_DEPTH, depth
+    return _split_by_set(sets, tri, face_adr, lower[:nnode], upper[:nnode], child[:nnode],
+                         node_owner[:nnode], np.concatenate(leaf_owner), *map(np.concatenate, (slot_leaf, slot_rank, slot_face)))
 
 
-def spread_bits(x: np.ndarray) -> np.ndarray:
-    """Put two zero bits between each of the low 10 bits of x (for 3-D Morton codes)."""
-    x = x & np.uint64(0x3FF)
-    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
-        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-    return x
+def _split_by_set(sets, tri, face_adr, lower, upper, child, node_owner, leaf_owner, slot_leaf, slot_rank,
+                  slot_face) -> list[dict]:
+    """The trees of :func:`triangle_bvhs`, built interleaved, renumbered per set (the order of each
+    set's nodes and leaves kept, so siblings stay next to each other)."""
+    node_order = np.argsort(node_owner, kind="stable")
+    node_start = np.searchsorted(node_owner[node_order], np.arange(len(sets)))
+    local_node = np.empty(len(child), np.int64)
+    local_node[node_order] = np.arange(len(child)) - node_start[node_owner[node_order]]
+    leaf_order = np.argsort(leaf_owner, kind="stable")
+    leaf_start = np.searchsorted(leaf_owner[leaf_order], np.arange(len(sets)))
+    local_leaf = np.empty(len(leaf_owner), np.int64)
+    local_leaf[leaf_order] = np.arange(len(leaf_owner)) - leaf_start[leaf_owner[leaf_order]]
+    local_child = np.where(child >= 0, local_node[np.maximum(child, 0)], -1 - local_leaf[np.maximum(-1 - child, 0)])
+    tri_face = np.full(len(leaf_owner) * LEAF_TRIANGLES, -1, np.int64)  # every set's slots, set after set
+    tri_face[leaf_start[leaf_owner[slot_leaf]] * LEAF_TRIANGLES + local_leaf[slot_leaf] * LEAF_TRIANGLES
+             + slot_rank] = slot_face
+    node_end, leaf_end = np.append(node_start[1:], len(child)), np.append(leaf_start[1:], len(leaf_owner))
+    out = []
+    for k in range(len(sets)):
+        nodes = node_order[node_start[k]:node_end[k]]
+        faces = tri_face[leaf_start[k] * LEAF_TRIANGLES:leaf_end[k] * LEAF_TRIANGLES]
+        sorted_tri = np.zeros((len(faces), 3, 3))
+        sorted_tri[faces >= 0] = tri[faces[faces >= 0]]
+        out.append({"lower": lower[nodes], "upper": upper[nodes], "child": local_child[nodes].astype(np.int32),
+                    "tri": sorted_tri, "tri_face": np.where(faces >= 0, faces - face_adr[k], -1).astype(np.int32)})
+    return out
 
 
 class TriangleSets:
     """The triangle sets of one Scene's meshes and height fields, and the ``Assets`` struct the kernel
-    reads. ``slot(geom)`` gives a mesh or height-field geom's set index, building it on first use."""
+    reads. ``slots(geoms)`` gives mesh and height-field geoms' set indices, building sets on first use."""
 
     def __init__(self, model: mujoco.MjModel, assets_type: type, scalar: type, device: wp.Device) -> None:
         self.model = model
@@ -141,17 +239,20 @@ class TriangleSets:
         self._sets: list[dict] = []
         self._struct = None
 
-    def slot(self, geom: int) -> int:
-        """The set index of mesh or height-field geom ``geom`` (a model geom id), building its set on first
-        use."""
-        key = (int(self.model.geom_type[geom]), int(self.model.geom_dataid[geom]))
-        if key not in self._keys:
-            if key[0] == GEOM_HFIELD:
-                self._hfields.append(len(self._keys))
-            self._keys.append(key)
-            self._sets.append(self._build(key))
+    def slots(self, geoms) -> list[int]:
+        """The set index of each mesh or height-field geom in ``geoms`` (model geom ids), building the sets
+        not built yet (their BVHs in one :func:`triangle_bvhs`)."""
+        keys = [(int(self.model.geom_type[g]), int(self.model.geom_dataid[g])) for g in geoms]
+        new = list(dict.fromkeys(k for k in keys if k not in self._keys))
+        if new:
+            entries = [self._build(key) for key in new]
+            for entry, bvh in zip(entries, triangle_bvhs([(e["vert"], e["face"]) for e in entries])):
+                entry["bvh"] = bvh
+            self._hfields += [len(self._keys) + k for k, key in enumerate(new) if key[0] == GEOM_HFIELD]
+            self._keys += new
+            self._sets += entries
             self._struct = None
-        return self._keys.index(key)
+        return [self._keys.index(key) for key in keys]
 
     def radii(self, slots: np.ndarray) -> np.ndarray:
         """Bounding-sphere radius of each set about its geom's origin (0 where ``slots`` is -1)."""
@@ -166,7 +267,9 @@ class TriangleSets:
             built, adr = self._sets[k], m.hfield_adr[asset]
             if not (np.array_equal(built["size"], m.hfield_size[asset])
                     and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
-                self._sets[k] = self._build((geom_type, asset))
+                entry = self._build((geom_type, asset))
+                entry["bvh"] = triangle_bvh(entry["vert"], entry["face"])
+                self._sets[k] = entry
                 self._struct = None
 
     def _build(self, key: tuple[int, int]) -> dict:
@@ -190,7 +293,6 @@ class TriangleSets:
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
                      "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax, "levels": levels}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
-        entry["bvh"] = triangle_bvh(entry["vert"], face)
         return entry
 
     def assets(self):
@@ -212,11 +314,11 @@ class TriangleSets:
         node_adr = np.cumsum([0] + [len(b["lower"]) for b in bvhs])
         slot_adr = np.cumsum([0] + [len(b["tri_face"]) for b in bvhs])
         a = self._assets_type()
-        a.bvh_nleaf = wp.array(np.array([b["nleaf"] for b in bvhs], np.int32), dtype=wp.int32, device=dev)
         a.bvh_node_adr = wp.array(node_adr[:-1].astype(np.int32), dtype=wp.int32, device=dev)
         a.bvh_tri_adr = wp.array(slot_adr[:-1].astype(np.int32), dtype=wp.int32, device=dev)
         a.bvh_lower = wp.array(np.concatenate([b["lower"] for b in bvhs]).astype(dt), dtype=scalar_vec3, device=dev)
         a.bvh_upper = wp.array(np.concatenate([b["upper"] for b in bvhs]).astype(dt), dtype=scalar_vec3, device=dev)
+        a.bvh_child = wp.array(np.concatenate([b["child"] for b in bvhs]), dtype=wp.int32, device=dev)
         a.bvh_tri = wp.array(np.concatenate([b["tri"] for b in bvhs]).reshape(-1, 3).astype(dt), dtype=scalar_vec3, device=dev)
         a.bvh_tri_face = wp.array(np.concatenate([b["tri_face"] for b in bvhs]), dtype=wp.int32, device=dev)
         a.face_adr = wp.array(face_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),

@@ -9,13 +9,12 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .assets import spread_bits
 from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis, slab_entry, slab_grow, slab_inverse, \
     triangle_distance
-from .types import LEAF, LEAF_TRIANGLES, TILE
+from .types import BVH_DEPTH, LEAF, LEAF_TRIANGLES, TILE
 
-stack_t = wp.types.vector(32, wp.int32)  # deeper than any BVH of int32-indexed leaves
+stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
 hfield_stack_t = wp.types.vector(48, wp.int32)  # 3 per level of a pyramid up to 8192 cells a side, and one
 lanes_int = wp.types.vector(TILE, wp.int32)
 
@@ -44,16 +43,16 @@ def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
     face = int(-1)
     inv = slab_inverse(lu)
     e1, e2 = ray_basis(lu)
-    nleaf = assets.bvh_nleaf[data]
     base = assets.bvh_node_adr[data]
     stack = stack_t()
     depth = int(0)
-    node = int(1)
-    while node != 0:
+    node = int(0)
+    while node >= 0:
         reach = wp.min(t, limit)
         if slab_entry(lo, inv, assets.bvh_lower[base + node], assets.bvh_upper[base + node]) <= reach:
-            if node >= nleaf:
-                slot = assets.bvh_tri_adr[data] + (node - nleaf) * wp.static(LEAF_TRIANGLES)
+            near = assets.bvh_child[base + node]
+            if near < 0:
+                slot = assets.bvh_tri_adr[data] + (-1 - near) * wp.static(LEAF_TRIANGLES)
                 for k in range(slot, slot + wp.static(LEAF_TRIANGLES)):
                     f = assets.bvh_tri_face[k]
                     if f >= 0:
@@ -63,19 +62,18 @@ def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
                         if d <= limit and (d < t or (d == t and f < face)):
                             t = d
                             face = f
-                node = 0
             else:
-                near = 2 * node
                 c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
                 c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                far = near + 1
                 if wp.dot(c1 - c0, lu) < type(limit)(0.0):
+                    far = near
                     near += 1
-                stack[depth] = near ^ 1
+                stack[depth] = far
                 depth += 1
                 node = near
                 continue
-        else:
-            node = 0
+        node = -1
         if depth > 0:
             depth -= 1
             node = stack[depth]
@@ -136,13 +134,12 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
         mx += ux[l]
         my += uy[l]
         mz += uz[l]
-    nleaf = assets.bvh_nleaf[data]
     base = assets.bvh_node_adr[data]
-    slots = assets.bvh_tri_adr[data] - nleaf * wp.static(LEAF_TRIANGLES)
+    slots = assets.bvh_tri_adr[data]
     stack = stack_t()
     depth = int(0)
-    node = int(1)
-    while node != 0:
+    node = int(0)
+    while node >= 0:
         lo = assets.bvh_lower[base + node]
         hi = assets.bvh_upper[base + node]
         reached = int(0)
@@ -157,10 +154,11 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
             leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.max(z0, z1))
             reached += wp.where(enter <= leave * grow and enter <= wp.min(t[l], limit[l]), 1, 0)
         if reached > 0:
-            if node >= nleaf:
+            near = assets.bvh_child[base + node]
+            if near < 0:
                 # the leaf's triangles, written out, so that each lane's nearest stays in registers
                 # across them (a loop over them stored it back after each triangle)
-                k = slots + node * wp.static(LEAF_TRIANGLES)
+                k = slots + (-1 - near) * wp.static(LEAF_TRIANGLES)
                 f0 = assets.bvh_tri_face[k]
                 f1 = assets.bvh_tri_face[k + 1]
                 f2 = assets.bvh_tri_face[k + 2]
@@ -183,16 +181,17 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
                     t[l] = bt
                     face[l] = bf
             else:
-                near = 2 * node
                 c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
                 c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                far = near + 1
                 if (c1[0] - c0[0]) * mx + (c1[1] - c0[1]) * my + (c1[2] - c0[2]) * mz < zero:
+                    far = near
                     near += 1
-                stack[depth] = near ^ 1
+                stack[depth] = far
                 depth += 1
                 node = near
                 continue
-        node = 0
+        node = -1
         if depth > 0:
             depth -= 1
             node = stack[depth]
@@ -290,6 +289,14 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
         v0, v1, v2 = hfield_triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)
     return t, face
+
+
+def spread_bits(x: np.ndarray) -> np.ndarray:
+    """Put two zero bits between each of the low 10 bits of x (for 3-D Morton codes)."""
+    x = x & np.uint64(0x3FF)
+    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
 
 
 def morton_order(pos: np.ndarray) -> np.ndarray:

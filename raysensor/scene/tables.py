@@ -59,7 +59,7 @@ class GeomTable:
         self.skipped = {geom_name(t): int(n) for t, n in zip(*np.unique(types[mask & ~supported], return_counts=True))}
         tri = np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD])
         self.dataid = np.full(len(self.ids), -1, np.int32)
-        self.dataid[tri] = [geometry.sets.slot(g) for g in self.ids[tri]]
+        self.dataid[tri] = geometry.sets.slots(self.ids[tri])
         # a mesh or height field costs far more than a tile's cone test: cull them however few
         self.cull = self.nbounded > CULL_ABOVE or bool(np.isin(types[self.ids], [GEOM_MESH, GEOM_HFIELD]).any())
         dev = geometry.device
