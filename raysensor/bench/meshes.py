@@ -14,26 +14,30 @@ from ..sensors.rays import world_pixel_rays as pixel_rays
 from .common import format_table, multiray, round_times
 
 
-def framing_camera(path: str, fovy: float = 45.0) -> mujoco.MjModel:
-    """The model at ``path`` with a camera ``raysensor_bench`` added to the world body that sees every
-    mesh geom (their bounding spheres), from the front-right and above; every geom but the meshes and
-    planes in groups 0-2 made invisible, so that each peer casts the same triangles."""
+def framing_camera(path: str, fovy: float = 45.0, groups: tuple[int, ...] = (0, 1, 2)) -> mujoco.MjModel:
+    """The model at ``path`` with a camera ``raysensor_bench`` added to the world body, from the
+    front-right and above, that sees the sphere around the box of every vertex of the mesh geoms in
+    ``groups``; every geom but the meshes and planes in those groups made invisible, so that each peer
+    casts the same triangles."""
     spec = mujoco.MjSpec.from_file(path)
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    meshes = model.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+    meshes = (model.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & np.isin(model.geom_group, groups)
     if not meshes.any():
-        raise ValueError(f"{path!r} has no mesh geom")
-    r = model.geom_rbound[meshes, None]
-    lo, hi = (data.geom_xpos[meshes] - r).min(axis=0), (data.geom_xpos[meshes] + r).max(axis=0)
+        raise ValueError(f"{path!r} has no mesh geom in groups {list(groups)}")
+    from ..kernels.assets import mesh_triangles
+
+    points = np.concatenate([data.geom_xpos[g] + mesh_triangles(model, int(model.geom_dataid[g]))[0]
+                             @ data.geom_xmat[g].reshape(3, 3).T for g in np.flatnonzero(meshes)])
+    lo, hi = points.min(axis=0), points.max(axis=0)
     back = np.array([1.0, -0.6, 0.5]) / np.linalg.norm([1.0, -0.6, 0.5])
     right = np.cross([0.0, 0.0, 1.0], back)
     right /= np.linalg.norm(right)
-    pos = (lo + hi) / 2 + back * np.linalg.norm(hi - lo) / 2 / np.tan(np.radians(fovy / 2)) * 0.9
+    pos = (lo + hi) / 2 + back * np.linalg.norm(hi - lo) / 2 / np.sin(np.radians(fovy / 2))
     spec.worldbody.add_camera(name="raysensor_bench", pos=pos, xyaxes=[*right, *np.cross(back, right)], fovy=fovy)
     model = spec.compile()
-    keep = np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_PLANE]) & (model.geom_group <= 2)
+    keep = np.isin(model.geom_type, [mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_PLANE]) & np.isin(model.geom_group, groups)
     model.geom_rgba[~keep, 3] = 0
     model.geom_matid[~keep] = -1
     return model
@@ -67,7 +71,7 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
     return lambda: scene.cast_rays(rays)
 
 
-def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int):
+def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int, groups: tuple[int, ...]):
     """mujoco.Renderer's depth image from the camera raysensor_bench (sites, tendons and skins off):
     (render(), None) or (None, why not)."""
     try:
@@ -77,6 +81,7 @@ def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, heig
     renderer.enable_depth_rendering()
     option = mujoco.MjvOption()
     option.sitegroup[:] = 0
+    option.geomgroup[:] = [g in groups for g in range(6)]
     option.flags[mujoco.mjtVisFlag.mjVIS_SKIN] = 0
     option.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = 0
 
@@ -87,7 +92,7 @@ def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, heig
     return render, None
 
 
-def mesh_table(paths: list[str], width: int, height: int, repeat: int) -> None:
+def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: tuple[int, ...] = (0, 1, 2)) -> None:
     """Real mesh models (``bench speed --mesh FILE``): a depth image from a camera that sees every mesh,
     raysensor on every core and on one, against Embree (Open3D) on the same triangles, MuJoCo's renderer
     and mj_multiRay, alternating in one process. Optional peers missing here get a note."""
@@ -95,20 +100,21 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int) -> None:
 
     threads = os.cpu_count() or 1
     print(f"Real mesh models: float32, {width}x{height} depth image from a camera that sees every mesh (meshes and "
-          f"planes in groups 0-2, the rest made invisible); ms best of {repeat} alternating rounds")
+          f"planes in groups {','.join(map(str, groups))}, the rest made invisible); ms best of {repeat} alternating rounds")
     rows, notes = [], []
     for path in paths:
-        model = framing_camera(path)
+        model = framing_camera(path, groups=groups)
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
-        cam = DepthCamera(model, "raysensor_bench", width, height, geomgroup=(1, 1, 1, 0, 0, 0), bodyexclude=-1)
+        cam = DepthCamera(model, "raysensor_bench", width, height, geomgroup=[int(g in groups) for g in range(6)],
+                          bodyexclude=-1)
         pnt, vec = pixel_rays(model, data, "raysensor_bench", width, height)
         fns = {f"raysensor, {threads} threads": lambda: cam.render(data),
                "raysensor, 1 thread": lambda: cam.render(data, threads=1)}
         embree = _open3d_triangles(model, data, pnt[0], vec)
         if embree is not None:
             fns["Embree (Open3D)"] = embree
-        render, why = _renderer_depth(model, data, width, height)
+        render, why = _renderer_depth(model, data, width, height, groups)
         if render is not None:
             fns["mujoco.Renderer depth"] = render
         elif why not in notes:
@@ -130,21 +136,21 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int) -> None:
         notes.append("Open3D is not installed: no Embree column (pip install open3d-cpu)")
     for note in notes:
         print(note)
-    _moving_table(paths, repeat)
+    _moving_table(paths, repeat, groups)
 
 
-def _moving_table(paths: list[str], repeat: int) -> None:
+def _moving_table(paths: list[str], repeat: int, groups: tuple[int, ...]) -> None:
     """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
     of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
     little, then mj_kinematics, untimed) before each scan."""
     from ..sensors.lidar import Lidar
     from ..sensors.patterns import spinning
 
-    print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, all geom groups; "
+    print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, the same geoms; "
           f"microseconds, median of {repeat * 10} scans")
     rows = []
     for path in paths:
-        model = framing_camera(path)
+        model = framing_camera(path, groups=groups)
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         qpos0 = data.qpos.copy()

@@ -65,7 +65,7 @@ def speed(args: argparse.Namespace) -> int:
     counts = (10, 100) if args.quick else (10, 100, 1000)
     width, height = (160, 120) if args.quick else (640, 480)
     if args.mesh:
-        mesh_table(args.mesh, width, height, repeat)
+        mesh_table(args.mesh, width, height, repeat, args.mesh_groups)
         return 0
     if args.model:
         return _speed_of_file(args, repeat, width, height)
@@ -141,6 +141,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", metavar="NAME", help="with --model: the camera, a name or id (default the model's first)")
     parser.add_argument("--mesh", metavar="FILE", action="append", help="a real mesh model (repeatable): a camera that sees "
                                                                          "its meshes, against Embree, mujoco.Renderer and mj_multiRay")
+    parser.add_argument("--mesh-groups", metavar="G,G", type=_groups, default=(0, 1, 2),
+                        help="with --mesh: the geom groups to cast and frame (default 0,1,2)")
+
+
+def _groups(text: str) -> tuple[int, ...]:
+    """``--mesh-groups``: comma-separated geom groups 0-5."""
+    try:
+        groups = tuple(int(g) for g in text.split(","))
+    except ValueError:
+        groups = ()
+    if not groups or not all(0 <= g <= 5 for g in groups):
+        raise argparse.ArgumentTypeError(f"expected comma-separated geom groups 0-5, got {text!r}")
+    return groups
 
 
 def _speed_of_file(args: argparse.Namespace, repeat: int, width: int, height: int) -> int:

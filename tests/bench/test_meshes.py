@@ -33,3 +33,19 @@ def test_bench_speed_of_real_mesh_models(tmp_path, capsys):
     mujoco.mj_forward(model, data)
     hit = rs.DepthCamera(model, "raysensor_bench", 64, 48, bodyexclude=-1).render(data).geomid
     assert set(np.unique(hit[hit >= 0])) >= set(np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH))
+
+
+def test_mesh_groups_pick_what_is_framed_and_cast(tmp_path, capsys):
+    """--mesh-groups: a mesh in group 5 (dm_control's dog keeps its bones there) is framed and cast only
+    when its group is asked for; groups outside 0-5 are refused by name."""
+    import pytest
+
+    path = tmp_path / "robot.xml"
+    path.write_text(MESH_MODEL.replace('mesh="star" pos', 'mesh="star" group="5" pos'))
+    for flags, meshes in (([], 1), (["--mesh-groups", "0,5"], 2)):
+        assert main(["bench", "speed", "--quick", "--repeat", "1", "--mesh", str(path), *flags]) == 0
+        row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| robot.xml"))
+        assert f"| {meshes} meshes, " in row
+    with pytest.raises(SystemExit):
+        main(["bench", "speed", "--mesh", str(path), "--mesh-groups", "0,6"])
+    assert "--mesh-groups" in capsys.readouterr().err
