@@ -1,6 +1,6 @@
 """Mesh and height-field assets, in their geom's frame, built on the host: a mesh's triangles with a
-BVH, a height field's samples with a min/max pyramid, and the ``Assets`` struct that carries them to
-the kernel (walked by :mod:`.bvh`).
+BVH, a height field's samples with each cell's lowest and highest sample, and the ``Assets`` struct
+that carries them to the kernel (walked by :mod:`.bvh`).
 
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
@@ -45,8 +45,8 @@ def assets_struct(scalar: type) -> type:
         hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
         hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
         hfield_data: wp.array(dtype=scalar)  # elevation samples in [0, 1], row-major
-        hfield_pyramid: wp.array(dtype=wp.vec2i)  # per set (height fields): first node, levels K (hfield_pyramid)
-        hfield_zmin: wp.array(dtype=scalar)  # per node: its cells' lowest and highest sample (local z)
+        hfield_cell_adr: wp.array(dtype=wp.int32)  # per set (height fields): its first cell in hfield_zmin / zmax
+        hfield_zmin: wp.array(dtype=scalar)  # per cell: its lowest and highest sample (local z, hfield_cell_bounds)
         hfield_zmax: wp.array(dtype=scalar)
 
     return Assets
@@ -59,26 +59,11 @@ def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.nda
     return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
 
 
-def hfield_pyramid(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The min/max pyramid of a height field's cells: ``z`` (nrow, ncol) the samples' heights (local z).
-    The cells, padded to a square of 2^K per side, are the leaves of a quadtree; level k holds
-    4^k nodes (row-major, i 2^k + j), level k's first node at (4^k - 1) / 3. Returns each node's lowest
-    and highest sample (inf and -inf for an empty one) and K."""
+def hfield_cell_bounds(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell's lowest and highest sample (row-major, (nrow - 1)(ncol - 1) cells), for ``z`` (nrow,
+    ncol) the samples' heights (local z)."""
     cells = np.stack([z[:-1, :-1], z[:-1, 1:], z[1:, :-1], z[1:, 1:]])
-    levels = max(0, int(np.ceil(np.log2(max(cells.shape[1:])))))
-    side = 1 << levels
-    low = np.full((side, side), np.inf)
-    high = np.full((side, side), -np.inf)
-    low[:cells.shape[1], :cells.shape[2]] = cells.min(axis=0)
-    high[:cells.shape[1], :cells.shape[2]] = cells.max(axis=0)
-    lows, highs = [low], [high]
-    while side > 1:
-        side //= 2
-        lows.append(lows[-1].reshape(side, 2, side, 2).min(axis=(1, 3)))
-        highs.append(highs[-1].reshape(side, 2, side, 2).max(axis=(1, 3)))
-    return np.concatenate([a.ravel() for a in lows[::-1]]), np.concatenate([a.ravel() for a in highs[::-1]]), levels
-
-
+    return cells.min(axis=0).ravel(), cells.max(axis=0).ravel()
 
 
 def box_area(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -278,20 +263,20 @@ class TriangleSets:
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
-                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0), "levels": 0}
+                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0)}
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
                 raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor needs at least 2 x 2")
-            if max(nrow, ncol) > 8193:
-                raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor casts up to 8193 a side")
+            if 2 * (nrow - 1) * (ncol - 1) >= 2**31:
+                raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor casts up to 2^31 triangles")
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
             samples = m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)
-            zmin, zmax, levels = hfield_pyramid(samples.reshape(nrow, ncol) * size[2])
+            zmin, zmax = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])
             vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)  # its triangles are made from the samples
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax, "levels": levels}
+                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         return entry
 
@@ -330,9 +315,9 @@ class TriangleSets:
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=self._scalar, device=dev)
-        pyramid_adr = np.cumsum([0] + [len(s["zmin"]) for s in self._sets])
-        a.hfield_pyramid = wp.array(np.array([(pyramid_adr[k], s["levels"]) for k, s in enumerate(self._sets)] or [(0, 0)],
-                                             np.int32), dtype=wp.vec2i, device=dev)
+        cell_adr = np.cumsum([0] + [len(s["zmin"]) for s in self._sets])
+        a.hfield_cell_adr = wp.array(cell_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
+                                     dtype=wp.int32, device=dev)
         a.hfield_zmin = wp.array(np.concatenate([s["zmin"] for s in self._sets] or [np.zeros(0)]).astype(dt),
                                  dtype=self._scalar, device=dev)
         a.hfield_zmax = wp.array(np.concatenate([s["zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),

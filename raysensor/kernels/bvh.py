@@ -1,5 +1,5 @@
 """The acceleration structures the kernel walks: a triangle set's BVH (one ray, or a tile of rays in
-lanes), a height field's min/max pyramid (built in :mod:`.assets`), and the culling tree over a world's
+lanes), a height field's cells (their bounds built in :mod:`.assets`), and the culling tree over a world's
 bounded geoms (built here, refitted to each pose). Device functions are generic over float32 and
 float64 (see :mod:`.primitives`); ``assets`` is an ``Assets`` struct of :func:`.assets.assets_struct`,
 ``data`` a set's index in it."""
@@ -15,7 +15,6 @@ from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis,
 from .types import BVH_DEPTH, LEAF, LEAF_TRIANGLES, TILE
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
-hfield_stack_t = wp.types.vector(48, wp.int32)  # 3 per level of a pyramid up to 8192 cells a side, and one
 lanes_int = wp.types.vector(TILE, wp.int32)
 
 
@@ -232,59 +231,84 @@ def hfield_triangle(assets: Any, data: int, face: int):
 def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp.vec4i):
     """Nearest triangle of height field set ``data`` among the cells [cells[0], cells[1]) x rows
     [cells[2], cells[3]) nearer than ``limit`` or tied with it (watertight: see
-    :func:`.primitives.triangle_distance`): (t, face), ties to the lowest face. One ray walks the set's
-    min/max pyramid, nearer quadrant first, entering a node when the ray meets its box (its cells,
-    their lowest to highest sample)."""
+    :func:`.primitives.triangle_distance`): (t, face), ties to the lowest face. One ray (lo, unit lu,
+    in the geom's frame) sweeps the columns of cells (or the rows, whichever it crosses faster) in its
+    order, each column widened by a pad; in a column it tests the two triangles of each cell whose
+    padded footprint it crosses while its height is within the cell's padded range of samples, and it
+    stops at the first column it enters beyond its nearest hit."""
     zero = type(limit)(0.0)
     t = type(limit)(wp.inf)
     face = int(-1)
     hs = assets.hfield_size[data]
     shape = assets.hfield_shape[data]
-    first, levels = assets.hfield_pyramid[data][0], assets.hfield_pyramid[data][1]
-    dx = type(limit)(2.0) * hs[0] / type(limit)(shape[1] - 1)
-    dy = type(limit)(2.0) * hs[1] / type(limit)(shape[0] - 1)
+    ncol = shape[1] - 1  # cells per row
+    first_cell = assets.hfield_cell_adr[data]
     pad = type(limit)(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), hs[2])
-    inv = slab_inverse(lu)
     e1, e2 = ray_basis(lu)
-    near_i = wp.where(lu[1] >= zero, 0, 1)  # the quadrant the ray meets first, by its direction
-    near_j = wp.where(lu[0] >= zero, 0, 1)
-    stack = hfield_stack_t()
-    stack[0] = 0  # (level k, row i, column j) packed as k << 26 | i << 13 | j
-    depth = int(1)
-    while depth > 0:
-        depth -= 1
-        k = stack[depth] >> 26
-        i = (stack[depth] >> 13) & 8191
-        j = stack[depth] & 8191
-        span = 1 << (levels - k)  # cells per side of the node
-        c0 = wp.max(j * span, cells[0])
-        c1 = wp.min((j + 1) * span, cells[1])
-        r0 = wp.max(i * span, cells[2])
-        r1 = wp.min((i + 1) * span, cells[3])
-        if c0 >= c1 or r0 >= r1:
-            continue
-        node = first + ((1 << (2 * k)) - 1) // 3 + (i << k) + j
-        lower = wp.vector(type(limit)(c0) * dx - hs[0] - pad, type(limit)(r0) * dy - hs[1] - pad,
-                          assets.hfield_zmin[node] - pad)
-        upper = wp.vector(type(limit)(c1) * dx - hs[0] + pad, type(limit)(r1) * dy - hs[1] + pad,
-                          assets.hfield_zmax[node] + pad)
-        if slab_entry(lo, inv, lower, upper) > wp.min(t, limit):
-            continue
-        if k == levels:  # a cell: its two triangles
-            for half_cell in range(2):
-                f = 2 * (i * (shape[1] - 1) + j) + half_cell
-                v0, v1, v2 = hfield_triangle(assets, data, f)
-                d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
-                                      e2[2], v0, v1, v2)
-                if d <= limit and (d < t or (d == t and f < face)):
-                    t = d
-                    face = f
-            continue
-        for q in range(4):  # farthest quadrant pushed first, the nearest popped first
-            qi = wp.where(q < 2, 1 - near_i, near_i)
-            qj = wp.where(q % 2 == 0, 1 - near_j, near_j)
-            stack[depth] = ((k + 1) << 26) | ((2 * i + qi) << 13) | (2 * j + qj)
-            depth += 1
+    # the sweep runs along axis a (0: x, over columns; 1: y, over rows), the other axis is b
+    a = wp.where(wp.abs(lu[0]) >= wp.abs(lu[1]), 0, 1)
+    b = 1 - a
+    step_a = type(limit)(2.0) * hs[a] / type(limit)(shape[1 - a] - 1)  # a cell's side along a
+    step_b = type(limit)(2.0) * hs[b] / type(limit)(shape[1 - b] - 1)
+    sa = lo[a] + hs[a]  # the origin from the field's corner, along a and b
+    sb = lo[b] + hs[b]
+    lo_a, hi_a = cells[2 * a], cells[2 * a + 1]  # the cells' range along a and b
+    lo_b, hi_b = cells[2 * b], cells[2 * b + 1]
+    # the ray's span over the cells' padded rectangle, from 0 to limit (inverse takes a zero as tiny)
+    inv_a = inverse(lu[a])
+    inv_b = inverse(lu[b])
+    a0 = (type(limit)(lo_a) * step_a - pad - sa) * inv_a
+    a1 = (type(limit)(hi_a) * step_a + pad - sa) * inv_a
+    b0 = (type(limit)(lo_b) * step_b - pad - sb) * inv_b
+    b1 = (type(limit)(hi_b) * step_b + pad - sb) * inv_b
+    t0 = wp.max(zero, wp.max(wp.min(a0, a1), wp.min(b0, b1)))
+    t1 = wp.min(limit, wp.min(wp.max(a0, a1), wp.max(b0, b1)))
+    if not (t0 <= t1):
+        return t, face
+    # the columns from where the ray enters the rectangle to where it leaves (a vertical ray: its own)
+    s0 = sa + wp.where(lu[a] != zero, t0 * lu[a], zero)
+    s1 = sa + wp.where(lu[a] != zero, t1 * lu[a], zero)
+    first = int(wp.floor((wp.min(s0, s1) - pad) / step_a))
+    last = int(wp.floor((wp.max(s0, s1) + pad) / step_a))
+    if lu[a] < zero:
+        swap = first
+        first = last
+        last = swap
+    direction = wp.where(lu[a] < zero, -1, 1)
+    i = first
+    while (i - last) * direction <= 0:
+        if i >= lo_a and i < hi_a:
+            # the ray's span over column i, widened by the pad
+            enter = (type(limit)(i) * step_a - pad - sa) * inv_a
+            leave = (type(limit)(i + 1) * step_a + pad - sa) * inv_a
+            c0 = wp.max(t0, wp.min(enter, leave))
+            c1 = wp.min(t1, wp.max(enter, leave))
+            if c0 > wp.min(t, limit):
+                break
+            q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
+            q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
+            z0 = lo[2] + c0 * lu[2]
+            z1 = lo[2] + c1 * lu[2]
+            zlo = wp.min(z0, z1) - pad
+            zhi = wp.max(z0, z1) + pad
+            j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) / step_b)))
+            j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) / step_b)))
+            if c0 > c1:  # the ray does not cross this column (a vertical ray's neighbour)
+                j1 = j0 - 1
+            for j in range(j0, j1 + 1):
+                r = wp.where(a == 0, j, i)
+                c = wp.where(a == 0, i, j)
+                cell = r * ncol + c
+                if zhi >= assets.hfield_zmin[first_cell + cell] and zlo <= assets.hfield_zmax[first_cell + cell]:
+                    for half_cell in range(2):
+                        f = 2 * cell + half_cell
+                        v0, v1, v2 = hfield_triangle(assets, data, f)
+                        d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0],
+                                              e2[1], e2[2], v0, v1, v2)
+                        if d <= limit and (d < t or (d == t and f < face)):
+                            t = d
+                            face = f
+        i += direction
     if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
         v0, v1, v2 = hfield_triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)
