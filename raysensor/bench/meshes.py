@@ -44,8 +44,9 @@ def framing_camera(path: str, fovy: float = 45.0, groups: tuple[int, ...] = (0, 
 
 
 def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray):
-    """Open3D's Embree RaycastingScene over the visible meshes' and planes' triangles in the world
-    frame (as posed by ``data``; a plane as a 2 km square): cast(), or None without Open3D."""
+    """Open3D's Embree RaycastingScene over the visible meshes', height fields' (their top surface, each
+    cell split as mj_ray splits it) and planes' triangles in the world frame (as posed by ``data``; a
+    plane as a 2 km square): cast(), or None without Open3D."""
     try:
         import open3d as o3d
     except ImportError:
@@ -57,6 +58,8 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
     for g in np.flatnonzero(geom_mask(model)):
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
             v, f = mesh_triangles(model, int(model.geom_dataid[g]))
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD:
+            v, f = _hfield_triangles(model, int(model.geom_dataid[g]))
         elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
             v, f = np.array([[-1e3, -1e3, 0], [1e3, -1e3, 0], [1e3, 1e3, 0], [-1e3, 1e3, 0]]), np.array([[0, 1, 2], [0, 2, 3]])
         else:
@@ -69,6 +72,47 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
                         o3d.core.Tensor(np.concatenate(faces).astype(np.uint32)))
     rays = o3d.core.Tensor(np.hstack([np.broadcast_to(pnt, vec.shape), vec]).astype(np.float32))
     return lambda: scene.cast_rays(rays)
+
+
+def _hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of a height field's top surface in its geom's frame, two triangles a cell."""
+    nrow, ncol = int(model.hfield_nrow[hfield]), int(model.hfield_ncol[hfield])
+    size = model.hfield_size[hfield]
+    adr = model.hfield_adr[hfield]
+    y, x = np.meshgrid(np.linspace(-size[1], size[1], nrow), np.linspace(-size[0], size[0], ncol), indexing="ij")
+    z = model.hfield_data[adr:adr + nrow * ncol].reshape(nrow, ncol) * size[2]
+    k = (np.arange(nrow - 1)[:, None] * ncol + np.arange(ncol - 1)).ravel()  # each cell's first sample
+    faces = np.concatenate([np.column_stack([k, k + 1, k + ncol + 1]), np.column_stack([k, k + ncol + 1, k + ncol])])
+    return np.column_stack([x.ravel(), y.ravel(), z.ravel()]), faces
+
+
+def terrain_line(width: int, height: int, repeat: int) -> None:
+    """The height-field terrain of the robot table alone (its walkers and rocks made invisible): a
+    depth image by raysensor against mj_multiRay and Embree (Open3D) on the field's triangles."""
+    import os
+
+    from .models import terrain_model
+
+    model = terrain_model()
+    keep = model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD
+    model.geom_rgba[~keep, 3] = 0
+    model.geom_matid[~keep] = -1
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = DepthCamera(model, "cam", width, height)
+    pnt, vec = pixel_rays(model, data, "cam", width, height)
+    times = round_times({"raysensor": lambda: cam.render(data), "mj_multiRay": multiray(model, data, pnt[0], vec)[0]},
+                        repeat)
+    embree = _open3d_triangles(model, data, pnt[0], vec)
+    if embree is not None:  # in rounds of its own: its worker threads keep spinning after a cast
+        times["Embree"] = round_times({"Embree": embree}, repeat)["Embree"]
+    mrays = {k: len(vec) / v.min() / 1e6 for k, v in times.items()}
+    rows = [[k, f"{v:.1f}", f"{mrays['raysensor'] / v:.2f}x"] for k, v in mrays.items()]
+    print()
+    print(f"Height-field terrain alone ({int(model.hfield_nrow[0])} x {int(model.hfield_ncol[0])} samples, walkers and "
+          f"rocks made invisible), {width}x{height} camera, raysensor on {os.cpu_count() or 1} threads; Mrays/s, best "
+          f"of {repeat} rounds (Embree on the field's top triangles, in rounds of its own)")
+    print(format_table(["caster", "Mrays/s", "raysensor / it"], rows))
 
 
 def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int, groups: tuple[int, ...]):
@@ -94,8 +138,9 @@ def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, heig
 
 def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: tuple[int, ...] = (0, 1, 2)) -> None:
     """Real mesh models (``bench speed --mesh FILE``): a depth image from a camera that sees every mesh,
-    raysensor on every core and on one, against Embree (Open3D) on the same triangles, MuJoCo's renderer
-    and mj_multiRay, alternating in one process. Optional peers missing here get a note."""
+    raysensor on every core and on one, against MuJoCo's renderer and mj_multiRay, alternating in one
+    process, and Embree (Open3D) on the same triangles in rounds of its own (its worker threads keep
+    spinning after a cast, which would slow the next caster). Optional peers missing here get a note."""
     import os
 
     threads = os.cpu_count() or 1
@@ -111,9 +156,7 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: t
         pnt, vec = pixel_rays(model, data, "raysensor_bench", width, height)
         fns = {f"raysensor, {threads} threads": lambda: cam.render(data),
                "raysensor, 1 thread": lambda: cam.render(data, threads=1)}
-        embree = _open3d_triangles(model, data, pnt[0], vec)
-        if embree is not None:
-            fns["Embree (Open3D)"] = embree
+        embree = _open3d_triangles(model, data, pnt[0], vec)  # before the renderer: Open3D aborts if it comes after
         render, why = _renderer_depth(model, data, width, height, groups)
         if render is not None:
             fns["mujoco.Renderer depth"] = render
@@ -121,6 +164,9 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: t
             notes.append(f"mujoco.Renderer left out ({why}); MUJOCO_GL=egl runs it headless")
         fns["mj_multiRay"] = multiray(model, data, pnt[0], vec)[0]
         times = {k: v.min() * 1e3 for k, v in round_times(fns, repeat).items()}
+        if embree is not None:  # in rounds of its own: its worker threads keep spinning after a cast
+            times["Embree (Open3D)"] = round_times({"Embree": embree}, repeat)["Embree"].min() * 1e3
+            fns["Embree (Open3D)"] = embree
         meshes = model.geom_type == mujoco.mjtGeom.mjGEOM_MESH
         visible = meshes & (model.geom_rgba[:, 3] > 0)
         faces = int(model.mesh_facenum[model.geom_dataid[visible]].sum())

@@ -13,7 +13,7 @@ import numpy as np
 from ..sensors.camera import DepthCamera
 from ..sensors.rays import world_pixel_rays as pixel_rays
 from .common import format_table, geom_tests_per_ray, multiray, rates, round_times
-from .meshes import mesh_table
+from .meshes import mesh_table, terrain_line
 from .models import spheres_model, spheres_xml
 from .robots import RobotScene, robot_scenes, robot_table
 
@@ -126,6 +126,7 @@ def speed(args: argparse.Namespace) -> int:
           f"{rates(nworld * side * side, times['batch'])} Mrays/s (best / median)")
     print()
     robot_table(robot_scenes(args.quick), width, height, repeat)
+    terrain_line(width, height, repeat)
     if not have_open3d:
         print("\nOpen3D is not installed: its column is left out (pip install open3d-cpu to add it).")
     print("Mitsuba and MuJoCo Warp are not run by this benchmark.")

@@ -49,3 +49,34 @@ def test_mesh_groups_pick_what_is_framed_and_cast(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["bench", "speed", "--mesh", str(path), "--mesh-groups", "0,6"])
     assert "--mesh-groups" in capsys.readouterr().err
+
+
+def test_the_height_field_triangles_given_to_embree_are_mj_rays():
+    """The terrain line's Embree peer casts the field's top as these triangles: straight down onto any
+    point, the triangle under it is at the height mj_ray hits."""
+    from raysensor.bench.meshes import _hfield_triangles
+
+    xml = """<mujoco><asset><hfield name="h" nrow="6" ncol="9" size="2 1.5 0.6 0.1"/></asset>
+      <worldbody><geom type="hfield" hfield="h"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    model.hfield_data[:] = np.random.default_rng(0).uniform(0, 1, 54)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    vert, face = _hfield_triangles(model, 0)
+    assert len(face) == 2 * 5 * 8
+    a, b, c = (vert[face[:, k]] for k in range(3))
+    assert (np.cross(b - a, c - a)[:, 2] > 0).all()  # wound to face up, as mj_ray's
+    rng = np.random.default_rng(1)
+    xy = rng.uniform([-1.9, -1.4], [1.9, 1.4], (300, 2))
+    geomid = np.zeros(1, np.int32)
+    for x, y in xy:
+        z = 2.0 - mujoco.mj_ray(model, data, np.array([x, y, 2.0]), np.array([0.0, 0, -1]), None, 1, -1, geomid)
+        # the barycentric coordinates of (x, y) in each triangle's footprint: one holds it
+        d = (b - a)[:, :2], (c - a)[:, :2]
+        det = d[0][:, 0] * d[1][:, 1] - d[0][:, 1] * d[1][:, 0]
+        p = np.array([x, y]) - a[:, :2]
+        u = (p[:, 0] * d[1][:, 1] - p[:, 1] * d[1][:, 0]) / det
+        v = (d[0][:, 0] * p[:, 1] - d[0][:, 1] * p[:, 0]) / det
+        inside = (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
+        k = np.flatnonzero(inside)[0]
+        assert abs(a[k, 2] + u[k] * (b - a)[k, 2] + v[k] * (c - a)[k, 2] - z) < 1e-9

@@ -32,6 +32,8 @@ def test_bench_speed_quick(capsys):
     assert "capsule" in robots["capsule robots"][1] and "box" in robots["capsule robots"][1]
     assert "hfield" in robots["height-field terrain + robots"][1]
     assert "triangles" in robots["mesh robots"][1]
+    terrain = dict(re.findall(r"^\| (raysensor|mj_multiRay|Embree) +\| ([\d.]+) +\|", out.split("Height-field terrain alone")[1], re.M))
+    assert float(terrain["raysensor"]) > 0 and float(terrain["mj_multiRay"]) > 0
     for name, geoms, best, median, peer_best, peer_median, ratio, tests, same, *warp in robots.values():
         assert float(best) >= float(median) > 0 and float(peer_best) >= float(peer_median) > 0
         assert float(same) > 99.9, name
