@@ -334,28 +334,29 @@ def test_skewed_mesh_as_mj_ray():
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_height_field_rays_along_its_grid_lines_as_mj_ray(precision):
-    """The sweep over a height field's cells: rays straight down through every sample and every edge's
-    midpoint (where cells tie), rays that run along the grid lines in x and in y just above the
-    samples, and rays from all around, against mj_ray."""
-    n = 9
-    xml = f"""<mujoco><asset><hfield name="h" nrow="{n}" ncol="{n}" size="2 1.5 0.6 0.1"/></asset>
+@pytest.mark.parametrize("nrow, ncol", [(9, 9), (21, 30)])
+def test_height_field_rays_along_its_grid_lines_as_mj_ray(precision, nrow, ncol):
+    """The sweep over a height field's cells (in blocks of 8 x 8: one, or several with partial ones):
+    rays straight down through every sample and every edge's midpoint (where cells tie), rays that run
+    along the grid lines in x and in y just above the samples, grazing rays, and rays from all around,
+    against mj_ray."""
+    xml = f"""<mujoco><asset><hfield name="h" nrow="{nrow}" ncol="{ncol}" size="2 1.5 0.6 0.1"/></asset>
       <worldbody><geom type="hfield" hfield="h" pos="0.2 -0.1 0.05" euler="0 0 30"/></worldbody></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)
-    model.hfield_data[:] = np.random.default_rng(0).uniform(0.1, 0.9, n * n)
+    model.hfield_data[:] = np.random.default_rng(0).uniform(0.1, 0.9, nrow * ncol)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    g = np.linspace(0, n - 1, 2 * n - 1)  # samples and midpoints, in cells
-    cx, cy = np.meshgrid(g, g)
-    local = np.column_stack([cx.ravel() / (n - 1) * 4 - 2, cy.ravel() / (n - 1) * 3 - 1.5, np.full(cx.size, 1.0)])
+    cx, cy = np.meshgrid(np.linspace(-2, 2, 2 * ncol - 1), np.linspace(-1.5, 1.5, 2 * nrow - 1))  # samples, midpoints
+    local = np.column_stack([cx.ravel(), cy.ravel(), np.full(cx.size, 1.0)])
     down = np.tile([0.0, 0.0, -1.0], (len(local), 1))
-    line = np.linspace(-1.5, 1.5, n)  # the grid lines y = const, swept along x (and x = const along y)
-    along_x = np.column_stack([np.full(n, -3.0), line, np.full(n, 0.5)])
-    along_y = np.column_stack([np.linspace(-2, 2, n), np.full(n, -3.0), np.full(n, 0.5)])
+    along_x = np.column_stack([np.full(nrow, -3.0), np.linspace(-1.5, 1.5, nrow), np.full(nrow, 0.5)])  # y = const
+    along_y = np.column_stack([np.linspace(-2, 2, ncol), np.full(ncol, -3.0), np.full(ncol, 0.5)])  # x = const
     rng = np.random.default_rng(1)
+    grazing = np.column_stack([rng.uniform(-3, 3, (1000, 2)), rng.uniform(0.55, 0.7, 1000)])
     around = rng.uniform([-3, -3, -0.5], [3, 3, 1.5], (2000, 3))
-    pnt_local = np.concatenate([local, along_x, along_y, around])
-    vec_local = np.concatenate([down, np.tile([1.0, 0.0, -0.05], (n, 1)), np.tile([0.0, 1.0, -0.05], (n, 1)),
+    pnt_local = np.concatenate([local, along_x, along_y, grazing, around])
+    vec_local = np.concatenate([down, np.tile([1.0, 0.0, -0.05], (nrow, 1)), np.tile([0.0, 1.0, -0.05], (ncol, 1)),
+                                np.column_stack([-grazing[:, :2] + rng.normal(size=(1000, 2)), rng.uniform(-0.1, -0.01, 1000)]),
                                 rng.uniform([-1, -1, -0.5], [1, 1, 0.3], (2000, 3)) - around * [0.2, 0.2, 0.5]])
     R = data.geom_xmat[0].reshape(3, 3)
     pnt, vec = data.geom_xpos[0] + pnt_local @ R.T, vec_local @ R.T
@@ -364,4 +365,5 @@ def test_height_field_rays_along_its_grid_lines_as_mj_ray(precision):
     cmp = compare(model, data, pnt, vec, hits, ref, precision)
     assert cmp.ok, cmp.summary()
     # watertight where cells meet (mj_ray itself misses some of these rays, within its rounding band)
-    assert (hits.geomid[:len(local)] == 0).all() and (ref.geomid >= 0).mean() > 0.5
+    assert (hits.geomid[:len(local)] == 0).all() and (ref.geomid >= 0).mean() > 0.3
+    assert (ref.geomid[-3000:-2000] >= 0).mean() > 0.1  # grazing rays that hit

@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 from .primitives import BOX_PAD
-from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, LEAF_TRIANGLES
+from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, HFIELD_BLOCK, LEAF_TRIANGLES
 
 BINS = 16  # candidate split planes per axis of a node, in the binned surface-area build
 SPLIT_LEVELS = 32  # below this depth a node is split at its middle triangle: depth stays under BVH_DEPTH
@@ -48,6 +48,9 @@ def assets_struct(scalar: type) -> type:
         hfield_cell_adr: wp.array(dtype=wp.int32)  # per set (height fields): its first cell in hfield_zmin / zmax
         hfield_zmin: wp.array(dtype=scalar)  # per cell: its lowest and highest sample (local z, hfield_cell_bounds)
         hfield_zmax: wp.array(dtype=scalar)
+        hfield_block_adr: wp.array(dtype=wp.int32)  # per set (height fields): its first block in hfield_block_zmin / zmax
+        hfield_block_zmin: wp.array(dtype=scalar)  # per block of cells: its lowest and highest sample (hfield_cell_bounds)
+        hfield_block_zmax: wp.array(dtype=scalar)
 
     return Assets
 
@@ -59,11 +62,19 @@ def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.nda
     return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
 
 
-def hfield_cell_bounds(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each cell's lowest and highest sample (row-major, (nrow - 1)(ncol - 1) cells), for ``z`` (nrow,
-    ncol) the samples' heights (local z)."""
+def hfield_cell_bounds(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For ``z`` (nrow, ncol) the samples' heights (local z): each cell's lowest and highest sample
+    (row-major, (nrow - 1)(ncol - 1) cells), and each block's of HFIELD_BLOCK x HFIELD_BLOCK cells
+    (row-major; the last in a row or column may hold fewer)."""
     cells = np.stack([z[:-1, :-1], z[:-1, 1:], z[1:, :-1], z[1:, 1:]])
-    return cells.min(axis=0).ravel(), cells.max(axis=0).ravel()
+    low, high = cells.min(axis=0), cells.max(axis=0)
+    n = HFIELD_BLOCK
+    rows, cols = -(-low.shape[0] // n) * n, -(-low.shape[1] // n) * n
+    block_low = np.pad(low, ((0, rows - low.shape[0]), (0, cols - low.shape[1])), constant_values=np.inf)
+    block_high = np.pad(high, ((0, rows - low.shape[0]), (0, cols - low.shape[1])), constant_values=-np.inf)
+    block_low = block_low.reshape(rows // n, n, cols // n, n).min(axis=(1, 3))
+    block_high = block_high.reshape(rows // n, n, cols // n, n).max(axis=(1, 3))
+    return low.ravel(), high.ravel(), block_low.ravel(), block_high.ravel()
 
 
 def box_area(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -263,7 +274,8 @@ class TriangleSets:
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
-                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0)}
+                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0),
+                     "block_zmin": np.zeros(0), "block_zmax": np.zeros(0)}
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
@@ -273,10 +285,11 @@ class TriangleSets:
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
             samples = m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)
-            zmin, zmax = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])
+            zmin, zmax, block_zmin, block_zmax = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])
             vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)  # its triangles are made from the samples
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax}
+                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax,
+                     "block_zmin": block_zmin, "block_zmax": block_zmax}
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         return entry
 
@@ -322,4 +335,11 @@ class TriangleSets:
                                  dtype=self._scalar, device=dev)
         a.hfield_zmax = wp.array(np.concatenate([s["zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),
                                  dtype=self._scalar, device=dev)
+        block_adr = np.cumsum([0] + [len(s["block_zmin"]) for s in self._sets])
+        a.hfield_block_adr = wp.array(block_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
+                                      dtype=wp.int32, device=dev)
+        a.hfield_block_zmin = wp.array(np.concatenate([s["block_zmin"] for s in self._sets] or [np.zeros(0)]).astype(dt),
+                                       dtype=self._scalar, device=dev)
+        a.hfield_block_zmax = wp.array(np.concatenate([s["block_zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),
+                                       dtype=self._scalar, device=dev)
         return a

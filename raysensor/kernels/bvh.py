@@ -12,7 +12,7 @@ import warp as wp
 from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis, slab_entry, slab_grow, slab_inverse, \
     triangle_distance
-from .types import BVH_DEPTH, LEAF, LEAF_TRIANGLES, TILE
+from .types import BVH_DEPTH, HFIELD_BLOCK, LEAF, LEAF_TRIANGLES, TILE
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
 lanes_int = wp.types.vector(TILE, wp.int32)
@@ -248,8 +248,11 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
     # the sweep runs along axis a (0: x, over columns; 1: y, over rows), the other axis is b
     a = wp.where(wp.abs(lu[0]) >= wp.abs(lu[1]), 0, 1)
     b = 1 - a
-    step_a = type(limit)(2.0) * hs[a] / type(limit)(shape[1 - a] - 1)  # a cell's side along a
-    step_b = type(limit)(2.0) * hs[b] / type(limit)(shape[1 - b] - 1)
+    step_x = type(limit)(2.0) * hs[0] / type(limit)(shape[1] - 1)  # a cell's sides
+    step_y = type(limit)(2.0) * hs[1] / type(limit)(shape[0] - 1)
+    step_a = wp.where(a == 0, step_x, step_y)
+    step_b = wp.where(a == 0, step_y, step_x)
+    per_b = type(limit)(1.0) / step_b  # (the pad covers its rounding)
     sa = lo[a] + hs[a]  # the origin from the field's corner, along a and b
     sb = lo[b] + hs[b]
     lo_a, hi_a = cells[2 * a], cells[2 * a + 1]  # the cells' range along a and b
@@ -263,27 +266,57 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
     b1 = (type(limit)(hi_b) * step_b + pad - sb) * inv_b
     t0 = wp.max(zero, wp.max(wp.min(a0, a1), wp.min(b0, b1)))
     t1 = wp.min(limit, wp.min(wp.max(a0, a1), wp.max(b0, b1)))
-    if not (t0 <= t1):
+    if not (t0 <= t1) or hi_a <= lo_a or hi_b <= lo_b:
         return t, face
-    # the columns from where the ray enters the rectangle to where it leaves (a vertical ray: its own)
+    # the columns from where the ray enters the rectangle to where it leaves (a vertical ray: its own),
+    # in the rectangle, walked a block of HFIELD_BLOCK columns at a time
     s0 = sa + wp.where(lu[a] != zero, t0 * lu[a], zero)
     s1 = sa + wp.where(lu[a] != zero, t1 * lu[a], zero)
-    first = int(wp.floor((wp.min(s0, s1) - pad) / step_a))
-    last = int(wp.floor((wp.max(s0, s1) + pad) / step_a))
+    first = wp.clamp(int(wp.floor((wp.min(s0, s1) - pad) / step_a)), lo_a, hi_a - 1)
+    last = wp.clamp(int(wp.floor((wp.max(s0, s1) + pad) / step_a)), lo_a, hi_a - 1)
+    direction = 1
     if lu[a] < zero:
         swap = first
         first = last
         last = swap
-    direction = wp.where(lu[a] < zero, -1, 1)
-    i = first
-    while (i - last) * direction <= 0:
-        if i >= lo_a and i < hi_a:
+        direction = -1
+    size = wp.static(HFIELD_BLOCK)
+    nblock_x = (shape[1] - 2) // size + 1  # blocks per row of blocks
+    first_block = assets.hfield_block_adr[data]
+    block = first // size
+    done = bool(False)
+    while not done and (block - last // size) * direction <= 0:
+        # the block column's cells along a (those of the walk), and the ray's span over it, padded
+        i0 = wp.where(direction > 0, wp.max(first, block * size), wp.min(first, block * size + size - 1))
+        i1 = wp.where(direction > 0, wp.min(last, block * size + size - 1), wp.max(last, block * size))
+        enter = (type(limit)(wp.min(i0, i1)) * step_a - pad - sa) * inv_a
+        leave = (type(limit)(wp.max(i0, i1) + 1) * step_a + pad - sa) * inv_a
+        c0 = wp.max(t0, wp.min(enter, leave))
+        c1 = wp.min(t1, wp.max(enter, leave))
+        if c0 > wp.min(t, limit):
+            break
+        q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
+        q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
+        zlo = wp.min(lo[2] + c0 * lu[2], lo[2] + c1 * lu[2]) - pad
+        zhi = wp.max(lo[2] + c0 * lu[2], lo[2] + c1 * lu[2]) + pad
+        j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) * per_b)))
+        j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) * per_b)))
+        near = bool(False)  # does the ray's height come within a block's samples here?
+        for jb in range(j0 // size, j1 // size + 1):
+            k = first_block + wp.where(a == 0, jb * nblock_x + block, block * nblock_x + jb)
+            if zhi >= assets.hfield_block_zmin[k] and zlo <= assets.hfield_block_zmax[k]:
+                near = True
+        if c0 > c1:
+            near = False
+        i = i0
+        while near and (i - i1) * direction <= 0:
             # the ray's span over column i, widened by the pad
             enter = (type(limit)(i) * step_a - pad - sa) * inv_a
             leave = (type(limit)(i + 1) * step_a + pad - sa) * inv_a
             c0 = wp.max(t0, wp.min(enter, leave))
             c1 = wp.min(t1, wp.max(enter, leave))
             if c0 > wp.min(t, limit):
+                done = True
                 break
             q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
             q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
@@ -291,8 +324,8 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
             z1 = lo[2] + c1 * lu[2]
             zlo = wp.min(z0, z1) - pad
             zhi = wp.max(z0, z1) + pad
-            j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) / step_b)))
-            j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) / step_b)))
+            j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) * per_b)))
+            j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) * per_b)))
             if c0 > c1:  # the ray does not cross this column (a vertical ray's neighbour)
                 j1 = j0 - 1
             for j in range(j0, j1 + 1):
@@ -300,15 +333,26 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
                 c = wp.where(a == 0, i, j)
                 cell = r * ncol + c
                 if zhi >= assets.hfield_zmin[first_cell + cell] and zlo <= assets.hfield_zmax[first_cell + cell]:
-                    for half_cell in range(2):
-                        f = 2 * cell + half_cell
-                        v0, v1, v2 = hfield_triangle(assets, data, f)
-                        d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0],
-                                              e2[1], e2[2], v0, v1, v2)
-                        if d <= limit and (d < t or (d == t and f < face)):
-                            t = d
-                            face = f
-        i += direction
+                    # the cell's four samples, as hfield_vertex computes them, and its two triangles
+                    k = shape[2] + r * shape[1] + c
+                    x0 = type(limit)(c) * step_x - hs[0]
+                    x1 = type(limit)(c + 1) * step_x - hs[0]
+                    y0 = type(limit)(r) * step_y - hs[1]
+                    y1 = type(limit)(r + 1) * step_y - hs[1]
+                    v00 = wp.vector(x0, y0, assets.hfield_data[k] * hs[2])
+                    v11 = wp.vector(x1, y1, assets.hfield_data[k + shape[1] + 1] * hs[2])
+                    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
+                                          e2[2], v00, wp.vector(x1, y0, assets.hfield_data[k + 1] * hs[2]), v11)
+                    if d <= limit and (d < t or (d == t and 2 * cell < face)):
+                        t = d
+                        face = 2 * cell
+                    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
+                                          e2[2], v00, v11, wp.vector(x0, y1, assets.hfield_data[k + shape[1]] * hs[2]))
+                    if d <= limit and (d < t or (d == t and 2 * cell + 1 < face)):
+                        t = d
+                        face = 2 * cell + 1
+            i += direction
+        block += direction
     if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
         v0, v1, v2 = hfield_triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)

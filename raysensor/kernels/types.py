@@ -62,3 +62,4 @@ LEAF = 4  # geoms per leaf of the culling tree
 CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geoms testing all in lanes is faster
 LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
 BVH_DEPTH = 64  # the deepest a triangle set's BVH may be: the walk's stack
+HFIELD_BLOCK = 8  # a height field's cells per side of a block, whose sample range the sweep tests first
