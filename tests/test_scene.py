@@ -449,3 +449,40 @@ def test_a_refitted_tree_changes_nothing():
         for a, b in zip(kept.cast(pnt, vec), fresh.cast(pnt, vec)):
             np.testing.assert_array_equal(a, b)
     assert not np.array_equal(kept._poses.data["tree_geom"], fresh._poses.data["tree_geom"])  # the orders did part
+
+
+@pytest.mark.parametrize("n", [3, 37, 300])
+def test_culling_tree_nodes_hold_their_members(n):
+    """Every node of the culling tree holds the bounding spheres of its members, whether it bounds
+    them directly (small nodes) or merges its children's (large ones); a sphere left out (radius
+    -inf) is in no node, and a node with no member is empty (radius -1). Two worlds, fitted again after
+    a move in the same buffers."""
+    from raysensor.kernels.bvh import morton_order, refit_tree, tree_leaves
+    from raysensor.kernels.types import LEAF, REFIT_DIRECT
+
+    rng = np.random.default_rng(n)
+    pos = rng.normal(size=(2, n, 3)) * rng.uniform(0.1, 100, (2, 1, 1))
+    radius = rng.uniform(0, 2, (2, n))
+    radius[:, ::7] = -np.inf
+    order = morton_order(pos)
+    for step in range(2):
+        tree_pos, tree_radius, node_pos, node_radius = refit_tree(order, pos, radius)
+        nleaf = tree_leaves(n)
+        assert node_pos.shape == (2, 2 * nleaf, 3) and node_radius[:, 0].tolist() == [-1, -1]
+        for w in range(2):
+            np.testing.assert_array_equal(tree_pos[w], pos[w, order[w]])
+            for node in range(1, 2 * nleaf):
+                level = 1 << (node.bit_length() - 1)  # the first node of its level
+                size = LEAF * nleaf // level
+                members = np.arange((node - level) * size, min((node - level + 1) * size, n))
+                members = members[np.isfinite(tree_radius[w, members])]
+                if not len(members):
+                    assert node_radius[w, node] == -1
+                    continue
+                reach = np.linalg.norm(tree_pos[w, members] - node_pos[w, node], axis=1) + tree_radius[w, members]
+                assert (reach <= node_radius[w, node]).all(), (w, node)
+                if size > REFIT_DIRECT:  # a merged node holds its children's spheres too
+                    kids = [k for k in (2 * node, 2 * node + 1) if node_radius[w, k] >= 0]
+                    reach = np.linalg.norm(node_pos[w, kids] - node_pos[w, node], axis=1) + node_radius[w, kids]
+                    assert (reach <= node_radius[w, node]).all(), (w, node)
+        pos = pos + rng.normal(size=pos.shape)

@@ -4,6 +4,7 @@ bounded geoms (built here, refitted to each pose). Device functions are generic 
 float64 (see :mod:`.primitives`); ``assets`` is an ``Assets`` struct of :func:`.assets.assets_struct`,
 ``data`` a set's index in it."""
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -12,7 +13,7 @@ import warp as wp
 from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis, slab_entry, slab_grow, slab_inverse, \
     triangle_distance
-from .types import BVH_DEPTH, HFIELD_BLOCK, LEAF, LEAF_TRIANGLES, TILE
+from .types import BVH_DEPTH, HFIELD_BLOCK, LEAF, LEAF_TRIANGLES, REFIT_DIRECT, TILE
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
 lanes_int = wp.types.vector(TILE, wp.int32)
@@ -389,9 +390,11 @@ def tree_leaves(n: int) -> int:
 def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
                 tree_pos: wp.array2d(dtype=wp.vec3d), tree_radius: wp.array2d(dtype=wp.float64),
                 node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
-    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each
-    node's sphere is centred on its members' centroid and bounds their spheres directly (tighter than
-    merging its children's); an empty node (or a sphere of radius -inf, left out) has radius -1."""
+    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: a node of
+    up to REFIT_DIRECT members is centred on their centroid and bounds their spheres directly (tighter
+    than merging its children's); a larger one is the smallest sphere around its two children's (each
+    level of direct nodes costs a pass over every member). An empty node (or a sphere of radius -inf,
+    left out) has radius -1."""
     w = wp.tid() * stride + start
     n = order.shape[1]
     for k in range(n):
@@ -402,6 +405,12 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
     size = int(wp.static(LEAF))
     while level >= 1:
         for node in range(level, 2 * level):
+            if size > wp.static(REFIT_DIRECT):
+                c, r = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
+                                     node_radius[w, 2 * node + 1])
+                node_pos[w, node] = c
+                node_radius[w, node] = r
+                continue
             first = (node - level) * size
             last = wp.min(first + size, n)
             centre = wp.vec3d()
@@ -423,18 +432,50 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
         size = size * 2
 
 
+@wp.func
+def merged_sphere(c1: wp.vec3d, r1: wp.float64, c2: wp.vec3d, r2: wp.float64):
+    """The smallest sphere around spheres (c1, r1) and (c2, r2), grown by 1e-12 of its size so that
+    rounding never leaves a point of either outside; an empty one has radius < 0."""
+    if r2 < wp.float64(0.0):
+        return c1, r1
+    if r1 < wp.float64(0.0):
+        return c2, r2
+    d = wp.length(c2 - c1)
+    grow = wp.float64(1.0e-12) * (d + r1 + r2 + wp.length(c1))
+    if d + r2 <= r1:
+        return c1, r1 + grow
+    if d + r1 <= r2:
+        return c2, r2 + grow
+    r = (d + r1 + r2) * wp.float64(0.5)
+    return c1 + (c2 - c1) * ((r - r1) / d), r + grow
+
+
+_refit_buffers = threading.local()  # per thread, as the recorded launches are (kernels.launch)
+REFIT_SHAPES = 16  # tree shapes whose buffers a thread keeps; the oldest is dropped
+
+
 def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
     """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n) or
     (1, n) for all; -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
     (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos (W, 2L, 3) and node_radius
     (W, 2L), the nodes' in heap order: node k has children 2k and 2k + 1, leaf j is node L + j and
-    holds members [j LEAF, (j+1) LEAF))."""
+    holds members [j LEAF, (j+1) LEAF)), fresh arrays. The launch reads and writes buffers kept per
+    shape, bound to it once, so that only the copies in and out are paid for each refit."""
     nworld, n = order.shape
-    if radius.shape != (nworld, n):  # one row for every world
-        radius = np.broadcast_to(radius, (nworld, n))
     nleaf = tree_leaves(n)
-    tree_pos, tree_radius = np.empty((nworld, n, 3)), np.empty((nworld, n))
-    node_pos, node_radius = np.zeros((nworld, 2 * nleaf, 3)), np.full((nworld, 2 * nleaf), -1.0)
-    launch_sliced(_refit_tree, nworld, [order, np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(radius, np.float64)],
-                  [tree_pos, tree_radius, node_pos, node_radius], wp.get_device("cpu"), threads=1)
-    return tree_pos, tree_radius, node_pos, node_radius
+    shapes = _refit_buffers.__dict__.setdefault("shapes", {})
+    buffers = shapes.pop((nworld, n), None)
+    if buffers is None:
+        cpu = wp.get_device("cpu")
+        buffers = [wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.float64, device=cpu),
+                   wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.float64, device=cpu),
+                   wp.zeros((nworld, 2 * nleaf), wp.vec3d, device=cpu), wp.full((nworld, 2 * nleaf), -1.0, wp.float64, device=cpu)]
+        buffers = [(a, a.numpy()) for a in buffers]  # each with its host view (the CPU's memory)
+        if len(shapes) >= REFIT_SHAPES:
+            shapes.pop(next(iter(shapes)))
+    shapes[(nworld, n)] = buffers  # most recent last
+    (pos_in, pos_view), (radius_in, radius_view), *outs = buffers
+    pos_view[...] = pos
+    radius_view[...] = radius  # (1, n) broadcasts to every world
+    launch_sliced(_refit_tree, nworld, [order, pos_in, radius_in], [a for a, _ in outs], wp.get_device("cpu"), threads=1)
+    return tuple(view.copy() for _, view in outs)  # node 0, unused, stays as allocated: empty

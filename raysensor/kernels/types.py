@@ -59,6 +59,7 @@ TILE_COLS, TILE_ROWS = 8, 4
 BLOCKS_BELOW_WIDTH = 320
 EFFECTS_TILE = 16  # rays per thread of the effects kernel
 LEAF = 4  # geoms per leaf of the culling tree
+REFIT_DIRECT = 16  # culling-tree nodes of up to this many geoms bound them directly, larger ones merge their children
 CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geoms testing all in lanes is faster
 LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
 BVH_DEPTH = 64  # the deepest a triangle set's BVH may be: the walk's stack
