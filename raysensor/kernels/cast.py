@@ -325,28 +325,35 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         block = wp.vec4i()
         if width > 0:
             block = tile_block(tile, world_nray, width)
-        for l in range(TILE):
+        for l in range(TILE):  # the loads (gathers) alone, so that the arithmetic below vectorises
             i = lane_ray(tile, block, l, world_nray, width)
             o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
-            v = frame * rays.vec[first_vec + i]
-            n = wp.length(v)
-            u = v / n
+            v = rays.vec[first_vec + i]
             ox[l] = o[0]
             oy[l] = o[1]
             oz[l] = o[2]
-            ux[l] = u[0]
-            uy[l] = u[1]
-            uz[l] = u[2]
-            length[l] = n
-            length_sum += n
-            length_min = wp.min(length_min, n)
-            best[l] = inf
-            best_geom[l] = -1
+            ux[l] = v[0]
+            uy[l] = v[1]
+            uz[l] = v[2]
             if wp.static(exclude_per_ray):
                 skip_body[l] = rays.bodyexclude[first_body + i]
             if wp.static(moving):
                 tau[l] = rays.time[i]
-            axis += u
+        for l in range(TILE):  # turned by the frame and made unit: frame * vec, |.|, / |.| written out
+            x = frame[0, 0] * ux[l] + frame[0, 1] * uy[l] + frame[0, 2] * uz[l]
+            y = frame[1, 0] * ux[l] + frame[1, 1] * uy[l] + frame[1, 2] * uz[l]
+            z = frame[2, 0] * ux[l] + frame[2, 1] * uy[l] + frame[2, 2] * uz[l]
+            n = wp.sqrt(x * x + y * y + z * z)
+            ux[l] = x / n
+            uy[l] = y / n
+            uz[l] = z / n
+            length[l] = n
+            best[l] = inf
+            best_geom[l] = -1
+        for l in range(TILE):
+            length_sum += length[l]
+            length_min = wp.min(length_min, length[l])
+            axis += vec3(ux[l], uy[l], uz[l])
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             out.bad_ray[0] = 1
         nbounded = data.tree_geom.shape[1]
@@ -362,9 +369,14 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             axis_len = wp.length(axis)
             axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
             cos_b = wp.where(axis_len > zero, one, -one)
+            apart = lanes()  # each lane's distance from oc and cosine to the axis, in a loop that vectorises
+            cosine = lanes()
             for l in range(TILE):
-                rho = wp.max(rho, wp.length(vec3(ox[l], oy[l], oz[l]) - oc))
-                cos_b = wp.min(cos_b, ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2])
+                apart[l] = wp.length(vec3(ox[l], oy[l], oz[l]) - oc)
+                cosine[l] = ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2]
+            for l in range(TILE):
+                rho = wp.max(rho, apart[l])
+                cos_b = wp.min(cos_b, cosine[l])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
             nleaf = data.node_radius.shape[1] // 2
             far = inf
