@@ -131,6 +131,7 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
         ix[l] = inverse(ux[l])
         iy[l] = inverse(uy[l])
         iz[l] = inverse(uz[l])
+    for l in range(TILE):  # apart: a sum in order does not vectorise, and kept the loop above from it
         mx += ux[l]
         my += uy[l]
         mz += uz[l]
