@@ -245,14 +245,19 @@ def test_a_thousand_meshes_as_mj_ray(precision):
     assert (ref.geomid >= 0).mean() > 0.5
 
 
-def test_degenerate_faces_as_mj_ray():
-    """A mesh with a zero-area face (three collinear vertices) and a repeated face."""
-    xml = """<mujoco><asset><mesh name="m" inertia="shell" vertex="0 0 0  1 0 0  0 1 0  0 0 1  0.5 0 0"
-      face="0 1 2  0 1 3  0 2 3  1 2 3  0 4 1  0 1 2"/></asset>
+def _one_mesh(vertex: str, face: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """A model of one mesh geom (``vertex``, ``face`` as MJCF writes them) on a turned body, posed."""
+    xml = f"""<mujoco><asset><mesh name="m" inertia="shell" vertex="{vertex}" face="{face}"/></asset>
       <worldbody><body euler="10 20 30"><geom type="mesh" mesh="m"/></body></worldbody></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_degenerate_faces_as_mj_ray():
+    """A mesh with a zero-area face (three collinear vertices) and a repeated face."""
+    model, data = _one_mesh("0 0 0  1 0 0  0 1 0  0 0 1  0.5 0 0", "0 1 2  0 1 3  0 2 3  1 2 3  0 4 1  0 1 2")
     rng = np.random.default_rng(2)
     pnt = rng.normal(size=(3000, 3)) * 2
     vec = data.geom_xpos[0] + rng.normal(size=(3000, 3)) * 0.3 - pnt
@@ -315,12 +320,7 @@ def test_bvh_holds_every_face_once_in_nested_boxes(mesh, monkeypatch):
 def test_skewed_mesh_as_mj_ray():
     """The skewed mesh's deep tree, cast as mj_ray casts it."""
     vert, face = _skewed_mesh(60)
-    xml = f"""<mujoco><asset><mesh name="m" inertia="shell" vertex="{' '.join(map(str, vert.ravel()))}"
-      face="{' '.join(map(str, face.ravel()))}"/></asset>
-      <worldbody><body euler="10 20 30"><geom type="mesh" mesh="m"/></body></worldbody></mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    model, data = _one_mesh(" ".join(map(str, vert.ravel())), " ".join(map(str, face.ravel())))
     rng = np.random.default_rng(4)
     target = data.geom_xpos[0] + (model.mesh_vert[rng.integers(0, model.mesh_vertnum[0], 3000)]
                                   + rng.normal(size=(3000, 3)) * 0.05) @ data.geom_xmat[0].reshape(3, 3).T

@@ -230,6 +230,27 @@ def hfield_triangle(assets: Any, data: int, face: int):
 
 
 @wp.func
+def column_span(first: int, end: int, lo: Any, lu: Any, a: int, b: int, sa: Any, sb: Any, step_a: Any, inv_a: Any,
+                per_b: Any, pad: Any, t0: Any, t1: Any, lo_b: int, hi_b: int):
+    """A height field's columns [first, end) along the sweep axis a, widened by pad, as a ray (lo, lu;
+    sa, sb its origin from the field's corner along a and b) crosses them within [t0, t1]: (c0, c1)
+    its span, (zlo, zhi) its height there widened by pad, (j0, j1) the cells along b it passes over
+    (c0 > c1: it does not cross them)."""
+    zero = type(pad)(0.0)
+    enter = (type(pad)(first) * step_a - pad - sa) * inv_a
+    leave = (type(pad)(end) * step_a + pad - sa) * inv_a
+    c0 = wp.max(t0, wp.min(enter, leave))
+    c1 = wp.min(t1, wp.max(enter, leave))
+    q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
+    q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
+    z0 = lo[2] + c0 * lu[2]
+    z1 = lo[2] + c1 * lu[2]
+    j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) * per_b)))
+    j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) * per_b)))
+    return c0, c1, wp.min(z0, z1) - pad, wp.max(z0, z1) + pad, j0, j1
+
+
+@wp.func
 def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp.vec4i):
     """Nearest triangle of height field set ``data`` among the cells [cells[0], cells[1]) x rows
     [cells[2], cells[3]) nearer than ``limit`` or tied with it (watertight: see
@@ -291,18 +312,10 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
         # the block column's cells along a (those of the walk), and the ray's span over it, padded
         i0 = wp.where(direction > 0, wp.max(first, block * size), wp.min(first, block * size + size - 1))
         i1 = wp.where(direction > 0, wp.min(last, block * size + size - 1), wp.max(last, block * size))
-        enter = (type(limit)(wp.min(i0, i1)) * step_a - pad - sa) * inv_a
-        leave = (type(limit)(wp.max(i0, i1) + 1) * step_a + pad - sa) * inv_a
-        c0 = wp.max(t0, wp.min(enter, leave))
-        c1 = wp.min(t1, wp.max(enter, leave))
+        c0, c1, zlo, zhi, j0, j1 = column_span(wp.min(i0, i1), wp.max(i0, i1) + 1, lo, lu, a, b, sa, sb, step_a, inv_a,
+                                               per_b, pad, t0, t1, lo_b, hi_b)
         if c0 > wp.min(t, limit):
             break
-        q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
-        q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
-        zlo = wp.min(lo[2] + c0 * lu[2], lo[2] + c1 * lu[2]) - pad
-        zhi = wp.max(lo[2] + c0 * lu[2], lo[2] + c1 * lu[2]) + pad
-        j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) * per_b)))
-        j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) * per_b)))
         near = bool(False)  # does the ray's height come within a block's samples here?
         for jb in range(j0 // size, j1 // size + 1):
             k = first_block + wp.where(a == 0, jb * nblock_x + block, block * nblock_x + jb)
@@ -313,21 +326,11 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
         i = i0
         while near and (i - i1) * direction <= 0:
             # the ray's span over column i, widened by the pad
-            enter = (type(limit)(i) * step_a - pad - sa) * inv_a
-            leave = (type(limit)(i + 1) * step_a + pad - sa) * inv_a
-            c0 = wp.max(t0, wp.min(enter, leave))
-            c1 = wp.min(t1, wp.max(enter, leave))
+            c0, c1, zlo, zhi, j0, j1 = column_span(i, i + 1, lo, lu, a, b, sa, sb, step_a, inv_a, per_b, pad, t0, t1,
+                                                   lo_b, hi_b)
             if c0 > wp.min(t, limit):
                 done = True
                 break
-            q0 = sb + wp.where(lu[b] != zero, c0 * lu[b], zero)
-            q1 = sb + wp.where(lu[b] != zero, c1 * lu[b], zero)
-            z0 = lo[2] + c0 * lu[2]
-            z1 = lo[2] + c1 * lu[2]
-            zlo = wp.min(z0, z1) - pad
-            zhi = wp.max(z0, z1) + pad
-            j0 = wp.max(lo_b, int(wp.floor((wp.min(q0, q1) - pad) * per_b)))
-            j1 = wp.min(hi_b - 1, int(wp.floor((wp.max(q0, q1) + pad) * per_b)))
             if c0 > c1:  # the ray does not cross this column (a vertical ray's neighbour)
                 j1 = j0 - 1
             for j in range(j0, j1 + 1):
