@@ -453,10 +453,10 @@ def test_a_refitted_tree_changes_nothing():
 
 @pytest.mark.parametrize("n", [3, 37, 300])
 def test_culling_tree_nodes_hold_their_members(n):
-    """Every node of the culling tree holds the bounding spheres of its members, whether it bounds
-    them directly (small nodes) or merges its children's (large ones); a sphere left out (radius
-    -inf) is in no node, and a node with no member is empty (radius -1). Two worlds, fitted again after
-    a move in the same buffers."""
+    """Every node of the culling tree holds the bounding spheres of its members, and one of them
+    touches its sphere, whether centred on their centroid (small nodes) or on the sphere around its
+    children's (large ones); a sphere left out (radius -inf) is in no node, and a node with no member
+    is empty (radius -1). Two worlds, fitted again after a move in the same buffers."""
     from raysensor.kernels.bvh import morton_order, refit_tree, tree_leaves
     from raysensor.kernels.types import LEAF, REFIT_DIRECT
 
@@ -481,8 +481,6 @@ def test_culling_tree_nodes_hold_their_members(n):
                     continue
                 reach = np.linalg.norm(tree_pos[w, members] - node_pos[w, node], axis=1) + tree_radius[w, members]
                 assert (reach <= node_radius[w, node]).all(), (w, node)
-                if size > REFIT_DIRECT:  # a merged node holds its children's spheres too
-                    kids = [k for k in (2 * node, 2 * node + 1) if node_radius[w, k] >= 0]
-                    reach = np.linalg.norm(node_pos[w, kids] - node_pos[w, node], axis=1) + node_radius[w, kids]
-                    assert (reach <= node_radius[w, node]).all(), (w, node)
+                # tight: some member touches the node's sphere (about the centroid, or the merged centre)
+                assert np.isclose(reach.max(), node_radius[w, node], rtol=1e-12, atol=0), (w, node, size > REFIT_DIRECT)
         pos = pos + rng.normal(size=pos.shape)

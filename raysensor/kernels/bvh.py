@@ -394,11 +394,11 @@ def tree_leaves(n: int) -> int:
 def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
                 tree_pos: wp.array2d(dtype=wp.vec3d), tree_radius: wp.array2d(dtype=wp.float64),
                 node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
-    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: a node of
-    up to REFIT_DIRECT members is centred on their centroid and bounds their spheres directly (tighter
-    than merging its children's); a larger one is the smallest sphere around its two children's (each
-    level of direct nodes costs a pass over every member). An empty node (or a sphere of radius -inf,
-    left out) has radius -1."""
+    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each node
+    bounds its members' spheres directly (tighter than merging its children's), about their centroid
+    for a node of up to REFIT_DIRECT members, else about the centre of the smallest sphere around its
+    two children's (one pass over the members instead of two). An empty node (or a sphere of radius
+    -inf, left out) has radius -1."""
     w = wp.tid() * stride + start
     n = order.shape[1]
     for k in range(n):
@@ -409,23 +409,23 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
     size = int(wp.static(LEAF))
     while level >= 1:
         for node in range(level, 2 * level):
-            if size > wp.static(REFIT_DIRECT):
-                c, r = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
-                                     node_radius[w, 2 * node + 1])
-                node_pos[w, node] = c
-                node_radius[w, node] = r
-                continue
             first = (node - level) * size
             last = wp.min(first + size, n)
             centre = wp.vec3d()
             count = int(0)
-            for k in range(first, last):
-                if tree_radius[w, k] > wp.float64(-1.0e308):
-                    centre += tree_pos[w, k]
-                    count += 1
+            if size > wp.static(REFIT_DIRECT):  # centred as the smallest sphere around the children's
+                centre, reach = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
+                                              node_radius[w, 2 * node + 1])
+                count = wp.where(reach >= wp.float64(0.0), 1, 0)
+            else:
+                for k in range(first, last):
+                    if tree_radius[w, k] > wp.float64(-1.0e308):
+                        centre += tree_pos[w, k]
+                        count += 1
+                if count > 0:
+                    centre = centre / wp.float64(count)
             reach = wp.float64(-1.0)
             if count > 0:
-                centre = centre / wp.float64(count)
                 reach = wp.float64(0.0)
                 for k in range(first, last):
                     if tree_radius[w, k] > wp.float64(-1.0e308):
@@ -438,20 +438,18 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
 
 @wp.func
 def merged_sphere(c1: wp.vec3d, r1: wp.float64, c2: wp.vec3d, r2: wp.float64):
-    """The smallest sphere around spheres (c1, r1) and (c2, r2), grown by 1e-12 of its size so that
-    rounding never leaves a point of either outside; an empty one has radius < 0."""
+    """The smallest sphere around spheres (c1, r1) and (c2, r2); an empty one has radius < 0."""
     if r2 < wp.float64(0.0):
         return c1, r1
     if r1 < wp.float64(0.0):
         return c2, r2
     d = wp.length(c2 - c1)
-    grow = wp.float64(1.0e-12) * (d + r1 + r2 + wp.length(c1))
     if d + r2 <= r1:
-        return c1, r1 + grow
+        return c1, r1
     if d + r1 <= r2:
-        return c2, r2 + grow
+        return c2, r2
     r = (d + r1 + r2) * wp.float64(0.5)
-    return c1 + (c2 - c1) * ((r - r1) / d), r + grow
+    return c1 + (c2 - c1) * ((r - r1) / d), r
 
 
 _refit_buffers = threading.local()  # per thread, as the recorded launches are (kernels.launch)

@@ -64,6 +64,16 @@ def lane_ray(tile: int, block: wp.vec4i, l: int, nray: int, image_width: int) ->
 
 
 @wp.func
+def turned_unit(frame: Any, x: Any, y: Any, z: Any):
+    """``frame * (x, y, z)`` made unit, and its length: (ux, uy, uz, length), in scalar components."""
+    rx = frame[0, 0] * x + frame[0, 1] * y + frame[0, 2] * z
+    ry = frame[1, 0] * x + frame[1, 1] * y + frame[1, 2] * z
+    rz = frame[2, 0] * x + frame[2, 1] * y + frame[2, 2] * z
+    n = wp.sqrt(rx * rx + ry * ry + rz * rz)
+    return rx / n, ry / n, rz / n, n
+
+
+@wp.func
 def cone_may_hit(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any, c: Any, r: Any) -> bool:
     """Can a ray from within rho of oc, within angle b of axis, touch the sphere (c, r) nearer than far?
 
@@ -234,6 +244,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     together), its effects' parameters and frame counter are ``seg_params[w]`` and ``seg_frame[w]``
     (``mask`` 0: none)."""
     scalar = PRECISIONS[precision][0]
+    fused_setup = precision == "float64"  # see the setup loop
     vec3, mat33 = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar)
     S = cast_structs(precision)
     apply_effects = effects_func(precision, *(effects or (False,) * 7), masked=segmented)
@@ -325,35 +336,45 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         block = wp.vec4i()
         if width > 0:
             block = tile_block(tile, world_nray, width)
-        for l in range(TILE):  # the loads (gathers) alone, so that the arithmetic below vectorises
+        for l in range(TILE):
             i = lane_ray(tile, block, l, world_nray, width)
             o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
             v = rays.vec[first_vec + i]
             ox[l] = o[0]
             oy[l] = o[1]
             oz[l] = o[2]
-            ux[l] = v[0]
-            uy[l] = v[1]
-            uz[l] = v[2]
+            best[l] = inf
+            best_geom[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = rays.bodyexclude[first_body + i]
             if wp.static(moving):
                 tau[l] = rays.time[i]
-        for l in range(TILE):  # turned by the frame and made unit: frame * vec, |.|, / |.| written out
-            x = frame[0, 0] * ux[l] + frame[0, 1] * uy[l] + frame[0, 2] * uz[l]
-            y = frame[1, 0] * ux[l] + frame[1, 1] * uy[l] + frame[1, 2] * uz[l]
-            z = frame[2, 0] * ux[l] + frame[2, 1] * uy[l] + frame[2, 2] * uz[l]
-            n = wp.sqrt(x * x + y * y + z * z)
-            ux[l] = x / n
-            uy[l] = y / n
-            uz[l] = z / n
-            length[l] = n
-            best[l] = inf
-            best_geom[l] = -1
-        for l in range(TILE):
-            length_sum += length[l]
-            length_min = wp.min(length_min, length[l])
-            axis += vec3(ux[l], uy[l], uz[l])
+            if wp.static(fused_setup):  # float64: turned and made unit here (a loop of its own measured slower)
+                u = frame * v
+                n = wp.length(u)
+                u = u / n
+                ux[l] = u[0]
+                uy[l] = u[1]
+                uz[l] = u[2]
+                length[l] = n
+                length_sum += n
+                length_min = wp.min(length_min, n)
+                axis += u
+            else:  # float32: only the loads (gathers) here, so that the arithmetic below vectorises
+                ux[l] = v[0]
+                uy[l] = v[1]
+                uz[l] = v[2]
+        if wp.static(not fused_setup):
+            for l in range(TILE):
+                x, y, z, n = turned_unit(frame, ux[l], uy[l], uz[l])
+                ux[l] = x
+                uy[l] = y
+                uz[l] = z
+                length[l] = n
+            for l in range(TILE):
+                length_sum += length[l]
+                length_min = wp.min(length_min, length[l])
+                axis += vec3(ux[l], uy[l], uz[l])
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             out.bad_ray[0] = 1
         nbounded = data.tree_geom.shape[1]
