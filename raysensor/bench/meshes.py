@@ -115,13 +115,19 @@ def terrain_line(width: int, height: int, repeat: int) -> None:
     print(format_table(["caster", "Mrays/s", "raysensor / it"], rows))
 
 
+_renderer_failed: list[str] = []  # why mujoco.Renderer failed in this process: a second try aborts it
+
+
 def _renderer_depth(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int, groups: tuple[int, ...]):
     """mujoco.Renderer's depth image from the camera raysensor_bench (sites, tendons and skins off):
     (render(), None) or (None, why not)."""
+    if _renderer_failed:  # (libc++'s guard against recursive static initialisation ends the process)
+        return None, _renderer_failed[0]
     try:
         renderer = mujoco.Renderer(model, height, width)
     except Exception as err:  # no OpenGL here: EGL missing, MUJOCO_GL unset, no offscreen buffer
-        return None, f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+        _renderer_failed.append(f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}")
+        return None, _renderer_failed[0]
     renderer.enable_depth_rendering()
     option = mujoco.MjvOption()
     option.sitegroup[:] = 0
@@ -156,7 +162,7 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: t
         pnt, vec = pixel_rays(model, data, "raysensor_bench", width, height)
         fns = {f"raysensor, {threads} threads": lambda: cam.render(data),
                "raysensor, 1 thread": lambda: cam.render(data, threads=1)}
-        embree = _open3d_triangles(model, data, pnt[0], vec)  # before the renderer: Open3D aborts if it comes after
+        embree = _open3d_triangles(model, data, pnt[0], vec)  # before the renderer: Open3D aborts after a failed one
         render, why = _renderer_depth(model, data, width, height, groups)
         if render is not None:
             fns["mujoco.Renderer depth"] = render
