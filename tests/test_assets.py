@@ -367,3 +367,22 @@ def test_height_field_rays_along_its_grid_lines_as_mj_ray(precision, nrow, ncol)
     # watertight where cells meet (mj_ray itself misses some of these rays, within its rounding band)
     assert (hits.geomid[:len(local)] == 0).all() and (ref.geomid >= 0).mean() > 0.3
     assert (ref.geomid[-3000:-2000] >= 0).mean() > 0.1  # grazing rays that hit
+
+
+def test_a_2000_by_2000_height_field_as_mj_ray():
+    """A height field of 4 million samples (8 million triangles) is cast as mj_ray casts it, rays from
+    above at all angles, grazing ones included."""
+    n = 2000
+    xml = f"""<mujoco><asset><hfield name="h" nrow="{n}" ncol="{n}" size="50 40 2 0.5"/></asset>
+      <worldbody><geom type="hfield" hfield="h" euler="3 -2 10"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    model.hfield_data[:] = np.random.default_rng(0).uniform(0, 1, n * n)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(1)
+    pnt = rng.uniform([-60, -50, 1], [60, 50, 10], (400, 3))
+    vec = rng.uniform([-1, -1, -1], [1, 1, -0.02], (400, 3))
+    ref = mj_ray_reference(model, data, pnt, vec)
+    cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec), ref)
+    assert cmp.ok, cmp.summary()
+    assert (ref.geomid == 0).mean() > 0.5
