@@ -210,21 +210,15 @@ def hfield_side_profile(assets: Any, data: int, face: int, p: Any) -> Any:
 
 
 @wp.func
-def hfield_top_cells(lo: Any, lu: Any, t_top: Any, length: Any, top_o: Any, top_half: Any, shape: wp.vec3i,
-                     hs: Any) -> wp.vec4i:
-    """The cells mj_ray tests for a ray that enters the top box at t_top: a rectangle of them under the
-    ray's segment in the top box, one cell wider (columns [0], [1], rows [2], [3])."""
-    zero = type(length)(0.0)
-    slack = roundoff(length)
-    leave = t_top
-    for f in range(6):
-        sol = box_face(top_o, lu, length, top_half, f // 2, type(length)(2 * (f % 2) - 1), slack)
-        if sol < type(length)(wp.inf):
-            leave = wp.max(leave, sol)
+def hfield_top_cells(lo: Any, lu: Any, t_top: Any, leave: Any, shape: wp.vec3i, hs: Any) -> wp.vec4i:
+    """The cells mj_ray tests for a ray that enters the top box at t_top and leaves it at ``leave``
+    (its farthest face hit): a rectangle of them under the ray's segment in the top box, one cell
+    wider (columns [0], [1], rows [2], [3])."""
+    zero = type(t_top)(0.0)
     s0 = wp.where(leave > t_top, t_top, zero)
     s1 = wp.where(leave > t_top, leave, t_top)
-    dx = type(length)(2.0) * hs[0] / type(length)(shape[1] - 1)
-    dy = type(length)(2.0) * hs[1] / type(length)(shape[0] - 1)
+    dx = type(t_top)(2.0) * hs[0] / type(t_top)(shape[1] - 1)
+    dy = type(t_top)(2.0) * hs[1] / type(t_top)(shape[0] - 1)
     x0 = (lo[0] + s0 * lu[0] + hs[0]) / dx
     x1 = (lo[0] + s1 * lu[0] + hs[0]) / dx
     y0 = (lo[1] + s0 * lu[1] + hs[1]) / dy
@@ -239,6 +233,7 @@ def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size
     [0, top]), its triangles and the top box's sides where the point lies below the edge's profile.
     part: a triangle (>= 0), or -1 - box face (base box, or a side of the top box)."""
     zero = type(length)(0.0)
+    one = type(length)(1.0)
     half = type(length)(0.5)
     slack = roundoff(length)
     lo, lu = to_local(o, u, pos, rot)
@@ -249,16 +244,28 @@ def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size
     top = half * hs[2]
     top_half = wp.vector(hs[0], hs[1], top)
     top_o = lo - wp.vector(zero, zero, top)
-    t_top, top_face = ray_box_local(top_o, lu, length, top_half, slack)
-    if t_top < type(length)(wp.inf):
+    # the top box's faces (x-, x+, y-, y+, z-, z+), each tested once: where the ray enters and leaves
+    # the box, and its sides
+    inf = type(length)(wp.inf)
+    sides = wp.vector(box_face(top_o, lu, length, top_half, 0, -one, slack), box_face(top_o, lu, length, top_half, 0, one, slack),
+                      box_face(top_o, lu, length, top_half, 1, -one, slack), box_face(top_o, lu, length, top_half, 1, one, slack))
+    bottom = box_face(top_o, lu, length, top_half, 2, -one, slack)
+    lid = box_face(top_o, lu, length, top_half, 2, one, slack)
+    t_top = wp.min(wp.min(wp.min(sides[0], sides[1]), wp.min(sides[2], sides[3])), wp.min(bottom, lid))
+    leave = t_top
+    for f in range(4):
+        leave = wp.where(sides[f] < inf, wp.max(leave, sides[f]), leave)
+    leave = wp.where(bottom < inf, wp.max(leave, bottom), leave)
+    leave = wp.where(lid < inf, wp.max(leave, lid), leave)
+    if t_top < inf:
         # a triangle raised past the top (a sample above 1) is hit only in the cells mj_ray tests
-        cells = hfield_top_cells(lo, lu, t_top, length, top_o, top_half, assets.hfield_shape[data], hs)
+        cells = hfield_top_cells(lo, lu, t_top, leave, assets.hfield_shape[data], hs)
         tt, face = hfield_cells(lo, lu, wp.min(t, limit), data, assets, cells)
         if tt < t:
             t = tt
             part = face
         for f in range(4):
-            sol = box_face(top_o, lu, length, top_half, f // 2, type(length)(2 * (f % 2) - 1), slack)
+            sol = sides[f]
             if sol < t:
                 p = lo + sol * lu
                 # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
