@@ -230,6 +230,33 @@ def hfield_triangle(assets: Any, data: int, face: int):
 
 
 @wp.func
+def cell_triangles(lo: Any, lu: Any, e1: Any, e2: Any, limit: Any, t: Any, face: int, assets: Any, shape: wp.vec3i,
+                   hs: Any, step_x: Any, step_y: Any, r: int, c: int):
+    """The nearest (t, face) so far after the two triangles of a height field's cell (r, c), made from
+    its four samples as :func:`hfield_vertex` computes them (``step_x``, ``step_y``: a cell's sides)
+    and split as :func:`hfield_triangle` splits them."""
+    cell = r * (shape[1] - 1) + c
+    k = shape[2] + r * shape[1] + c
+    x0 = type(t)(c) * step_x - hs[0]
+    x1 = type(t)(c + 1) * step_x - hs[0]
+    y0 = type(t)(r) * step_y - hs[1]
+    y1 = type(t)(r + 1) * step_y - hs[1]
+    v00 = wp.vector(x0, y0, assets.hfield_data[k] * hs[2])
+    v11 = wp.vector(x1, y1, assets.hfield_data[k + shape[1] + 1] * hs[2])
+    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1], e2[2], v00,
+                          wp.vector(x1, y0, assets.hfield_data[k + 1] * hs[2]), v11)
+    if d <= limit and (d < t or (d == t and 2 * cell < face)):
+        t = d
+        face = 2 * cell
+    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1], e2[2], v00, v11,
+                          wp.vector(x0, y1, assets.hfield_data[k + shape[1]] * hs[2]))
+    if d <= limit and (d < t or (d == t and 2 * cell + 1 < face)):
+        t = d
+        face = 2 * cell + 1
+    return t, face
+
+
+@wp.func
 def column_span(first: int, end: int, lo: Any, lu: Any, a: int, b: int, sa: Any, sb: Any, step_a: Any, inv_a: Any,
                 per_b: Any, pad: Any, t0: Any, t1: Any, lo_b: int, hi_b: int):
     """A height field's columns [first, end) along the sweep axis a, widened by pad, as a ray (lo, lu;
@@ -256,9 +283,10 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
     [cells[2], cells[3]) nearer than ``limit`` or tied with it (watertight: see
     :func:`.primitives.triangle_distance`): (t, face), ties to the lowest face. One ray (lo, unit lu,
     in the geom's frame) sweeps the columns of cells (or the rows, whichever it crosses faster) in its
-    order, each column widened by a pad; in a column it tests the two triangles of each cell whose
-    padded footprint it crosses while its height is within the cell's padded range of samples, and it
-    stops at the first column it enters beyond its nearest hit."""
+    order, each column widened by a pad, a block of HFIELD_BLOCK columns at a time: it passes over a
+    block column where its height misses its blocks' padded ranges of samples; in a column it tests
+    the two triangles of each cell whose padded footprint it crosses while its height is within the
+    cell's padded range, and it stops at the first column it enters beyond its nearest hit."""
     zero = type(limit)(0.0)
     t = type(limit)(wp.inf)
     face = int(-1)
@@ -338,24 +366,7 @@ def hfield_cells(lo: Any, lu: Any, limit: Any, data: int, assets: Any, cells: wp
                 c = wp.where(a == 0, i, j)
                 cell = r * ncol + c
                 if zhi >= assets.hfield_zmin[first_cell + cell] and zlo <= assets.hfield_zmax[first_cell + cell]:
-                    # the cell's four samples, as hfield_vertex computes them, and its two triangles
-                    k = shape[2] + r * shape[1] + c
-                    x0 = type(limit)(c) * step_x - hs[0]
-                    x1 = type(limit)(c + 1) * step_x - hs[0]
-                    y0 = type(limit)(r) * step_y - hs[1]
-                    y1 = type(limit)(r + 1) * step_y - hs[1]
-                    v00 = wp.vector(x0, y0, assets.hfield_data[k] * hs[2])
-                    v11 = wp.vector(x1, y1, assets.hfield_data[k + shape[1] + 1] * hs[2])
-                    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
-                                          e2[2], v00, wp.vector(x1, y0, assets.hfield_data[k + 1] * hs[2]), v11)
-                    if d <= limit and (d < t or (d == t and 2 * cell < face)):
-                        t = d
-                        face = 2 * cell
-                    d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1],
-                                          e2[2], v00, v11, wp.vector(x0, y1, assets.hfield_data[k + shape[1]] * hs[2]))
-                    if d <= limit and (d < t or (d == t and 2 * cell + 1 < face)):
-                        t = d
-                        face = 2 * cell + 1
+                    t, face = cell_triangles(lo, lu, e1, e2, limit, t, face, assets, shape, hs, step_x, step_y, r, c)
             i += direction
         block += direction
     if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
