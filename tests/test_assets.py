@@ -124,8 +124,6 @@ def test_float64_hits_just_inside_an_open_edge_far_away():
     boundary edge from 7 m away, where float32 cannot resolve the edge, and raysensor's float64 missed
     too (a float32 BVH chose its faces). Rays 1e-9 m inside each open edge, from 7 m: float64 hits as
     mj_ray does; in float32 either answer is rounding, and check() says so."""
-    from raysensor.check import check
-
     model, data = _open_cap()
     vert = model.mesh_vert[:model.mesh_vertnum[0]].astype(np.float64)
     face = model.mesh_face[:model.mesh_facenum[0]]

@@ -245,7 +245,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     (``mask`` 0: none)."""
     scalar = PRECISIONS[precision][0]
     fused_setup = precision == "float64"  # see the setup loop
-    vec3, mat33 = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar)
+    vec3 = wp.types.vector(3, scalar)
     S = cast_structs(precision)
     apply_effects = effects_func(precision, *(effects or (False,) * 7), masked=segmented)
     fx_intensity = bool(effects and effects[5])
