@@ -89,24 +89,23 @@ def sah_splits(centre: np.ndarray, low: np.ndarray, high: np.ndarray, seg: np.nd
     centroids: (per triangle, whether it goes to the first child; per node, whether a cut was found).
     A child's cost is its area times its leaves (of LEAF_TRIANGLES triangles, as the walk tests them)."""
     count = np.bincount(seg, minlength=nseg)
-    nbin = BINS
     first = np.cumsum(count) - count
     cmin, cmax = np.minimum.reduceat(centre, first), np.maximum.reduceat(centre, first)
     extent = cmax - cmin
-    scale = np.where(extent > 0, nbin / np.where(extent > 0, extent, 1.0), 0.0)
-    bins = np.minimum(((centre - cmin[seg]) * scale[seg]).astype(np.int64), nbin - 1)  # (n, 3)
+    scale = np.where(extent > 0, BINS / np.where(extent > 0, extent, 1.0), 0.0)
+    bins = np.minimum(((centre - cmin[seg]) * scale[seg]).astype(np.int64), BINS - 1)  # (n, 3)
     best_cost = np.full(nseg, np.inf)
     best_axis = np.zeros(nseg, np.int64)
     best_bin = np.zeros(nseg, np.int64)
     for axis in range(3):
         key = bins[:, axis] * nseg + seg  # bin-major, so that the sweeps below run along the first axis
-        n = np.bincount(key, minlength=nbin * nseg).reshape(nbin, nseg)
-        lo = np.full((nbin * nseg, 3), np.inf)
-        hi = np.full((nbin * nseg, 3), -np.inf)
+        n = np.bincount(key, minlength=BINS * nseg).reshape(BINS, nseg)
+        lo = np.full((BINS * nseg, 3), np.inf)
+        hi = np.full((BINS * nseg, 3), -np.inf)
         for k in range(3):
             np.minimum.at(lo[:, k], key, low[:, k])
             np.maximum.at(hi[:, k], key, high[:, k])
-        lo, hi = lo.reshape(nbin, nseg, 3), hi.reshape(nbin, nseg, 3)
+        lo, hi = lo.reshape(BINS, nseg, 3), hi.reshape(BINS, nseg, 3)
         left = box_area(np.minimum.accumulate(lo, axis=0), np.maximum.accumulate(hi, axis=0))[:-1]
         right = box_area(np.minimum.accumulate(lo[::-1], axis=0), np.maximum.accumulate(hi[::-1], axis=0))[-2::-1]
         nleft = np.cumsum(n, axis=0)[:-1]
@@ -302,12 +301,19 @@ class TriangleSets:
     def _pack(self):
         scalar_vec3, scalar_vec4 = wp.types.vector(3, self._scalar), wp.types.vector(4, self._scalar)
         dev, dt = self._device, self._dtype
+
+        def first_of(name):  # each set's first entry in the concatenation of its ``name`` arrays
+            adr = np.cumsum([0] + [len(s[name]) for s in self._sets])[:-1] if self._sets else np.zeros(1)
+            return wp.array(adr.astype(np.int32), dtype=wp.int32, device=dev)
+
+        def scalars(name):  # the sets' ``name`` arrays, one after the other, in the kernel's precision
+            return wp.array(np.concatenate([s[name] for s in self._sets] or [np.zeros(0)]).astype(dt), dtype=self._scalar,
+                            device=dev)
+
         vert_adr = np.cumsum([0] + [len(s["vert"]) for s in self._sets])
-        face_adr = np.cumsum([0] + [len(s["face"]) for s in self._sets])
         sample_adr = np.cumsum([0] + [len(s["samples"]) for s in self._sets])
         verts = [s["vert"] for s in self._sets] or [np.zeros((0, 3))]
         faces = [s["face"] + vert_adr[k] for k, s in enumerate(self._sets)] or [np.zeros((0, 3), np.int32)]
-        samples = [s["samples"] for s in self._sets] or [np.zeros(0)]
         bvhs = [s["bvh"] for s in self._sets] or [triangle_bvh(np.zeros((0, 3)), np.zeros((0, 3), np.int32))]
         node_adr = np.cumsum([0] + [len(b["lower"]) for b in bvhs])
         slot_adr = np.cumsum([0] + [len(b["tri_face"]) for b in bvhs])
@@ -319,27 +325,15 @@ class TriangleSets:
         a.bvh_child = wp.array(np.concatenate([b["child"] for b in bvhs]), dtype=wp.int32, device=dev)
         a.bvh_tri = wp.array(np.concatenate([b["tri"] for b in bvhs]).reshape(-1, 3).astype(dt), dtype=scalar_vec3, device=dev)
         a.bvh_tri_face = wp.array(np.concatenate([b["tri_face"] for b in bvhs]), dtype=wp.int32, device=dev)
-        a.face_adr = wp.array(face_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
-                              dtype=wp.int32, device=dev)
+        a.face_adr = first_of("face")
         a.vert = wp.array(np.concatenate(verts).astype(dt), dtype=scalar_vec3, device=dev)
         a.face = wp.array(np.concatenate(faces).astype(np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_size = wp.array(np.array([s["size"] for s in self._sets] or [np.zeros(4)], dt), dtype=scalar_vec4,
                                  device=dev)
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
-        a.hfield_data = wp.array(np.concatenate(samples).astype(dt), dtype=self._scalar, device=dev)
-        cell_adr = np.cumsum([0] + [len(s["zmin"]) for s in self._sets])
-        a.hfield_cell_adr = wp.array(cell_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
-                                     dtype=wp.int32, device=dev)
-        a.hfield_zmin = wp.array(np.concatenate([s["zmin"] for s in self._sets] or [np.zeros(0)]).astype(dt),
-                                 dtype=self._scalar, device=dev)
-        a.hfield_zmax = wp.array(np.concatenate([s["zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),
-                                 dtype=self._scalar, device=dev)
-        block_adr = np.cumsum([0] + [len(s["block_zmin"]) for s in self._sets])
-        a.hfield_block_adr = wp.array(block_adr[:-1].astype(np.int32) if self._sets else np.zeros(1, np.int32),
-                                      dtype=wp.int32, device=dev)
-        a.hfield_block_zmin = wp.array(np.concatenate([s["block_zmin"] for s in self._sets] or [np.zeros(0)]).astype(dt),
-                                       dtype=self._scalar, device=dev)
-        a.hfield_block_zmax = wp.array(np.concatenate([s["block_zmax"] for s in self._sets] or [np.zeros(0)]).astype(dt),
-                                       dtype=self._scalar, device=dev)
+        a.hfield_data = scalars("samples")
+        a.hfield_cell_adr, a.hfield_block_adr = first_of("zmin"), first_of("block_zmin")
+        a.hfield_zmin, a.hfield_zmax = scalars("zmin"), scalars("zmax")
+        a.hfield_block_zmin, a.hfield_block_zmax = scalars("block_zmin"), scalars("block_zmax")
         return a

@@ -245,15 +245,10 @@ def cell_triangles(lo: Any, lu: Any, e1: Any, e2: Any, limit: Any, t: Any, face:
     v11 = wp.vector(x1, y1, assets.hfield_data[k + shape[1] + 1] * hs[2])
     d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1], e2[2], v00,
                           wp.vector(x1, y0, assets.hfield_data[k + 1] * hs[2]), v11)
-    if d <= limit and (d < t or (d == t and 2 * cell < face)):
-        t = d
-        face = 2 * cell
+    t, face = nearer(d, 2 * cell, limit, t, face)
     d = triangle_distance(lo[0], lo[1], lo[2], lu[0], lu[1], lu[2], e1[0], e1[1], e1[2], e2[0], e2[1], e2[2], v00, v11,
                           wp.vector(x0, y1, assets.hfield_data[k + shape[1]] * hs[2]))
-    if d <= limit and (d < t or (d == t and 2 * cell + 1 < face)):
-        t = d
-        face = 2 * cell + 1
-    return t, face
+    return nearer(d, 2 * cell + 1, limit, t, face)
 
 
 @wp.func
@@ -425,9 +420,9 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
             centre = wp.vec3d()
             count = int(0)
             if size > wp.static(REFIT_DIRECT):  # centred as the smallest sphere around the children's
-                centre, reach = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
-                                              node_radius[w, 2 * node + 1])
-                count = wp.where(reach >= wp.float64(0.0), 1, 0)
+                centre, merged = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
+                                               node_radius[w, 2 * node + 1])
+                count = wp.where(merged >= wp.float64(0.0), 1, 0)  # some child holds a geom
             else:
                 for k in range(first, last):
                     if tree_radius[w, k] > wp.float64(-1.0e308):

@@ -350,16 +350,14 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             if wp.static(moving):
                 tau[l] = rays.time[i]
             if wp.static(fused_setup):  # float64: turned and made unit here (a loop of its own measured slower)
-                u = frame * v
-                n = wp.length(u)
-                u = u / n
-                ux[l] = u[0]
-                uy[l] = u[1]
-                uz[l] = u[2]
+                x, y, z, n = turned_unit(frame, v[0], v[1], v[2])
+                ux[l] = x
+                uy[l] = y
+                uz[l] = z
                 length[l] = n
                 length_sum += n
                 length_min = wp.min(length_min, n)
-                axis += u
+                axis += vec3(x, y, z)
             else:  # float32: only the loads (gathers) here, so that the arithmetic below vectorises
                 ux[l] = v[0]
                 uy[l] = v[1]
