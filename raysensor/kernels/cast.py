@@ -537,12 +537,16 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
         for l in range(TILE):
+            g = best_geom[l]
+            if wp.static(effects is None):
+                if g < 0:  # a miss keeps the -1, -1 and zeros the host wrote (casting.launch): cheaper than here
+                    continue
             i = lane_ray(tile, block, l, world_nray, width)
             k = first_ray + i
-            j = model.geom_table[wp.max(best_geom[l], 0)]
             nrm = vec3()
             d = scalar(-1.0)
-            if best_geom[l] >= 0:
+            if g >= 0:
+                j = model.geom_table[g]
                 p = data.geom_xpos[w, j]
                 r = data.geom_rot[w, j]
                 if wp.static(moving):
@@ -550,7 +554,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 nrm = geom_normal(model.geom_type[j], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), best[l], p,
                                   r, model.geom_size[j], best_part[l], model.geom_dataid[j], assets)
                 d = best[l] / length[l]
-            g = best_geom[l]
             if wp.static(effects is not None):
                 applies = True
                 if wp.static(segmented):

@@ -98,13 +98,21 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
     dev, s = geometry.device, geometry.scalar
     on_cpu = dev.is_cpu
 
-    def put(a, dtype):  # the kernel writes host memory on the CPU; a GPU's output is copied back
-        return a if on_cpu else wp.empty(a.shape[0], dtype, device=dev)
+    def put(a, dtype, miss=None):
+        """The kernel's output for host array ``a``: ``a`` itself on the CPU, else a device array copied
+        back after the launch; holding ``miss`` beforehand where given (what a ray that misses keeps)."""
+        if not on_cpu:
+            return wp.empty(a.shape[0], dtype, device=dev) if miss is None else wp.full(a.shape[0], miss, dtype, device=dev)
+        if miss is not None:
+            a.fill(miss)
+        return a
 
+    # Without effects the kernel writes only the rays that hit (storing the misses cost it more).
     bad = np.zeros(1, np.int32)
     hosts = dict(dist=dist, geomid=geomid, normal=normal, bad_ray=bad, status=status, intensity=intensity)
-    out = dict(dist=put(dist, s), geomid=put(geomid, wp.int32), normal=put(normal, wp.types.vector(3, s)),
-               bad_ray=put(bad, wp.int32))
+    miss = (-1, -1, 0) if readings is None else (None, None, None)
+    out = dict(dist=put(dist, s, miss[0]), geomid=put(geomid, wp.int32, miss[1]),
+               normal=put(normal, wp.types.vector(3, s), miss[2]), bad_ray=put(bad, wp.int32, 0))
     if status is not None:
         out["status"] = put(status, wp.uint8)
     if intensity is not None:
