@@ -11,8 +11,8 @@ import numpy as np
 import warp as wp
 
 from .launch import launch_sliced
-from .primitives import BOX_PAD, inverse, is_float64, plane_distance, ray_basis, slab_entry, slab_grow, slab_inverse, \
-    triangle_distance
+from .primitives import BOX_PAD, inverse, is_float64, larger, plane_distance, ray_basis, slab_entry, slab_grow, \
+    slab_inverse, smaller, triangle_distance
 from .types import BVH_DEPTH, HFIELD_BLOCK, LEAF, LEAF_TRIANGLES, REFIT_DIRECT, TILE
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
@@ -151,9 +151,10 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
             y1 = (hi[1] - oy[l]) * iy[l]
             z0 = (lo[2] - oz[l]) * iz[l]
             z1 = (hi[2] - oz[l]) * iz[l]
-            enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), zero))
-            leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.max(z0, z1))
-            reached += wp.where(enter <= leave * grow and enter <= wp.min(t[l], limit[l]), 1, 0)
+            # smaller/larger: a NaN comes only from a diverged pose, whose rays no triangle test hits
+            enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), zero))
+            leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), larger(z0, z1))
+            reached += wp.where(enter <= leave * grow and enter <= smaller(t[l], limit[l]), 1, 0)
         if reached > 0:
             near = assets.bvh_child[base + node]
             if near < 0:

@@ -196,6 +196,19 @@ def inverse(u: Any) -> Any:
 
 
 @wp.func
+def smaller(a: Any, b: Any) -> Any:
+    """min(a, b) of two numbers neither of which is NaN: one instruction in a vectorised loop, where
+    wp.min, which also answers a NaN, takes four."""
+    return wp.where(a < b, a, b)
+
+
+@wp.func
+def larger(a: Any, b: Any) -> Any:
+    """max(a, b) of two numbers neither of which is NaN (see :func:`smaller`)."""
+    return wp.where(a > b, a, b)
+
+
+@wp.func
 def slab_inverse(u: Any) -> Any:
     """1 / u per axis (see :func:`inverse`)."""
     return type(u)(inverse(u[0]), inverse(u[1]), inverse(u[2]))
