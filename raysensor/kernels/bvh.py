@@ -13,7 +13,7 @@ import warp as wp
 from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, larger, plane_distance, ray_basis, slab_entry, slab_grow, \
     slab_inverse, smaller, triangle_distance
-from .types import BVH_DEPTH, HFIELD_BLOCK, LEAF, LEAF_TRIANGLES, REFIT_DIRECT, TILE
+from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES, REFIT_DIRECT, TILE
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
 lanes_int = wp.types.vector(TILE, wp.int32)
@@ -138,24 +138,38 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
     base = assets.bvh_node_adr[data]
     slots = assets.bvh_tri_adr[data]
     stack = stack_t()
+    stack_groups = stack_t()
     depth = int(0)
     node = int(0)
+    groups = int(0)  # the lane groups that met the node's parent (at the root, that take part): only they test it
+    for g in range(wp.static(TILE // LANE_GROUP)):
+        taking = int(0)
+        for c in range(wp.static(LANE_GROUP)):
+            taking += wp.where(limit[g * wp.static(LANE_GROUP) + c] >= zero, 1, 0)
+        if taking > 0:
+            groups = groups | (1 << g)
     while node >= 0:
         lo = assets.bvh_lower[base + node]
         hi = assets.bvh_upper[base + node]
-        reached = int(0)
-        for l in range(TILE):
-            x0 = (lo[0] - ox[l]) * ix[l]
-            x1 = (hi[0] - ox[l]) * ix[l]
-            y0 = (lo[1] - oy[l]) * iy[l]
-            y1 = (hi[1] - oy[l]) * iy[l]
-            z0 = (lo[2] - oz[l]) * iz[l]
-            z1 = (hi[2] - oz[l]) * iz[l]
-            # smaller/larger: a NaN comes only from a diverged pose, whose rays no triangle test hits
-            enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), zero))
-            leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), larger(z0, z1))
-            reached += wp.where(enter <= leave * grow and enter <= smaller(t[l], limit[l]), 1, 0)
-        if reached > 0:
+        met = int(0)
+        for g in range(wp.static(TILE // LANE_GROUP)):
+            if (groups >> g) & 1:
+                reached = int(0)
+                for c in range(wp.static(LANE_GROUP)):
+                    l = g * wp.static(LANE_GROUP) + c
+                    x0 = (lo[0] - ox[l]) * ix[l]
+                    x1 = (hi[0] - ox[l]) * ix[l]
+                    y0 = (lo[1] - oy[l]) * iy[l]
+                    y1 = (hi[1] - oy[l]) * iy[l]
+                    z0 = (lo[2] - oz[l]) * iz[l]
+                    z1 = (hi[2] - oz[l]) * iz[l]
+                    # smaller/larger: a NaN comes only from a diverged pose, whose rays no triangle test hits
+                    enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), zero))
+                    leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), larger(z0, z1))
+                    reached += wp.where(enter <= leave * grow and enter <= smaller(t[l], limit[l]), 1, 0)
+                if reached > 0:
+                    met = met | (1 << g)
+        if met != 0:
             near = assets.bvh_child[base + node]
             if near < 0:
                 # the leaf's triangles, written out, so that each lane's nearest stays in registers
@@ -169,19 +183,22 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
                 a1, b1, c1 = assets.bvh_tri[3 * k + 3], assets.bvh_tri[3 * k + 4], assets.bvh_tri[3 * k + 5]
                 a2, b2, c2 = assets.bvh_tri[3 * k + 6], assets.bvh_tri[3 * k + 7], assets.bvh_tri[3 * k + 8]
                 a3, b3, c3 = assets.bvh_tri[3 * k + 9], assets.bvh_tri[3 * k + 10], assets.bvh_tri[3 * k + 11]
-                for l in range(TILE):
-                    o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
-                    p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
-                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0), f0,
-                                    limit[l], t[l], face[l])
-                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1), f1,
-                                    limit[l], bt, bf)
-                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2), f2,
-                                    limit[l], bt, bf)
-                    bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3), f3,
-                                    limit[l], bt, bf)
-                    t[l] = bt
-                    face[l] = bf
+                for g in range(wp.static(TILE // LANE_GROUP)):
+                    if (met >> g) & 1:
+                        for c in range(wp.static(LANE_GROUP)):
+                            l = g * wp.static(LANE_GROUP) + c
+                            o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
+                            p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
+                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0),
+                                            f0, limit[l], t[l], face[l])
+                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1),
+                                            f1, limit[l], bt, bf)
+                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2),
+                                            f2, limit[l], bt, bf)
+                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3),
+                                            f3, limit[l], bt, bf)
+                            t[l] = bt
+                            face[l] = bf
             else:
                 c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
                 c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
@@ -190,13 +207,16 @@ def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, lim
                     far = near
                     near += 1
                 stack[depth] = far
+                stack_groups[depth] = met
                 depth += 1
                 node = near
+                groups = met
                 continue
         node = -1
         if depth > 0:
             depth -= 1
             node = stack[depth]
+            groups = stack_groups[depth]
     if is_float64(zero):  # the distance from the hit face's plane, which rounds less
         for l in range(TILE):
             if face[l] >= 0:

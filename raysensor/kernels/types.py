@@ -56,6 +56,7 @@ def geom_name(geom_type: int) -> str:
 # The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
 TILE = 32
 TILE_COLS, TILE_ROWS = 8, 4
+LANE_GROUP = 8  # lanes a mesh walk tests together, or skips when none of them met a node's parent (a block's row)
 BLOCKS_BELOW_WIDTH = 320
 EFFECTS_TILE = 16  # rays per thread of the effects kernel
 LEAF = 4  # geoms per leaf of the culling tree
