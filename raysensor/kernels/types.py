@@ -52,12 +52,14 @@ def geom_name(geom_type: int) -> str:
 
 # Tile sizes. The cast: TILE rays per thread (lanes); 32 beat 16 and 64 on a 640x480 camera at 10-1000
 # spheres. An image's tile can be a block of TILE pixels, whose rays make a narrower cone than a row's:
-# it culls better in images narrower than BLOCKS_BELOW_WIDTH (in wider ones the rows' loads cost more).
+# it culls better in images narrower than BLOCKS_BELOW_WIDTH, and in wider ones of scenes of more than
+# BLOCKS_ABOVE bounded geoms (in those of fewer, the rows' loads cost more than the cone saves).
 # The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
 TILE = 32
 TILE_COLS, TILE_ROWS = 8, 4
 LANE_GROUP = 8  # lanes a mesh walk tests together, or skips when none of them met a node's parent (a block's row)
 BLOCKS_BELOW_WIDTH = 320
+BLOCKS_ABOVE = 16
 EFFECTS_TILE = 16  # rays per thread of the effects kernel
 LEAF = 4  # geoms per leaf of the culling tree
 REFIT_DIRECT = 16  # culling-tree nodes of up to this many geoms bound them directly, larger ones merge their children

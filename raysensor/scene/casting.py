@@ -12,7 +12,7 @@ from ..checks import check_directions, check_threads
 from ..kernels.cast import tile_count
 from ..kernels.effects import params_struct
 from ..kernels.launch import launch_sliced
-from ..kernels.types import BLOCKS_BELOW_WIDTH, GEOM_MESH
+from ..kernels.types import BLOCKS_ABOVE, BLOCKS_BELOW_WIDTH, GEOM_MESH
 from .poses import Poses
 from .tables import Geometry, GeomTable
 
@@ -46,9 +46,10 @@ class Readings(NamedTuple):
 
 def image_blocks(table: GeomTable, image_width: int) -> int:
     """The kernel's block width for rays that are an image ``image_width`` wide (0: not an image): the
-    width where blocks help, only where the kernel culls and in narrow images (see
+    width where blocks help, only where the kernel culls, in narrow images or scenes of many geoms (see
     kernels.types.BLOCKS_BELOW_WIDTH), else 0 (runs of rays)."""
-    blocks = GEOM_MESH in table.types or (table.cull and image_width < BLOCKS_BELOW_WIDTH)
+    blocks = GEOM_MESH in table.types or (table.cull and (image_width < BLOCKS_BELOW_WIDTH
+                                                          or table.nbounded > BLOCKS_ABOVE))
     return image_width if blocks else 0
 
 

@@ -208,8 +208,9 @@ class Scene(RebuildOnLoad):
         A batch of W worlds: ``pos`` (W, 3), ``xmat`` (W, 9) or (W, 3, 3) -> (W, N).
         bodyexclude, time, poses: as in :meth:`cast`.
         image_width: the rays are an image's pixels, row-major, this many to a row (N a multiple of it):
-        where that is faster (scenes large enough to cull, images under 320 rays wide) the kernel takes
-        them in blocks of 8 x 4 pixels instead of runs of 32; the results are the same.
+        where that is faster (scenes large enough to cull: images under 320 rays wide, or scenes of more
+        than 16 bounded geoms) the kernel takes them in blocks of 8 x 4 pixels instead of runs of 32;
+        the results are the same.
         """
         return self._cast_frame(pos, xmat, vec, bodyexclude, time, image_width, threads, poses)
 
