@@ -64,9 +64,12 @@ def test_rays_through_vertices_hit_as_mj_ray(precision):
 def _first_hits(model, mesh: int, start, direction, precision: str) -> tuple[float, float]:
     """The nearest hit of one ray (in the mesh's frame) by a triangle set's BVH: walked by one ray
     (with mj_ray's geom_size box test), and by a whole tile of lanes holding that ray."""
-    from raysensor.kernels.bvh import ray_triangles_tile as tile
+    from raysensor.kernels.bvh import triangles_tile
     from raysensor.kernels.geoms import ray_mesh as one_ray
-    from raysensor.kernels.types import GEOM_MESH, TILE
+    from raysensor.kernels.types import GEOM_MESH, TILE_COLS, TILE_ROWS_CPU
+
+    TILE = TILE_COLS * TILE_ROWS_CPU
+    tile = triangles_tile(TILE)
 
     scalar = wp.float64 if precision == "float64" else wp.float32
     vec3, mat33, Assets = wp.types.vector(3, scalar), wp.types.matrix((3, 3), scalar), assets.assets_struct(scalar)

@@ -7,13 +7,14 @@ import warp as wp
 
 import raysensor as rs
 from raysensor.kernels.cast import ray_kernel
-from raysensor.kernels.types import GEOM_TYPES
+from raysensor.kernels.types import GEOM_TYPES, TILE_ROWS_CUDA
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 @pytest.mark.parametrize("cull, variants", [(False, False), (True, False), (True, True)])
 def test_kernels_compile_for_cuda(precision, cull, variants, tmp_path):
-    kernel = ray_kernel(precision, tuple(sorted(GEOM_TYPES)), cull=cull, exclude_per_ray=variants, moving=variants)
+    kernel = ray_kernel(precision, tuple(sorted(GEOM_TYPES)), cull=cull, exclude_per_ray=variants, moving=variants,
+                        rows=TILE_ROWS_CUDA)
     try:
         built = wp.compile_aot_module(kernel.module, arch=90, module_dir=tmp_path)
     except RuntimeError as err:  # a Warp build without NVRTC

@@ -61,10 +61,13 @@ def geom_tests_per_ray(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarr
     """Ray-geom tests the kernel actually runs per ray (brute force would run one per geom), for rays
     from one origin, cast as the camera casts them (in blocks of pixels with ``image_width``)."""
     from ..kernels.cast import tile_count
+    from ..kernels.types import tile_rows
 
     scene = Scene(model)
     # room for either tiling (the scene picks runs or blocks); unused entries stay 0
-    scene.geometry.tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0), tile_count(1, len(vec))), dtype=wp.int32)
+    rows = tile_rows(scene.geometry.device)
+    scene.geometry.tests = wp.zeros(max(tile_count(1, len(vec), image_width or 0, rows), tile_count(1, len(vec), 0, rows)),
+                                    dtype=wp.int32)
     scene.update(data)
     scene.cast_frame(pnt, np.eye(3), vec, image_width=image_width)
     return float(scene.geometry.tests.numpy().sum()) / len(vec)

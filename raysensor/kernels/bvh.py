@@ -4,6 +4,7 @@ bounded geoms (built here, refitted to each pose). Device functions are generic 
 float64 (see :mod:`.primitives`); ``assets`` is an ``Assets`` struct of :func:`.assets.assets_struct`,
 ``data`` a set's index in it."""
 
+import functools
 import threading
 from typing import Any
 
@@ -13,10 +14,9 @@ import warp as wp
 from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, larger, plane_distance, ray_basis, slab_entry, slab_grow, \
     slab_inverse, smaller, triangle_distance
-from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES, REFIT_DIRECT, TILE
+from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES, REFIT_DIRECT
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
-lanes_int = wp.types.vector(TILE, wp.int32)
 
 
 @wp.func
@@ -95,134 +95,142 @@ def nearer(d: Any, f: int, limit: Any, t: Any, face: int):
 assert LEAF_TRIANGLES == 4, "ray_triangles_tile writes out a leaf's four triangles"
 
 
-@wp.func
-def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, limit: Any, data: int, assets: Any):
-    """:func:`ray_triangles` for the ``TILE`` rays of a tile at once (origins and unit directions per
-    lane, in the set's frame, as lane vectors): (t, face) per lane. The lanes walk the BVH together: a
-    node is entered when any lane's ray meets its box nearer than that lane's nearest hit, and each box
-    and triangle is tested for every lane in one loop, which the CPU vectorises."""
-    zero = type(ox[0])(0.0)
-    inf = type(ox[0])(wp.inf)
-    grow = slab_grow(zero)
-    t = type(ox)()
-    face = lanes_int()
-    ix = type(ox)()
-    iy = type(ox)()
-    iz = type(ox)()
-    e1x = type(ox)()
-    e1y = type(ox)()
-    e1z = type(ox)()
-    e2x = type(ox)()
-    e2y = type(ox)()
-    e2z = type(ox)()
-    mx = zero
-    my = zero
-    mz = zero
-    for l in range(TILE):
-        t[l] = inf
-        face[l] = -1
-        e1, e2 = ray_basis(wp.vector(ux[l], uy[l], uz[l]))
-        e1x[l] = e1[0]
-        e1y[l] = e1[1]
-        e1z[l] = e1[2]
-        e2x[l] = e2[0]
-        e2y[l] = e2[1]
-        e2z[l] = e2[2]
-        ix[l] = inverse(ux[l])
-        iy[l] = inverse(uy[l])
-        iz[l] = inverse(uz[l])
-    for l in range(TILE):  # apart: a sum in order does not vectorise, and kept the loop above from it
-        mx += ux[l]
-        my += uy[l]
-        mz += uz[l]
-    base = assets.bvh_node_adr[data]
-    slots = assets.bvh_tri_adr[data]
-    stack = stack_t()
-    stack_groups = stack_t()
-    depth = int(0)
-    node = int(0)
-    groups = int(0)  # the lane groups that met the node's parent (at the root, that take part): only they test it
-    for g in range(wp.static(TILE // LANE_GROUP)):
-        taking = int(0)
-        for c in range(wp.static(LANE_GROUP)):
-            taking += wp.where(limit[g * wp.static(LANE_GROUP) + c] >= zero, 1, 0)
-        if taking > 0:
-            groups = groups | (1 << g)
-    while node >= 0:
-        lo = assets.bvh_lower[base + node]
-        hi = assets.bvh_upper[base + node]
-        met = int(0)
-        for g in range(wp.static(TILE // LANE_GROUP)):
-            if (groups >> g) & 1:
-                reached = int(0)
-                for c in range(wp.static(LANE_GROUP)):
-                    l = g * wp.static(LANE_GROUP) + c
-                    x0 = (lo[0] - ox[l]) * ix[l]
-                    x1 = (hi[0] - ox[l]) * ix[l]
-                    y0 = (lo[1] - oy[l]) * iy[l]
-                    y1 = (hi[1] - oy[l]) * iy[l]
-                    z0 = (lo[2] - oz[l]) * iz[l]
-                    z1 = (hi[2] - oz[l]) * iz[l]
-                    # smaller/larger: a NaN comes only from a diverged pose, whose rays no triangle test hits
-                    enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), zero))
-                    leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), larger(z0, z1))
-                    reached += wp.where(enter <= leave * grow and enter <= smaller(t[l], limit[l]), 1, 0)
-                if reached > 0:
-                    met = met | (1 << g)
-        if met != 0:
-            near = assets.bvh_child[base + node]
-            if near < 0:
-                # the leaf's triangles, written out, so that each lane's nearest stays in registers
-                # across them (a loop over them stored it back after each triangle)
-                k = slots + (-1 - near) * wp.static(LEAF_TRIANGLES)
-                f0 = assets.bvh_tri_face[k]
-                f1 = assets.bvh_tri_face[k + 1]
-                f2 = assets.bvh_tri_face[k + 2]
-                f3 = assets.bvh_tri_face[k + 3]
-                a0, b0, c0 = assets.bvh_tri[3 * k], assets.bvh_tri[3 * k + 1], assets.bvh_tri[3 * k + 2]
-                a1, b1, c1 = assets.bvh_tri[3 * k + 3], assets.bvh_tri[3 * k + 4], assets.bvh_tri[3 * k + 5]
-                a2, b2, c2 = assets.bvh_tri[3 * k + 6], assets.bvh_tri[3 * k + 7], assets.bvh_tri[3 * k + 8]
-                a3, b3, c3 = assets.bvh_tri[3 * k + 9], assets.bvh_tri[3 * k + 10], assets.bvh_tri[3 * k + 11]
-                for g in range(wp.static(TILE // LANE_GROUP)):
-                    if (met >> g) & 1:
-                        for c in range(wp.static(LANE_GROUP)):
-                            l = g * wp.static(LANE_GROUP) + c
-                            o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
-                            p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
-                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0),
-                                            f0, limit[l], t[l], face[l])
-                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1),
-                                            f1, limit[l], bt, bf)
-                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2),
-                                            f2, limit[l], bt, bf)
-                            bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3),
-                                            f3, limit[l], bt, bf)
-                            t[l] = bt
-                            face[l] = bf
-            else:
-                c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
-                c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
-                far = near + 1
-                if (c1[0] - c0[0]) * mx + (c1[1] - c0[1]) * my + (c1[2] - c0[2]) * mz < zero:
-                    far = near
-                    near += 1
-                stack[depth] = far
-                stack_groups[depth] = met
-                depth += 1
-                node = near
-                groups = met
-                continue
-        node = -1
-        if depth > 0:
-            depth -= 1
-            node = stack[depth]
-            groups = stack_groups[depth]
-    if is_float64(zero):  # the distance from the hit face's plane, which rounds less
-        for l in range(TILE):
-            if face[l] >= 0:
-                v0, v1, v2 = triangle(assets, data, face[l])
-                t[l] = plane_distance(wp.vector(ox[l], oy[l], oz[l]), wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
-    return t, face
+@functools.cache
+def triangles_tile(nlane: int):
+    """:func:`ray_triangles` for the ``nlane`` rays of a tile at once, as a function of lane vectors
+    (see the returned function's docstring)."""
+    lanes_int = wp.types.vector(nlane, wp.int32)
+
+    @wp.func
+    def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, limit: Any, data: int, assets: Any):
+        """:func:`ray_triangles` for the ``nlane`` rays of a tile at once (origins and unit directions per
+        lane, in the set's frame, as lane vectors): (t, face) per lane. The lanes walk the BVH together: a
+        node is entered when any lane's ray meets its box nearer than that lane's nearest hit, and each box
+        and triangle is tested for every lane in one loop, which the CPU vectorises."""
+        zero = type(ox[0])(0.0)
+        inf = type(ox[0])(wp.inf)
+        grow = slab_grow(zero)
+        t = type(ox)()
+        face = lanes_int()
+        ix = type(ox)()
+        iy = type(ox)()
+        iz = type(ox)()
+        e1x = type(ox)()
+        e1y = type(ox)()
+        e1z = type(ox)()
+        e2x = type(ox)()
+        e2y = type(ox)()
+        e2z = type(ox)()
+        mx = zero
+        my = zero
+        mz = zero
+        for l in range(nlane):
+            t[l] = inf
+            face[l] = -1
+            e1, e2 = ray_basis(wp.vector(ux[l], uy[l], uz[l]))
+            e1x[l] = e1[0]
+            e1y[l] = e1[1]
+            e1z[l] = e1[2]
+            e2x[l] = e2[0]
+            e2y[l] = e2[1]
+            e2z[l] = e2[2]
+            ix[l] = inverse(ux[l])
+            iy[l] = inverse(uy[l])
+            iz[l] = inverse(uz[l])
+        for l in range(nlane):  # apart: a sum in order does not vectorise, and kept the loop above from it
+            mx += ux[l]
+            my += uy[l]
+            mz += uz[l]
+        base = assets.bvh_node_adr[data]
+        slots = assets.bvh_tri_adr[data]
+        stack = stack_t()
+        stack_groups = stack_t()
+        depth = int(0)
+        node = int(0)
+        groups = int(0)  # the lane groups that met the node's parent (at the root, that take part): only they test it
+        for g in range(wp.static(nlane // LANE_GROUP)):
+            taking = int(0)
+            for c in range(wp.static(LANE_GROUP)):
+                taking += wp.where(limit[g * wp.static(LANE_GROUP) + c] >= zero, 1, 0)
+            if taking > 0:
+                groups = groups | (1 << g)
+        while node >= 0:
+            lo = assets.bvh_lower[base + node]
+            hi = assets.bvh_upper[base + node]
+            met = int(0)
+            for g in range(wp.static(nlane // LANE_GROUP)):
+                if (groups >> g) & 1:
+                    reached = int(0)
+                    for c in range(wp.static(LANE_GROUP)):
+                        l = g * wp.static(LANE_GROUP) + c
+                        x0 = (lo[0] - ox[l]) * ix[l]
+                        x1 = (hi[0] - ox[l]) * ix[l]
+                        y0 = (lo[1] - oy[l]) * iy[l]
+                        y1 = (hi[1] - oy[l]) * iy[l]
+                        z0 = (lo[2] - oz[l]) * iz[l]
+                        z1 = (hi[2] - oz[l]) * iz[l]
+                        # smaller/larger: a NaN comes only from a diverged pose, whose rays no triangle test hits
+                        enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), zero))
+                        leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), larger(z0, z1))
+                        reached += wp.where(enter <= leave * grow and enter <= smaller(t[l], limit[l]), 1, 0)
+                    if reached > 0:
+                        met = met | (1 << g)
+            if met != 0:
+                near = assets.bvh_child[base + node]
+                if near < 0:
+                    # the leaf's triangles, written out, so that each lane's nearest stays in registers
+                    # across them (a loop over them stored it back after each triangle)
+                    k = slots + (-1 - near) * wp.static(LEAF_TRIANGLES)
+                    f0 = assets.bvh_tri_face[k]
+                    f1 = assets.bvh_tri_face[k + 1]
+                    f2 = assets.bvh_tri_face[k + 2]
+                    f3 = assets.bvh_tri_face[k + 3]
+                    a0, b0, c0 = assets.bvh_tri[3 * k], assets.bvh_tri[3 * k + 1], assets.bvh_tri[3 * k + 2]
+                    a1, b1, c1 = assets.bvh_tri[3 * k + 3], assets.bvh_tri[3 * k + 4], assets.bvh_tri[3 * k + 5]
+                    a2, b2, c2 = assets.bvh_tri[3 * k + 6], assets.bvh_tri[3 * k + 7], assets.bvh_tri[3 * k + 8]
+                    a3, b3, c3 = assets.bvh_tri[3 * k + 9], assets.bvh_tri[3 * k + 10], assets.bvh_tri[3 * k + 11]
+                    for g in range(wp.static(nlane // LANE_GROUP)):
+                        if (met >> g) & 1:
+                            for c in range(wp.static(LANE_GROUP)):
+                                l = g * wp.static(LANE_GROUP) + c
+                                o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
+                                p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
+                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0),
+                                                f0, limit[l], t[l], face[l])
+                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1),
+                                                f1, limit[l], bt, bf)
+                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2),
+                                                f2, limit[l], bt, bf)
+                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3),
+                                                f3, limit[l], bt, bf)
+                                t[l] = bt
+                                face[l] = bf
+                else:
+                    c0 = assets.bvh_lower[base + near] + assets.bvh_upper[base + near]
+                    c1 = assets.bvh_lower[base + near + 1] + assets.bvh_upper[base + near + 1]
+                    far = near + 1
+                    if (c1[0] - c0[0]) * mx + (c1[1] - c0[1]) * my + (c1[2] - c0[2]) * mz < zero:
+                        far = near
+                        near += 1
+                    stack[depth] = far
+                    stack_groups[depth] = met
+                    depth += 1
+                    node = near
+                    groups = met
+                    continue
+            node = -1
+            if depth > 0:
+                depth -= 1
+                node = stack[depth]
+                groups = stack_groups[depth]
+        if is_float64(zero):  # the distance from the hit face's plane, which rounds less
+            for l in range(nlane):
+                if face[l] >= 0:
+                    v0, v1, v2 = triangle(assets, data, face[l])
+                    t[l] = plane_distance(wp.vector(ox[l], oy[l], oz[l]), wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
+        return t, face
+
+    return ray_triangles_tile
 
 
 @wp.func

@@ -1,7 +1,7 @@
 """The cast kernel factory and the structs it takes.
 
-One thread handles a tile of ``TILE`` rays of one world — consecutive ones, or a block of an image's
-pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
+One thread handles a tile of rays of one world (64 on the CPU, 32 on CUDA: kernels.types.tile_rows) —
+consecutive ones, or a block of an image's pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
 lanes is what the CPU vectorises; its arithmetic is kept in scalar components where vec3 code would
 not vectorise).
 Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
@@ -29,38 +29,18 @@ from typing import Any, NamedTuple
 import warp as wp
 
 from .assets import assets_struct
-from .bvh import ray_triangles_tile
+from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
 from .geoms import METHODS, NORMALS, RAYS, ray_sphere_gap
 from .primitives import slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
-    PRECISIONS, TILE, TILE_COLS, TILE_ROWS
+    PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
 
 # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
 # far beyond the rounding of the cone test, so a geom that can be hit is never culled.
 CULL_SLACK = 1e-4
 CULL_GROW = 1.0 + 1e-4
-
-
-@wp.func
-def tile_block(tile: int, nray: int, image_width: int) -> wp.vec4i:
-    """Where an image's tile lies, worked out once per tile: (first row, first column, last row, last
-    column) of its block of pixels."""
-    across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
-    ty = tile // across
-    return wp.vec4i(ty * wp.static(TILE_ROWS), (tile - ty * across) * wp.static(TILE_COLS),
-                    nray // image_width - 1, image_width - 1)
-
-
-@wp.func
-def lane_ray(tile: int, block: wp.vec4i, l: int, nray: int, image_width: int) -> int:
-    """The ray of lane l of a tile (an image's tile: ``block`` of :func:`tile_block`); lanes past the
-    last ray (or the image's edge) repeat a ray inside."""
-    if image_width > 0:
-        return (wp.min(block[0] + l // wp.static(TILE_COLS), block[2]) * image_width
-                + wp.min(block[1] + l % wp.static(TILE_COLS), block[3]))
-    return wp.min(tile * wp.static(TILE) + l, nray - 1)
 
 
 @wp.func
@@ -186,7 +166,7 @@ def cast_structs(precision: str) -> CastStructs:
         geom_gap: wp.array2d(dtype=scalar)  # with sphere_gap: (world, table index) |centre| - radius, float64 on the host
         nray: int
         image_width: int  # > 0: the rays are an image's pixels, row-major, tiled in blocks; 0: in runs
-        ntile: int  # tiles per world: tile_count(1, nray, image_width)
+        ntile: int  # tiles per world: tile_count(1, nray, image_width, rows)
         seg_tile: wp.array(dtype=wp.int32)  # with segmented: each world's first tile, and the total last
         seg_ray: wp.array(dtype=wp.int32)  # ... its first ray, and the total last
         seg_width: wp.array(dtype=wp.int32)  # ... its image width (0: runs)
@@ -220,7 +200,8 @@ def cast_structs(precision: str) -> CastStructs:
 @functools.cache
 def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool = True, count_tests: bool = False,
                exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
-               sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False) -> wp.Kernel:
+               sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False,
+               rows: int = TILE_ROWS_CPU) -> wp.Kernel:
     """The ray-cast kernel ``cast(model, data, rays, readout, out, start, stride)`` (structs of
     :func:`cast_structs`) for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted); ``method`` names the ray functions' replacements in :data:`.geoms.METHODS`
@@ -242,8 +223,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     world w's tiles start at ``seg_tile[w]``, its rays at ``seg_ray[w]`` (in ``vec``, ``bodyexclude``
     and the outputs), its image width is ``seg_width[w]`` and, with ``effects`` (the frames' effects
     together), its effects' parameters and frame counter are ``seg_params[w]`` and ``seg_frame[w]``
-    (``mask`` 0: none)."""
+    (``mask`` 0: none); ``rows``: a tile's rows (kernels.types.tile_rows), TILE_COLS times as many lanes."""
     scalar = PRECISIONS[precision][0]
+    nlane = TILE_COLS * rows
     fused_setup = precision == "float64"  # see the setup loop
     vec3 = wp.types.vector(3, scalar)
     S = cast_structs(precision)
@@ -261,12 +243,31 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     geom_normal = _dispatch(NORMALS, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
-    lanes = wp.types.vector(TILE, scalar)
-    lanes_int = wp.types.vector(TILE, wp.int32)
+    lanes = wp.types.vector(nlane, scalar)
+    lanes_int = wp.types.vector(nlane, wp.int32)
+    ray_triangles_tile = triangles_tile(nlane)
     stack_t = wp.types.vector(32, wp.int32)  # deeper than any tree of int32-indexed leaves
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
-    inv_tile = scalar(1.0 / TILE)
+    inv_tile = scalar(1.0 / nlane)
     minval = scalar(MJ_MINVAL)
+
+    @wp.func
+    def tile_block(tile: int, nray: int, image_width: int) -> wp.vec4i:
+        """Where an image's tile lies, worked out once per tile: (first row, first column, last row, last
+        column) of its block of pixels."""
+        across = (image_width + wp.static(TILE_COLS - 1)) // wp.static(TILE_COLS)
+        ty = tile // across
+        return wp.vec4i(ty * wp.static(rows), (tile - ty * across) * wp.static(TILE_COLS), nray // image_width - 1,
+                        image_width - 1)
+
+    @wp.func
+    def lane_ray(tile: int, block: wp.vec4i, l: int, nray: int, image_width: int) -> int:
+        """The ray of lane l of a tile (an image's tile: ``block`` of :func:`tile_block`); lanes past the
+        last ray (or the image's edge) repeat a ray inside."""
+        if image_width > 0:
+            return (wp.min(block[0] + l // wp.static(TILE_COLS), block[2]) * image_width
+                    + wp.min(block[1] + l % wp.static(TILE_COLS), block[3]))
+        return wp.min(tile * wp.static(nlane) + l, nray - 1)
 
     @wp.func
     def pose_at(data: S.Data, w: int, j: int, tau: scalar):
@@ -336,7 +337,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         block = wp.vec4i()
         if width > 0:
             block = tile_block(tile, world_nray, width)
-        for l in range(TILE):
+        for l in range(nlane):
             i = lane_ray(tile, block, l, world_nray, width)
             o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
             v = rays.vec[first_vec + i]
@@ -363,13 +364,13 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 uy[l] = v[1]
                 uz[l] = v[2]
         if wp.static(not fused_setup):
-            for l in range(TILE):
+            for l in range(nlane):
                 x, y, z, n = turned_unit(frame, ux[l], uy[l], uz[l])
                 ux[l] = x
                 uy[l] = y
                 uz[l] = z
                 length[l] = n
-            for l in range(TILE):
+            for l in range(nlane):
                 length_sum += length[l]
                 length_min = wp.min(length_min, length[l])
                 axis += vec3(ux[l], uy[l], uz[l])
@@ -381,7 +382,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         if wp.static(cull and has_bounded):
             # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
             oc = vec3()
-            for l in range(TILE):
+            for l in range(nlane):
                 oc += vec3(ox[l], oy[l], oz[l])
             oc = oc * inv_tile
             rho = zero
@@ -390,10 +391,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             cos_b = wp.where(axis_len > zero, one, -one)
             apart = lanes()  # each lane's distance from oc and cosine to the axis, in a loop that vectorises
             cosine = lanes()
-            for l in range(TILE):
+            for l in range(nlane):
                 apart[l] = wp.length(vec3(ox[l], oy[l], oz[l]) - oc)
                 cosine[l] = ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2]
-            for l in range(TILE):
+            for l in range(nlane):
                 rho = wp.max(rho, apart[l])
                 cos_b = wp.min(cos_b, cosine[l])
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
@@ -446,7 +447,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 if wp.static(exclude_per_ray):
                     body = model.geom_bodyid[j]
                 if wp.static(count_tests):
-                    ntest += TILE
+                    ntest += nlane
                 r = data.geom_rot[w, j]
                 cut = model.geom_rbound[j]
                 if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
@@ -460,7 +461,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     limit = lanes()
                     flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
                     reached = int(0)
-                    for l in range(TILE):
+                    for l in range(nlane):
                         if wp.static(moving):
                             p, r = pose_at(data, w, j, tau[l])
                         dx = ox[l] - p[0]
@@ -481,7 +482,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
                     mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
-                    for l in range(TILE):
+                    for l in range(nlane):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
                             p, r = pose_at(data, w, j, tau[l])
                         bt, bg, bp = settle(mesh_t[l], mesh_face[l], vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]),
@@ -495,7 +496,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 new_best = lanes()
                 new_geom = lanes_int()
                 new_part = lanes_int()
-                for l in range(TILE):
+                for l in range(nlane):
                     if wp.static(moving):  # this ray's geom pose
                         p, r = pose_at(data, w, j, tau[l])
                     t, part = ray_geom(gt, vec3(ox[l], oy[l], oz[l]), vec3(ux[l], uy[l], uz[l]), length[l], best[l],
@@ -511,7 +512,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             if wp.static(cull and has_bounded):
                 if last > first:
                     far = best[0]
-                    for l in range(TILE):
+                    for l in range(nlane):
                         far = wp.max(far, best[l])
             if node == -1:
                 node = wp.where(nbounded > 0, 1, 0)
@@ -536,7 +537,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 world_key = draw_key(fxp.seed, readout.world[w], readout.frame)
         # Lanes past the last ray (or an image's edge) repeat a ray of their own tile: writing them too
         # stores the same values at the same place, from the same thread.
-        for l in range(TILE):
+        for l in range(nlane):
             g = best_geom[l]
             if wp.static(effects is None):
                 if g < 0:  # a miss keeps the -1, -1 and zeros the host wrote (casting.launch): cheaper than here
@@ -576,8 +577,9 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     return cast
 
 
-def tile_count(nworld: int, nray: int, image_width: int = 0) -> int:
-    """Tiles of a launch: runs of ``TILE`` rays, or with ``image_width`` blocks of an image's pixels."""
+def tile_count(nworld: int, nray: int, image_width: int, rows: int) -> int:
+    """Tiles of a launch of tiles of ``rows`` rows (kernels.types.tile_rows): runs of TILE_COLS x rows
+    rays, or with ``image_width`` blocks of an image's pixels."""
     if image_width:
-        return nworld * -(-image_width // TILE_COLS) * -(-(nray // image_width) // TILE_ROWS)
-    return nworld * -(-nray // TILE)
+        return nworld * -(-image_width // TILE_COLS) * -(-(nray // image_width) // rows)
+    return nworld * -(-nray // (TILE_COLS * rows))

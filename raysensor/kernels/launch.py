@@ -11,6 +11,7 @@ import numpy as np
 import warp as wp
 
 MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (docs/benchmarks.md)
+MIN_RAYS_PER_THREAD = 8192  # the cast's threshold in rays (256 of the tiles of 32 it was measured with)
 CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
 
 
@@ -129,7 +130,7 @@ class _Recorded:
 
 
 def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, device: wp.Device,
-                  threads: int | None = None, owner: object = None) -> None:
+                  threads: int | None = None, owner: object = None, min_tiles: int = MIN_TILES_PER_THREAD) -> None:
     """Launch ``kernel`` over ``total`` tiles with ``inputs`` and then ``outputs`` for all its
     arguments but the last two; on the CPU, split into slices run by a thread pool.
 
@@ -146,12 +147,12 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
     passed — a number of another value); small numpy arrays go through staging buffers bound once
     (see STAGE_BYTES). ``owner`` (a Scene,
     a sensor's effects) keeps launches of its own, so that callers taking turns do not repack each
-    other's arguments.
+    other's arguments. ``min_tiles``: the fewest tiles a slice takes (fewer are not worth a thread).
     """
     if total == 0:
         return
     nthreads = threads or CPU_COUNT
-    nslice = 1 if not device.is_cpu else max(1, min(nthreads, total // MIN_TILES_PER_THREAD))
+    nslice = 1 if not device.is_cpu else max(1, min(nthreads, total // min_tiles))
     cache = getattr(_recorded, "launches", None)
     if cache is None:
         cache = _recorded.launches = {}

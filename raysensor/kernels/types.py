@@ -45,18 +45,24 @@ GEOM_TYPES: dict[int, GeomType] = {
 }
 
 
+def tile_rows(device: wp.Device) -> int:
+    """The rows of a tile on ``device``: its lanes are TILE_COLS times as many."""
+    return TILE_ROWS_CPU if device.is_cpu else TILE_ROWS_CUDA
+
+
 def geom_name(geom_type: int) -> str:
     """MuJoCo's name of a geom type, lower case: "sphere", "hfield"."""
     return mujoco.mjtGeom(geom_type).name.removeprefix("mjGEOM_").lower()
 
 
-# Tile sizes. The cast: TILE rays per thread (lanes); 32 beat 16 and 64 on a 640x480 camera at 10-1000
-# spheres. An image's tile can be a block of TILE pixels, whose rays make a narrower cone than a row's:
-# it culls better in images narrower than BLOCKS_BELOW_WIDTH, and in wider ones of scenes of more than
-# BLOCKS_ABOVE bounded geoms (in those of fewer, the rows' loads cost more than the cone saves).
-# The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
-TILE = 32
-TILE_COLS, TILE_ROWS = 8, 4
+# Tile sizes. The cast: a thread takes a tile of rays in lanes, TILE_COLS times a device's tile rows
+# (tile_rows): 64 on the CPU, where 64 beat 32; 32 on CUDA, whose threads run no vector lanes (not
+# measured there). An image's tile can be a block of TILE_COLS x rows pixels, whose rays make a narrower
+# cone than a row's: it culls better in images narrower than BLOCKS_BELOW_WIDTH, and in wider ones of
+# scenes of more than BLOCKS_ABOVE bounded geoms (in those of fewer, the rows' loads cost more than the
+# cone saves). The measurements behind these constants: docs/benchmarks.md, "Tuning constants".
+TILE_COLS = 8
+TILE_ROWS_CPU, TILE_ROWS_CUDA = 8, 4
 LANE_GROUP = 8  # lanes a mesh walk tests together, or skips when none of them met a node's parent (a block's row)
 BLOCKS_BELOW_WIDTH = 320
 BLOCKS_ABOVE = 16

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..kernels.cast import tile_count
 from ..kernels.geoms import METHODS
+from ..kernels.types import tile_rows
 from ..checks import (as_float_array, check_bodyexclude, check_device, check_geomgroup,
                       check_image_width, check_precision, check_ray_bodies, check_threads, check_time)
 from ..guards import RebuildOnLoad, same_model, warn
@@ -209,8 +210,8 @@ class Scene(RebuildOnLoad):
         bodyexclude, time, poses: as in :meth:`cast`.
         image_width: the rays are an image's pixels, row-major, this many to a row (N a multiple of it):
         where that is faster (scenes large enough to cull: images under 320 rays wide, or scenes of more
-        than 16 bounded geoms) the kernel takes them in blocks of 8 x 4 pixels instead of runs of 32;
-        the results are the same.
+        than 16 bounded geoms) the kernel takes them in blocks of 8 x 8 pixels (8 x 4 on CUDA) instead of
+        runs; the results are the same.
         """
         return self._cast_frame(pos, xmat, vec, bodyexclude, time, image_width, threads, poses)
 
@@ -258,7 +259,7 @@ class Scene(RebuildOnLoad):
             bodies.append(-1 if body is None else check_bodyexclude(self.model, body))
         counts = np.array([len(v) for v in dirs])
         seg_ray = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        seg_tile = np.concatenate([[0], np.cumsum([tile_count(1, n, w) if n else 0 for n, w in zip(counts, widths)])
+        seg_tile = np.concatenate([[0], np.cumsum([tile_count(1, n, w, tile_rows(self.geometry.device)) if n else 0 for n, w in zip(counts, widths)])
                                    ]).astype(np.int32)
         R = int(seg_ray[-1])
         ref = np.stack(pos)

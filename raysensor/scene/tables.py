@@ -14,7 +14,8 @@ import warp as wp
 from ..checks import NGROUP
 from ..kernels.assets import TriangleSets, assets_struct
 from ..kernels.cast import cast_structs, ray_kernel
-from ..kernels.types import CULL_ABOVE, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, PRECISIONS, geom_name
+from ..kernels.types import CULL_ABOVE, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, GEOM_SPHERE, GEOM_TYPES, PRECISIONS, geom_name, \
+    tile_rows
 
 
 def geom_mask(model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bodyexclude: int = -1) -> np.ndarray:
@@ -93,7 +94,8 @@ class GeomTable:
         if kernel is None:
             kernel = ray_kernel(geometry.precision, self.types or (GEOM_PLANE,), geometry.method, cull=self.cull,
                                 count_tests=key[1], exclude_per_ray=exclude_per_ray, moving=moving, clipped=clipped,
-                                sphere_gap=sphere_gap, effects=effects, segmented=segmented)
+                                sphere_gap=sphere_gap, effects=effects, segmented=segmented,
+                                rows=tile_rows(geometry.device))
             # load before any threaded launch, so it is built once (a CPU launch uses block_dim 1)
             kernel.module.load(geometry.device, 1 if geometry.device.is_cpu else None)
             self._kernels[key] = kernel
