@@ -539,8 +539,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         # stores the same values at the same place, from the same thread.
         for l in range(nlane):
             g = best_geom[l]
-            if wp.static(effects is None):
-                if g < 0:  # a miss keeps the -1, -1 and zeros the host wrote (casting.launch): cheaper than here
+            if wp.static(effects is None or not segmented):
+                if g < 0:  # a miss keeps what the host wrote (casting.launch): cheaper than storing it here
                     continue
             i = lane_ray(tile, block, l, world_nray, width)
             k = first_ray + i

@@ -10,7 +10,7 @@ import warp as wp
 
 from ..checks import check_directions, check_threads
 from ..kernels.cast import tile_count
-from ..kernels.effects import params_struct
+from ..kernels.effects import Status, params_struct
 from ..kernels.launch import MIN_RAYS_PER_THREAD, launch_sliced
 from ..kernels.types import BLOCKS_ABOVE, BLOCKS_BELOW_WIDTH, GEOM_MESH, TILE_COLS, tile_rows
 from .poses import Poses
@@ -108,16 +108,20 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
             a.fill(miss)
         return a
 
-    # Without effects the kernel writes only the rays that hit (storing the misses cost it more).
+    # The kernel stores only the rays that hit (storing the misses cost it more), but in a segmented cast
+    # with effects: what a miss reads (with effects: NO_RETURN and its fill value) is written here.
+    miss = {}
+    if readings is None or segments is None:
+        no_return = -1 if readings is None else readings[0]._params.fill_no_return
+        miss = dict(dist=no_return, geomid=-1, normal=0, status=int(Status.NO_RETURN), intensity=0)
     bad = np.zeros(1, np.int32)
     hosts = dict(dist=dist, geomid=geomid, normal=normal, bad_ray=bad, status=status, intensity=intensity)
-    miss = (-1, -1, 0) if readings is None else (None, None, None)
-    out = dict(dist=put(dist, s, miss[0]), geomid=put(geomid, wp.int32, miss[1]),
-               normal=put(normal, wp.types.vector(3, s), miss[2]), bad_ray=put(bad, wp.int32, 0))
+    out = dict(dist=put(dist, s, miss.get("dist")), geomid=put(geomid, wp.int32, miss.get("geomid")),
+               normal=put(normal, wp.types.vector(3, s), miss.get("normal")), bad_ray=put(bad, wp.int32, 0))
     if status is not None:
-        out["status"] = put(status, wp.uint8)
+        out["status"] = put(status, wp.uint8, miss.get("status"))
     if intensity is not None:
-        out["intensity"] = put(intensity, s)
+        out["intensity"] = put(intensity, s, miss.get("intensity"))
     if geometry.tests is not None:
         out["tests"] = geometry.tests
     readout, flags = {}, None
