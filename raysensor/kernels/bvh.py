@@ -195,14 +195,14 @@ def triangles_tile(nlane: int):
                                 l = g * wp.static(LANE_GROUP) + c
                                 o0, o1, o2, u0, u1, u2 = ox[l], oy[l], oz[l], ux[l], uy[l], uz[l]
                                 p0, p1, p2, q0, q1, q2 = e1x[l], e1y[l], e1z[l], e2x[l], e2y[l], e2z[l]
-                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0),
-                                                f0, limit[l], t[l], face[l])
-                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1),
-                                                f1, limit[l], bt, bf)
-                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2),
-                                                f2, limit[l], bt, bf)
-                                bt, bf = nearer(triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3),
-                                                f3, limit[l], bt, bf)
+                                d0 = triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a0, b0, c0)
+                                d1 = triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a1, b1, c1)
+                                d2 = triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a2, b2, c2)
+                                d3 = triangle_distance(o0, o1, o2, u0, u1, u2, p0, p1, p2, q0, q1, q2, a3, b3, c3)
+                                bt, bf = nearer(d0, f0, limit[l], t[l], face[l])
+                                bt, bf = nearer(d1, f1, limit[l], bt, bf)
+                                bt, bf = nearer(d2, f2, limit[l], bt, bf)
+                                bt, bf = nearer(d3, f3, limit[l], bt, bf)
                                 t[l] = bt
                                 face[l] = bf
                 else:
@@ -227,7 +227,8 @@ def triangles_tile(nlane: int):
             for l in range(nlane):
                 if face[l] >= 0:
                     v0, v1, v2 = triangle(assets, data, face[l])
-                    t[l] = plane_distance(wp.vector(ox[l], oy[l], oz[l]), wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
+                    o = wp.vector(ox[l], oy[l], oz[l])
+                    t[l] = plane_distance(o, wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)
         return t, face
 
     return ray_triangles_tile

@@ -1,9 +1,9 @@
 """The cast kernel factory and the structs it takes.
 
 One thread handles a tile of rays of one world (64 on the CPU, 32 on CUDA: kernels.types.tile_rows) —
-consecutive ones, or a block of an image's pixels — held in lanes, so that each primitive test runs over the whole tile at once (the loop over
-lanes is what the CPU vectorises; its arithmetic is kept in scalar components where vec3 code would
-not vectorise).
+consecutive ones, or a block of an image's pixels — held in lanes, so that each primitive test runs
+over the whole tile at once (the loop over lanes is what the CPU vectorises; its arithmetic is kept
+in scalar components where vec3 code would not vectorise).
 Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
 go through one function per type, :mod:`.geoms`). The bounded geoms' bounding spheres
 are sorted per world along a Morton curve (once, at the first pose) and grouped into leaves of

@@ -103,7 +103,8 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
         """The kernel's output for host array ``a``: ``a`` itself on the CPU, else a device array copied
         back after the launch; holding ``miss`` beforehand where given (what a ray that misses keeps)."""
         if not on_cpu:
-            return wp.empty(a.shape[0], dtype, device=dev) if miss is None else wp.full(a.shape[0], miss, dtype, device=dev)
+            n = a.shape[0]
+            return wp.empty(n, dtype, device=dev) if miss is None else wp.full(n, miss, dtype, device=dev)
         if miss is not None:
             a.fill(miss)
         return a
