@@ -45,11 +45,6 @@ GEOM_TYPES: dict[int, GeomType] = {
 }
 
 
-def tile_rows(device: wp.Device) -> int:
-    """The rows of a tile on ``device``: its lanes are TILE_COLS times as many."""
-    return TILE_ROWS_CPU if device.is_cpu else TILE_ROWS_CUDA
-
-
 def geom_name(geom_type: int) -> str:
     """MuJoCo's name of a geom type, lower case: "sphere", "hfield"."""
     return mujoco.mjtGeom(geom_type).name.removeprefix("mjGEOM_").lower()
@@ -73,3 +68,8 @@ CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geom
 LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
 BVH_DEPTH = 64  # the deepest a triangle set's BVH may be: the walk's stack
 HFIELD_BLOCK = 8  # a height field's cells per side of a block, whose sample range the sweep tests first
+
+
+def tile_rows(device: wp.Device) -> int:
+    """The rows of a tile on ``device``: its lanes are TILE_COLS times as many."""
+    return TILE_ROWS_CPU if device.is_cpu else TILE_ROWS_CUDA
