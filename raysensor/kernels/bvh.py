@@ -97,16 +97,19 @@ assert LEAF_TRIANGLES == 4, "ray_triangles_tile writes out a leaf's four triangl
 
 @functools.cache
 def triangles_tile(nlane: int):
-    """:func:`ray_triangles` for the ``nlane`` rays of a tile at once, as a function of lane vectors
-    (see the returned function's docstring)."""
+    """The tile walk of :func:`ray_triangles` for tiles of ``nlane`` lanes (a multiple of LANE_GROUP): a
+    function of lane vectors, made once per lane count."""
+    assert nlane % LANE_GROUP == 0, nlane
     lanes_int = wp.types.vector(nlane, wp.int32)
 
     @wp.func
     def ray_triangles_tile(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, limit: Any, data: int, assets: Any):
         """:func:`ray_triangles` for the ``nlane`` rays of a tile at once (origins and unit directions per
-        lane, in the set's frame, as lane vectors): (t, face) per lane. The lanes walk the BVH together: a
-        node is entered when any lane's ray meets its box nearer than that lane's nearest hit, and each box
-        and triangle is tested for every lane in one loop, which the CPU vectorises."""
+        lane, in the set's frame, as lane vectors; a lane whose ``limit`` is below 0 takes no part): (t,
+        face) per lane. The lanes walk the BVH together, in groups of LANE_GROUP: a group tests a node
+        only if one of its rays met the node's parent, and the walk enters the node when one of them
+        meets its box nearer than that ray's nearest hit; a group's box and triangle tests run in one
+        loop, which the CPU vectorises."""
         zero = type(ox[0])(0.0)
         inf = type(ox[0])(wp.inf)
         grow = slab_grow(zero)
