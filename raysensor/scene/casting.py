@@ -134,7 +134,8 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
     kernel = state.table.kernel(geometry, exclude_per_ray=ray_body is not None, moving=ray_time is not None,
                                 clipped=state.clipped, sphere_gap=gap is not None,
                                 effects=flags, segmented=segments is not None)
-    ntile = tile_count(1, nray, image_width, tile_rows(dev))
+    rows = tile_rows(dev)
+    ntile = tile_count(1, nray, image_width, rows)
     rays = dict(pnt=origins, pnt_wstride=pnt_wstride, pnt_nstride=pnt_nstride, vec=dirs,
                 vec_wstride=vec_wstride, xmat=rot, xmat_wstride=rot_wstride, nray=nray, image_width=image_width,
                 ntile=ntile)
@@ -145,7 +146,7 @@ def launch(geometry: Geometry, state: Poses, ref, origins, pnt_wstride, pnt_nstr
         rays["seg_tile"], rays["seg_ray"], rays["seg_width"] = segments
     total = state.nworld * ntile if segments is None else int(segments[0][-1])
     launch_sliced(kernel, total, [state.model, recentred(state, ref, segments is not None), rays, readout], [out], dev,
-                  threads, owner=geometry, min_tiles=MIN_RAYS_PER_THREAD // (TILE_COLS * tile_rows(dev)))
+                  threads, owner=geometry, min_tiles=MIN_RAYS_PER_THREAD // (TILE_COLS * rows))
     if not on_cpu:
         for name, arr in out.items():
             if hosts.get(name) is not None:
