@@ -196,6 +196,32 @@ def test_height_field_raised_past_its_top_as_mj_ray(precision):
     assert spike.mean() > 0.5
 
 
+def test_height_field_edited_past_its_top_and_back_as_mj_ray():
+    """A field whose samples lie in [0, 1] is cast by its BVH; one raised past its top at run time is
+    swept instead (so that only the cells mj_ray tests are tested), and lowered again, by its BVH
+    again: each state as mj_ray casts it."""
+    xml = """<mujoco><asset><hfield name="h" nrow="12" ncol="10" size="1 1.2 0.5 0.1"/></asset>
+      <worldbody><geom type="hfield" hfield="h" euler="5 -8 20"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    model.hfield_data[:] = np.random.default_rng(0).uniform(0, 1, 120)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(1)
+    pnt = rng.uniform([-2, -2, -0.5], [2, 2, 1.5], (4000, 3))
+    vec = rng.uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 0.6], (4000, 3)) - pnt
+    scene = rs.Scene(model)
+    for spike, swept in ((None, 0), (1.6, 1), (0.3, 0)):
+        if spike is not None:
+            model.hfield_data[55] = spike
+        scene.update(data)
+        hits = scene.cast(pnt, vec)
+        assert scene.geometry.sets.assets().hfield_swept.numpy()[0] == swept
+        ref = mj_ray_reference(model, data, pnt, vec)
+        cmp = compare(model, data, pnt, vec, hits, ref)
+        assert cmp.ok, cmp.summary()
+        assert (ref.geomid == 0).mean() > 0.3
+
+
 def _meshes_model(n: int, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """n small non-convex meshes (a notched box each) at random poses, vertices not exact in float32."""
     rng = np.random.default_rng(seed)
@@ -286,14 +312,21 @@ def _skewed_mesh(n: int = 300) -> tuple[np.ndarray, np.ndarray]:
     return tri.reshape(-1, 3), np.arange(3 * len(tri), dtype=np.int32).reshape(-1, 3)
 
 
-@pytest.mark.parametrize("mesh", ["ico", "soup", "skewed", "skewed, split at the middle from level 3"])
+@pytest.mark.parametrize("mesh", ["ico", "soup", "skewed", "skewed, split at the middle from level 3",
+                                  "height field of 7 x 12 samples", "height field of one cell"])
 def test_bvh_holds_every_face_once_in_nested_boxes(mesh, monkeypatch):
     """Each face sits in exactly one leaf slot, inside its leaf's box; each child's box lies inside its
-    parent's; siblings are adjacent; the tree is no deeper than the walk's stack."""
+    parent's (a height field's tree: but for its empty padding nodes, a point far away); siblings are
+    adjacent; the tree is no deeper than the walk's stack."""
     from raysensor.kernels.types import BVH_DEPTH, LEAF_TRIANGLES
     if "middle" in mesh:
         monkeypatch.setattr(assets, "SPLIT_LEVELS", 3)
-    if mesh == "ico":
+    if "height field" in mesh:
+        nrow, ncol = (7, 12) if "7" in mesh else (2, 2)
+        samples = np.random.default_rng(2).uniform(0, 1, (nrow, ncol))
+        vert, face = assets.hfield_triangles(samples, np.array([2.0, 1.5, 0.6, 0.1]))
+        b = assets.grid_bvh(vert, face, nrow, ncol)
+    elif mesh == "ico":
         model, _ = _ico_model()
         vert, face = assets.mesh_triangles(model, 0)
     elif mesh == "soup":
@@ -301,14 +334,16 @@ def test_bvh_holds_every_face_once_in_nested_boxes(mesh, monkeypatch):
         vert, face = rng.normal(size=(3000, 3)) * rng.uniform(0.01, 3, (3000, 1)), rng.integers(0, 3000, (2000, 3)).astype(np.int32)
     else:
         vert, face = _skewed_mesh()
-    b = assets.triangle_bvh(vert, face)
+    if "height field" not in mesh:
+        b = assets.triangle_bvh(vert, face)
     if "middle" in mesh:
         assert _tree_depth(b["child"]) <= 3 + int(np.ceil(np.log2(len(face) / LEAF_TRIANGLES)))
     child, lower, upper, slots = b["child"], b["lower"], b["upper"], b["tri_face"]
     assert sorted(slots[slots >= 0]) == list(range(len(face)))
     inner = np.flatnonzero(child >= 0)
     for c in (child[inner], child[inner] + 1):
-        assert (lower[c] >= lower[inner]).all() and (upper[c] <= upper[inner]).all()
+        live = lower[c, 0] < 1e30
+        assert (lower[c[live]] >= lower[inner[live]]).all() and (upper[c[live]] <= upper[inner[live]]).all()
     assert sorted(np.concatenate([child[inner], child[inner] + 1])) == list(range(1, len(child)))
     tri = np.asarray(vert, np.float64)[face]
     for leaf in np.flatnonzero(child < 0):

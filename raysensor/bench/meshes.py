@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..kernels.assets import hfield_triangles, mesh_triangles
 from ..sensors.camera import DepthCamera
 from ..sensors.rays import world_pixel_rays as pixel_rays
 from .common import format_table, multiray, round_times
@@ -26,8 +27,6 @@ def framing_camera(path: str, fovy: float = 45.0, groups: tuple[int, ...] = (0, 
     meshes = (model.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & np.isin(model.geom_group, groups)
     if not meshes.any():
         raise ValueError(f"{path!r} has no mesh geom in groups {list(groups)}")
-    from ..kernels.assets import mesh_triangles
-
     points = np.concatenate([data.geom_xpos[g] + mesh_triangles(model, int(model.geom_dataid[g]))[0]
                              @ data.geom_xmat[g].reshape(3, 3).T for g in np.flatnonzero(meshes)])
     lo, hi = points.min(axis=0), points.max(axis=0)
@@ -51,7 +50,6 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
         import open3d as o3d
     except ImportError:
         return None
-    from ..kernels.assets import mesh_triangles
     from ..scene import geom_mask
 
     verts, faces, n = [], [], 0
@@ -77,13 +75,8 @@ def _open3d_triangles(model: mujoco.MjModel, data: mujoco.MjData, pnt: np.ndarra
 def _hfield_triangles(model: mujoco.MjModel, hfield: int) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, faces) of a height field's top surface in its geom's frame, two triangles a cell."""
     nrow, ncol = int(model.hfield_nrow[hfield]), int(model.hfield_ncol[hfield])
-    size = model.hfield_size[hfield]
     adr = model.hfield_adr[hfield]
-    y, x = np.meshgrid(np.linspace(-size[1], size[1], nrow), np.linspace(-size[0], size[0], ncol), indexing="ij")
-    z = model.hfield_data[adr:adr + nrow * ncol].reshape(nrow, ncol) * size[2]
-    k = (np.arange(nrow - 1)[:, None] * ncol + np.arange(ncol - 1)).ravel()  # each cell's first sample
-    faces = np.concatenate([np.column_stack([k, k + 1, k + ncol + 1]), np.column_stack([k, k + ncol + 1, k + ncol])])
-    return np.column_stack([x.ravel(), y.ravel(), z.ravel()]), faces
+    return hfield_triangles(model.hfield_data[adr:adr + nrow * ncol].reshape(nrow, ncol), model.hfield_size[hfield])
 
 
 def terrain_line(width: int, height: int, repeat: int) -> None:

@@ -5,9 +5,11 @@ that carries them to the kernel (walked by :mod:`.bvh`).
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
 are moved into that frame and the set is never refitted as the geom moves. A height field's set is
-its top surface, two triangles per cell as mj_ray splits them; its base box and sides are analytic
-(:func:`.geoms.ray_hfield`). A height field whose samples or size the user changes at
-run time is rebuilt on the next update.
+its top surface, two triangles per cell as mj_ray splits them, under a BVH that follows its grid
+(:func:`grid_bvh`); its base box and sides are analytic (:func:`.geoms.ray_hfield`). A field with a
+sample outside [0, 1] (set at run time: MuJoCo's compiler keeps them in [0, 1]) is swept instead, cell
+by cell (:func:`.bvh.hfield_cells`), which tests only the cells mj_ray tests. A height field whose
+samples or size the user changes at run time is rebuilt on the next update.
 """
 
 import functools
@@ -16,6 +18,7 @@ import mujoco
 import numpy as np
 import warp as wp
 
+from .bvh import spread_bits
 from .primitives import BOX_PAD
 from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, HFIELD_BLOCK, LEAF_TRIANGLES
 
@@ -43,6 +46,7 @@ def assets_struct(scalar: type) -> type:
         vert: wp.array(dtype=vec3)  # every set's vertices
         face: wp.array(dtype=wp.vec3i)  # every set's faces: indices into ``vert``, MuJoCo's winding
         hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
+        hfield_swept: wp.array(dtype=wp.int32)  # per set: 1 a height field cast by the sweep, else 0 (its BVH)
         hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
         hfield_data: wp.array(dtype=scalar)  # elevation samples in [0, 1], row-major
         hfield_cell_adr: wp.array(dtype=wp.int32)  # per set (height fields): its first cell in hfield_zmin / zmax
@@ -75,6 +79,58 @@ def hfield_cell_bounds(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     block_low = block_low.reshape(rows // n, n, cols // n, n).min(axis=(1, 3))
     block_high = block_high.reshape(rows // n, n, cols // n, n).max(axis=(1, 3))
     return low.ravel(), high.ravel(), block_low.ravel(), block_high.ravel()
+
+
+def hfield_triangles(samples: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (nrow ncol, 3), faces (2 (nrow - 1)(ncol - 1), 3)) of a height field's top surface in its
+    geom's frame, from ``samples`` (nrow, ncol) in [0, 1] and ``size`` (hfield_size): face 2k and 2k + 1
+    split cell k (row-major) as mj_ray splits it (as :func:`.bvh.hfield_triangle` makes them)."""
+    nrow, ncol = samples.shape
+    y, x = np.meshgrid(np.linspace(-size[1], size[1], nrow), np.linspace(-size[0], size[0], ncol), indexing="ij")
+    k = (np.arange(nrow - 1)[:, None] * ncol + np.arange(ncol - 1)).ravel()  # each cell's first sample
+    face = np.stack([np.column_stack([k, k + 1, k + ncol + 1]), np.column_stack([k, k + ncol + 1, k + ncol])], axis=1)
+    return np.column_stack([x.ravel(), y.ravel(), samples.ravel() * size[2]]), face.reshape(-1, 3).astype(np.int32)
+
+
+def grid_bvh(vert: np.ndarray, face: np.ndarray, nrow: int, ncol: int) -> dict:
+    """The BVH of a height field's top triangles (:func:`hfield_triangles`) in :func:`triangle_bvhs`'
+    layout, following the grid instead of a surface-area build (which takes seconds on a large field):
+    its cells in Morton order, LEAF_TRIANGLES / 2 cells to a leaf, a complete binary tree over the
+    leaves in heap order (node k's children 2k + 1 and 2k + 2), whose padding leaves are empty."""
+    per = LEAF_TRIANGLES // 2
+    r, c = np.divmod(np.arange((nrow - 1) * (ncol - 1), dtype=np.uint64), np.uint64(ncol - 1))
+    code = np.zeros_like(r)
+    for shift in (0, 10):  # spread_bits takes 10 bits: sides of up to 2^20 cells, 10 bits at a time
+        part = spread_bits(c >> np.uint64(shift)) | spread_bits(r >> np.uint64(shift)) << np.uint64(1)
+        code |= part << np.uint64(3 * shift)
+    cells = np.argsort(code, kind="stable")
+    nleaf = -(-len(cells) // per)
+    width = 1 << (nleaf - 1).bit_length()  # leaves of the complete tree
+    slot_cell = np.full(width * per, -1, np.int64)
+    slot_cell[:len(cells)] = cells
+    tri_face = np.where(slot_cell[:, None] >= 0, 2 * slot_cell[:, None] + np.arange(2), -1).reshape(-1)
+    tri = vert[face[np.maximum(tri_face, 0)]]
+    tri[tri_face < 0] = 0.0
+    # each cell's box from its four samples (on the grid, row-major), a leaf's from its cells'
+    z = vert[:, 2].reshape(nrow, ncol)
+    zlo = np.minimum(np.minimum(z[:-1, :-1], z[:-1, 1:]), np.minimum(z[1:, :-1], z[1:, 1:])).ravel()
+    zhi = np.maximum(np.maximum(z[:-1, :-1], z[:-1, 1:]), np.maximum(z[1:, :-1], z[1:, 1:])).ravel()
+    xs, ys = vert[:ncol, 0], vert[::ncol, 1]
+    r, c = np.divmod(np.maximum(slot_cell, 0), ncol - 1)
+    empty = slot_cell < 0
+    cell_lower = np.where(empty[:, None], np.inf, np.column_stack([xs[c], ys[r], zlo[np.maximum(slot_cell, 0)]]))
+    cell_upper = np.where(empty[:, None], -np.inf, np.column_stack([xs[c + 1], ys[r + 1], zhi[np.maximum(slot_cell, 0)]]))
+    pad = BOX_PAD * max(np.abs(vert).max(initial=0.0), 1e-30)
+    lower = [cell_lower.reshape(width, per, 3).min(axis=1) - pad]
+    upper = [cell_upper.reshape(width, per, 3).max(axis=1) + pad]
+    while len(lower[-1]) > 1:  # the levels above, bottom up
+        lower.append(np.minimum(lower[-1][0::2], lower[-1][1::2]))
+        upper.append(np.maximum(upper[-1][0::2], upper[-1][1::2]))
+    lower, upper = np.concatenate(lower[::-1]), np.concatenate(upper[::-1])
+    empty = ~(lower <= upper).all(axis=1)
+    lower[empty], upper[empty] = 1e30, 1e30  # a point no ray reaches (as an empty set's root)
+    child = np.concatenate([2 * np.arange(width - 1) + 1, -1 - np.arange(width)]).astype(np.int32)
+    return {"lower": lower, "upper": upper, "child": child, "tri": tri, "tri_face": tri_face.astype(np.int32)}
 
 
 def box_area(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -219,6 +275,11 @@ def _split_by_set(sets, tri, face_adr, lower, upper, child, node_owner, leaf_own
     return out
 
 
+def _no_sweep() -> dict:
+    """A set's empty cell bounds: a mesh's, or a height field cast by its BVH."""
+    return {"zmin": np.zeros(0), "zmax": np.zeros(0), "block_zmin": np.zeros(0), "block_zmax": np.zeros(0)}
+
+
 class TriangleSets:
     """The triangle sets of one Scene's meshes and height fields, and the ``Assets`` struct the kernel
     reads. ``slots(geoms)`` gives mesh and height-field geoms' set indices, building sets on first use."""
@@ -241,7 +302,8 @@ class TriangleSets:
         new = list(dict.fromkeys(k for k in keys if k not in self._keys))
         if new:
             entries = [self._build(key) for key in new]
-            for entry, bvh in zip(entries, triangle_bvhs([(e["vert"], e["face"]) for e in entries])):
+            meshes = [e for e in entries if "bvh" not in e]
+            for entry, bvh in zip(meshes, triangle_bvhs([(e["vert"], e["face"]) for e in meshes]) if meshes else ()):
                 entry["bvh"] = bvh
             self._hfields += [len(self._keys) + k for k, key in enumerate(new) if key[0] == GEOM_HFIELD]
             self._keys += new
@@ -262,9 +324,7 @@ class TriangleSets:
             built, adr = self._sets[k], m.hfield_adr[asset]
             if not (np.array_equal(built["size"], m.hfield_size[asset])
                     and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
-                entry = self._build((geom_type, asset))
-                entry["bvh"] = triangle_bvh(entry["vert"], entry["face"])
-                self._sets[k] = entry
+                self._sets[k] = self._build((geom_type, asset))
                 self._struct = None
 
     def _build(self, key: tuple[int, int]) -> dict:
@@ -273,8 +333,7 @@ class TriangleSets:
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
-                     "shape": (0, 0), "samples": np.zeros(0), "zmin": np.zeros(0), "zmax": np.zeros(0),
-                     "block_zmin": np.zeros(0), "block_zmax": np.zeros(0)}
+                     "shape": (0, 0), "samples": np.zeros(0), "swept": 0, **_no_sweep()}
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
@@ -284,11 +343,18 @@ class TriangleSets:
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
             samples = m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)
-            zmin, zmax, block_zmin, block_zmax = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])
-            vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)  # its triangles are made from the samples
+            swept = not ((samples >= 0.0) & (samples <= 1.0)).all()
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": samples, "zmin": zmin, "zmax": zmax,
-                     "block_zmin": block_zmin, "block_zmax": block_zmax}
+                     "shape": (nrow, ncol), "samples": samples, "swept": int(swept)}
+            if swept:  # its cells are swept, their triangles made from the samples
+                vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)
+                bounds = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])
+                entry.update(zip(("zmin", "zmax", "block_zmin", "block_zmax"), bounds))
+                entry["bvh"] = triangle_bvh(vert, face)
+            else:
+                vert, face = hfield_triangles(samples.reshape(nrow, ncol), size)
+                entry.update(_no_sweep())
+                entry["bvh"] = grid_bvh(vert, face, nrow, ncol)
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         return entry
 
@@ -330,6 +396,7 @@ class TriangleSets:
         a.face = wp.array(np.concatenate(faces).astype(np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_size = wp.array(np.array([s["size"] for s in self._sets] or [np.zeros(4)], dt), dtype=scalar_vec4,
                                  device=dev)
+        a.hfield_swept = wp.array(np.array([s["swept"] for s in self._sets] or [0], np.int32), dtype=wp.int32, device=dev)
         a.hfield_shape = wp.array(np.array([(*s["shape"], sample_adr[k]) for k, s in enumerate(self._sets)]
                                            or [(0, 0, 0)], np.int32), dtype=wp.vec3i, device=dev)
         a.hfield_data = scalars("samples")

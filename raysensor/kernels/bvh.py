@@ -35,7 +35,7 @@ def triangle_normal(assets: Any, data: int, face: int) -> Any:
 
 @wp.func
 def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
-    """Nearest triangle of mesh set ``data`` nearer than ``limit`` or tied with it (two-sided,
+    """Nearest triangle of set ``data`` nearer than ``limit`` or tied with it (two-sided,
     watertight: :func:`.primitives.triangle_distance`), one ray (lo, unit lu, in the set's frame)
     walking the set's BVH nearer child first: (t, face); ties go to the lowest face, as mj_ray scans
     them."""

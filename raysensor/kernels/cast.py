@@ -13,7 +13,8 @@ then walks the tree depth first, nearer child first, descending only into nodes 
 sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it tests
 each member geom of a reached leaf the same way, and only then runs the lane test. A mesh's lane
 test is the second level: the tile's rays, moved into the mesh's frame, walk its own BVH together
-(:func:`.bvh.ray_triangles_tile`). Culling is conservative — it never drops a geom that
+(:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept field's:
+see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it never drops a geom that
 a ray of the tile can touch — so results are identical with and without it, and whatever pose the
 leaf order was made at (tested). The hit's normal is computed once per ray, at the end.
 
@@ -31,8 +32,9 @@ import warp as wp
 from .assets import assets_struct
 from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
-from .geoms import METHODS, NORMALS, RAYS, ray_sphere_gap
-from .primitives import slab_entry, slab_inverse, within_rbound
+from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_surface, hfield_top_box, hfield_walls_near, \
+    ray_sphere_gap
+from .primitives import BOX_PAD, roundoff, slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
     PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
@@ -237,9 +239,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         rays.update(METHODS[method])
     elif sphere_gap:
         rays[GEOM_SPHERE] = ray_sphere_gap
-    # meshes walk their BVH as a tile, outside the lane loop: kept out of its dispatch, whose other
-    # branches then vectorise
+    # meshes (and height fields, but swept ones) walk their BVH as a tile, outside the lane loop: meshes
+    # are kept out of its dispatch, whose other branches then vectorise
     ray_geom = _dispatch(rays, tuple(t for t in types if t != GEOM_MESH) or types)
+    walks = GEOM_MESH in types or GEOM_HFIELD in types
     geom_normal = _dispatch(NORMALS, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
@@ -268,6 +271,18 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             return (wp.min(block[0] + l // wp.static(TILE_COLS), block[2]) * image_width
                     + wp.min(block[1] + l % wp.static(TILE_COLS), block[3]))
         return wp.min(tile * wp.static(nlane) + l, nray - 1)
+
+    @wp.func
+    def walks_tile(gt: int, data_id: int, assets: Any) -> bool:
+        """Does a geom of type gt (triangle set data_id) walk its BVH as a tile: a mesh, or a height field
+        that is not swept (see :mod:`.assets`)?"""
+        if wp.static(GEOM_MESH in types):
+            if gt == GEOM_MESH:
+                return True
+        if wp.static(GEOM_HFIELD in types):
+            if gt == GEOM_HFIELD:
+                return assets.hfield_swept[data_id] == 0
+        return False
 
     @wp.func
     def pose_at(data: S.Data, w: int, j: int, tau: scalar):
@@ -450,8 +465,18 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     ntest += nlane
                 r = data.geom_rot[w, j]
                 cut = model.geom_rbound[j]
-                if wp.static(GEOM_MESH in types) and gt == GEOM_MESH:
-                    # the tile's rays in the mesh's frame walk its BVH together
+                if wp.static(walks) and walks_tile(gt, data_id, assets):
+                    # the tile's rays in the mesh's (or height field's) frame walk its BVH together
+                    field = gt == GEOM_HFIELD
+                    hs = assets.hfield_size[data_id]
+                    box_lo = -size  # mj_ray's pre-test of a mesh (see below)
+                    box_hi = size
+                    flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
+                    if field:  # the field's base and top boxes, padded as its BVH's boxes are
+                        pad = vec3(scalar(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])))
+                        box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
+                        box_hi = vec3(hs[0], hs[1], hs[2]) + pad
+                        flat = False
                     lx = lanes()
                     ly = lanes()
                     lz = lanes()
@@ -459,7 +484,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     luy = lanes()
                     luz = lanes()
                     limit = lanes()
-                    flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
                     reached = int(0)
                     for l in range(nlane):
                         if wp.static(moving):
@@ -475,13 +499,30 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         luz[l] = r[2, 0] * ux[l] + r[2, 1] * uy[l] + r[2, 2] * uz[l]
                         # mj_ray's pre-test: a ray that misses the box of half-sizes geom_size (a flat one
                         # holds no mesh) misses the mesh, though a vertex may stand out of it by a rounding
-                        entry = slab_entry(vec3(lx[l], ly[l], lz[l]), slab_inverse(vec3(lux[l], luy[l], luz[l])), -size,
-                                           size)
+                        entry = slab_entry(vec3(lx[l], ly[l], lz[l]), slab_inverse(vec3(lux[l], luy[l], luz[l])), box_lo,
+                                           box_hi)
                         limit[l] = wp.where(entry < inf and not flat, best[l], -inf)
                         reached += wp.where(entry <= best[l] and not flat, 1, 0)
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
                     mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
+                    if field:  # the triangles' answer with the base box and the top box's sides, per lane
+                        walls = lanes_int()  # the lanes that may meet them nearer, in a loop that vectorises
+                        for l in range(nlane):
+                            walls[l] = wp.where(hfield_walls_near(vec3(lx[l], ly[l], lz[l]), vec3(lux[l], luy[l], luz[l]), hs,
+                                                                  roundoff(length[l]), wp.min(mesh_t[l], best[l])), 1, 0)
+                        for l in range(nlane):
+                            if walls[l] == 0:
+                                continue
+                            lo = vec3(lx[l], ly[l], lz[l])
+                            lu = vec3(lux[l], luy[l], luz[l])
+                            slack = roundoff(length[l])
+                            bt, bp = hfield_base(lo, lu, length[l], hs, slack)
+                            sides, t_top, leave = hfield_top_box(lo, lu, length[l], hs, slack)
+                            bt, bp = hfield_surface(lo, lu, hs, slack, sides, bt, bp, mesh_t[l], mesh_face[l], data_id,
+                                                    assets)
+                            mesh_t[l] = bt
+                            mesh_face[l] = bp
                     for l in range(nlane):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
                             p, r = pose_at(data, w, j, tau[l])

@@ -25,7 +25,7 @@ from typing import Any
 import warp as wp
 
 from .bvh import hfield_cells, hfield_triangle, ray_triangles, triangle_normal
-from .primitives import box_face, box_face_normal, nearest_root, quadric_roots, ray_box_local, roundoff, slab_entry, \
+from .primitives import BOX_PAD, box_face, box_face_normal, nearest_root, quadric_roots, ray_box_local, roundoff, slab_entry, \
     slab_inverse, sphere_distance, sphere_gap_distance, to_local, to_world
 from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, \
     GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL
@@ -228,52 +228,107 @@ def hfield_top_cells(lo: Any, lu: Any, t_top: Any, leave: Any, shape: wp.vec3i, 
 
 
 @wp.func
-def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
-    """mj_ray's height field: the base box (z in [-base, 0]), then, if the ray meets the top box (z in
-    [0, top]), its triangles and the top box's sides where the point lies below the edge's profile.
-    part: a triangle (>= 0), or -1 - box face (base box, or a side of the top box)."""
+def hfield_base(lo: Any, lu: Any, length: Any, hs: Any, slack: Any):
+    """mj_ray's base box of a height field (z in [-base, 0]; hs: hfield_size), in the geom's frame:
+    (t, part = -1 - box face)."""
+    zero = type(length)(0.0)
+    base = type(length)(0.5) * hs[3]
+    t, face = ray_box_local(lo + wp.vector(zero, zero, base), lu, length, wp.vector(hs[0], hs[1], base), slack)
+    return t, -1 - face
+
+
+@wp.func
+def hfield_top_box(lo: Any, lu: Any, length: Any, hs: Any, slack: Any):
+    """The top box of a height field (z in [0, top]) as the ray meets it, each face tested once: its
+    sides (x-, x+, y-, y+; inf where missed), where the ray enters it (inf: it misses) and where it
+    leaves it (its farthest face hit)."""
     zero = type(length)(0.0)
     one = type(length)(1.0)
-    half = type(length)(0.5)
-    slack = roundoff(length)
-    lo, lu = to_local(o, u, pos, rot)
-    hs = assets.hfield_size[data]
-    base = half * hs[3]
-    t, bface = ray_box_local(lo + wp.vector(zero, zero, base), lu, length, wp.vector(hs[0], hs[1], base), slack)
-    part = -1 - bface
-    top = half * hs[2]
-    top_half = wp.vector(hs[0], hs[1], top)
-    top_o = lo - wp.vector(zero, zero, top)
-    # the top box's faces (x-, x+, y-, y+, z-, z+), each tested once: where the ray enters and leaves
-    # the box, and its sides
     inf = type(length)(wp.inf)
-    sides = wp.vector(box_face(top_o, lu, length, top_half, 0, -one, slack), box_face(top_o, lu, length, top_half, 0, one, slack),
-                      box_face(top_o, lu, length, top_half, 1, -one, slack), box_face(top_o, lu, length, top_half, 1, one, slack))
-    bottom = box_face(top_o, lu, length, top_half, 2, -one, slack)
-    lid = box_face(top_o, lu, length, top_half, 2, one, slack)
-    t_top = wp.min(wp.min(wp.min(sides[0], sides[1]), wp.min(sides[2], sides[3])), wp.min(bottom, lid))
-    leave = t_top
+    top = type(length)(0.5) * hs[2]
+    half = wp.vector(hs[0], hs[1], top)
+    o = lo - wp.vector(zero, zero, top)
+    sides = wp.vector(box_face(o, lu, length, half, 0, -one, slack), box_face(o, lu, length, half, 0, one, slack),
+                      box_face(o, lu, length, half, 1, -one, slack), box_face(o, lu, length, half, 1, one, slack))
+    bottom = box_face(o, lu, length, half, 2, -one, slack)
+    lid = box_face(o, lu, length, half, 2, one, slack)
+    enter = wp.min(wp.min(wp.min(sides[0], sides[1]), wp.min(sides[2], sides[3])), wp.min(bottom, lid))
+    leave = enter
     for f in range(4):
         leave = wp.where(sides[f] < inf, wp.max(leave, sides[f]), leave)
     leave = wp.where(bottom < inf, wp.max(leave, bottom), leave)
     leave = wp.where(lid < inf, wp.max(leave, lid), leave)
-    if t_top < inf:
-        # a triangle raised past the top (a sample above 1) is hit only in the cells mj_ray tests
-        cells = hfield_top_cells(lo, lu, t_top, leave, assets.hfield_shape[data], hs)
-        tt, face = hfield_cells(lo, lu, wp.min(t, limit), data, assets, cells)
-        if tt < t:
-            t = tt
-            part = face
-        for f in range(4):
-            sol = sides[f]
-            if sol < t:
-                p = lo + sol * lu
-                # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
-                seam = slack * wp.max(wp.max(wp.length(lo), sol), hs[2])
-                if p[2] < hs[2] * hfield_side_profile(assets, data, f, p) + seam:
-                    t = sol
-                    part = -1 - f
+    return sides, enter, leave
+
+
+@wp.func
+def hfield_surface(lo: Any, lu: Any, hs: Any, slack: Any, sides: Any, t: Any, part: int, t_tri: Any, face: int,
+                   data: int, assets: Any):
+    """mj_ray's answer from the base box's (t, part), the nearest triangle's (t_tri, face) and the top
+    box's ``sides`` (:func:`hfield_top_box`): the triangle if strictly nearer, then a side if strictly
+    nearer and the point lies below the edge's profile."""
+    if t_tri < t:
+        t = t_tri
+        part = face
+    for f in range(4):
+        sol = sides[f]
+        if sol < t:
+            p = lo + sol * lu
+            # strictly below the edge, as in mj_ray, up to the seam with the triangles (see roundoff)
+            seam = slack * wp.max(wp.max(wp.length(lo), sol), hs[2])
+            if p[2] < hs[2] * hfield_side_profile(assets, data, f, p) + seam:
+                t = sol
+                part = -1 - f
     return t, part
+
+
+@wp.func
+def side_excess(o: Any, u: Any, t: Any, hb: Any, top: Any, pad: Any, slack: Any, reach: Any, b: int) -> Any:
+    """How far the ray (o, u) at t lies outside a side of a height field's top box (half-width ``hb``
+    along axis b, z in [0, top]) or outside [0, reach], widened by pad and the rounding at t: <= 0 where
+    it crosses the side there (a max of differences, which vectorises where a chain of tests would not)."""
+    grow = pad + type(reach)(4.0) * slack * wp.abs(t)
+    z = o[2] + t * u[2]
+    return wp.max(wp.max(wp.max(-t, t - reach), wp.abs(o[b] + t * u[b]) - hb), wp.max(-z, z - top)) - grow
+
+
+@wp.func
+def hfield_walls_near(lo: Any, lu: Any, hs: Any, slack: Any, reach: Any) -> bool:
+    """Can the ray (in the field's frame) meet the base box or a side of the top box nearer than
+    ``reach``? Conservative, by a margin far beyond the faces' seams: it meets the base box, or it
+    crosses a side's plane within the side. Where it cannot, the triangles alone answer."""
+    zero = type(reach)(0.0)
+    pad = type(reach)(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])) + type(reach)(4.0) * slack * wp.length(lo)
+    inv = slab_inverse(lu)
+    base = slab_entry(lo, inv, wp.vector(-hs[0] - pad, -hs[1] - pad, -hs[3] - pad), wp.vector(hs[0] + pad, hs[1] + pad, pad))
+    x0 = side_excess(lo, lu, (-hs[0] - lo[0]) * inv[0], hs[1], hs[2], pad, slack, reach, 1)
+    x1 = side_excess(lo, lu, (hs[0] - lo[0]) * inv[0], hs[1], hs[2], pad, slack, reach, 1)
+    y0 = side_excess(lo, lu, (-hs[1] - lo[1]) * inv[1], hs[0], hs[2], pad, slack, reach, 0)
+    y1 = side_excess(lo, lu, (hs[1] - lo[1]) * inv[1], hs[0], hs[2], pad, slack, reach, 0)
+    return base <= reach and base < type(reach)(wp.inf) or wp.min(wp.min(x0, x1), wp.min(y0, y1)) <= zero
+
+
+@wp.func
+def ray_hfield(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: Any, data: int, assets: Any):
+    """mj_ray's height field: the base box (z in [-base, 0]), then, if the ray meets the top box (z in
+    [0, top]), its triangles (by their BVH, or swept where a sample lies outside [0, 1]: see
+    :mod:`.assets`) and the top box's sides where the point lies below the edge's profile.
+    part: a triangle (>= 0), or -1 - box face (base box, or a side of the top box)."""
+    slack = roundoff(length)
+    lo, lu = to_local(o, u, pos, rot)
+    hs = assets.hfield_size[data]
+    t, part = hfield_base(lo, lu, length, hs, slack)
+    sides, t_top, leave = hfield_top_box(lo, lu, length, hs, slack)
+    t_tri = type(length)(wp.inf)
+    face = int(-1)
+    if t_top < t_tri:
+        if assets.hfield_swept[data] != 0:
+            # a triangle raised past the top (a sample above 1) is hit only in the cells mj_ray tests
+            cells = hfield_top_cells(lo, lu, t_top, leave, assets.hfield_shape[data], hs)
+            t_tri, face = hfield_cells(lo, lu, wp.min(t, limit), data, assets, cells)
+        else:
+            t_tri, face = ray_triangles(lo, lu, wp.min(t, limit), data, assets)
+    return hfield_surface(lo, lu, hs, slack, sides, t, part, t_tri, face, data, assets)
 
 
 @wp.func
