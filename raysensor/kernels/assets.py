@@ -24,6 +24,10 @@ from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, HFIELD_BLOCK, LEAF_TRIANGL
 
 BINS = 16  # candidate split planes per axis of a node, in the binned surface-area build
 SPLIT_LEVELS = 32  # below this depth a node is split at its middle triangle: depth stays under BVH_DEPTH
+# A height field of up to this many triangles gets the surface-area build when first built (its casts
+# measured 10% faster than over its grid BVH, docs/numerics.md); a larger one, and one rebuilt after a
+# run-time edit, its grid BVH, built 10-60x faster.
+SAH_FIELD_TRIANGLES = 1 << 16
 
 
 @functools.cache
@@ -302,8 +306,8 @@ class TriangleSets:
         new = list(dict.fromkeys(k for k in keys if k not in self._keys))
         if new:
             entries = [self._build(key) for key in new]
-            meshes = [e for e in entries if "bvh" not in e]
-            for entry, bvh in zip(meshes, triangle_bvhs([(e["vert"], e["face"]) for e in meshes]) if meshes else ()):
+            batch = [e for e in entries if "bvh" not in e]  # the surface-area builds, all in one
+            for entry, bvh in zip(batch, triangle_bvhs([(e["vert"], e["face"]) for e in batch]) if batch else ()):
                 entry["bvh"] = bvh
             self._hfields += [len(self._keys) + k for k, key in enumerate(new) if key[0] == GEOM_HFIELD]
             self._keys += new
@@ -324,10 +328,12 @@ class TriangleSets:
             built, adr = self._sets[k], m.hfield_adr[asset]
             if not (np.array_equal(built["size"], m.hfield_size[asset])
                     and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
-                self._sets[k] = self._build((geom_type, asset))
+                self._sets[k] = self._build((geom_type, asset), rebuilt=True)
                 self._struct = None
 
-    def _build(self, key: tuple[int, int]) -> dict:
+    def _build(self, key: tuple[int, int], rebuilt: bool = False) -> dict:
+        """A set's entry; its "bvh" is left for :meth:`slots` to build (surface-area splits) but a height
+        field's grid BVH (see SAH_FIELD_TRIANGLES) and a swept field's empty one."""
         geom_type, asset = key
         m = self.model
         if geom_type == GEOM_MESH:
@@ -354,7 +360,8 @@ class TriangleSets:
             else:
                 vert, face = hfield_triangles(samples.reshape(nrow, ncol), size)
                 entry.update(_no_sweep())
-                entry["bvh"] = grid_bvh(vert, face, nrow, ncol)
+                if rebuilt or len(face) > SAH_FIELD_TRIANGLES:
+                    entry["bvh"] = grid_bvh(vert, face, nrow, ncol)
         entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
         return entry
 
