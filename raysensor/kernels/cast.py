@@ -467,16 +467,17 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 cut = model.geom_rbound[j]
                 if wp.static(walks) and walks_tile(gt, data_id, assets):
                     # the tile's rays in the mesh's (or height field's) frame walk its BVH together
-                    field = gt == GEOM_HFIELD
-                    hs = assets.hfield_size[data_id]
                     box_lo = -size  # mj_ray's pre-test of a mesh (see below)
                     box_hi = size
                     flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
-                    if field:  # the field's base and top boxes, padded as its BVH's boxes are
-                        pad = vec3(scalar(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])))
-                        box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
-                        box_hi = vec3(hs[0], hs[1], hs[2]) + pad
-                        flat = False
+                    if wp.static(GEOM_HFIELD in types):  # (compiled in only where needed: the mesh walk measured slower)
+                        field = gt == GEOM_HFIELD
+                        hs = assets.hfield_size[data_id]
+                        if field:  # the field's base and top boxes, padded as its BVH's boxes are
+                            pad = vec3(scalar(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])))
+                            box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
+                            box_hi = vec3(hs[0], hs[1], hs[2]) + pad
+                            flat = False
                     lx = lanes()
                     ly = lanes()
                     lz = lanes()
@@ -506,23 +507,24 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
                     mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
-                    if field:  # the triangles' answer with the base box and the top box's sides, per lane
-                        walls = lanes_int()  # the lanes that may meet them nearer, in a loop that vectorises
-                        for l in range(nlane):
-                            walls[l] = wp.where(hfield_walls_near(vec3(lx[l], ly[l], lz[l]), vec3(lux[l], luy[l], luz[l]), hs,
-                                                                  roundoff(length[l]), wp.min(mesh_t[l], best[l])), 1, 0)
-                        for l in range(nlane):
-                            if walls[l] == 0:
-                                continue
-                            lo = vec3(lx[l], ly[l], lz[l])
-                            lu = vec3(lux[l], luy[l], luz[l])
-                            slack = roundoff(length[l])
-                            bt, bp = hfield_base(lo, lu, length[l], hs, slack)
-                            sides, t_top, leave = hfield_top_box(lo, lu, length[l], hs, slack)
-                            bt, bp = hfield_surface(lo, lu, hs, slack, sides, bt, bp, mesh_t[l], mesh_face[l], data_id,
-                                                    assets)
-                            mesh_t[l] = bt
-                            mesh_face[l] = bp
+                    if wp.static(GEOM_HFIELD in types):
+                        if field:  # the triangles' answer with the base box and the top box's sides, per lane
+                            walls = lanes_int()  # the lanes that may meet them nearer, in a loop that vectorises
+                            for l in range(nlane):
+                                walls[l] = wp.where(hfield_walls_near(vec3(lx[l], ly[l], lz[l]), vec3(lux[l], luy[l], luz[l]),
+                                                                      hs, roundoff(length[l]), wp.min(mesh_t[l], best[l])), 1, 0)
+                            for l in range(nlane):
+                                if walls[l] == 0:
+                                    continue
+                                lo = vec3(lx[l], ly[l], lz[l])
+                                lu = vec3(lux[l], luy[l], luz[l])
+                                slack = roundoff(length[l])
+                                bt, bp = hfield_base(lo, lu, length[l], hs, slack)
+                                sides, t_top, leave = hfield_top_box(lo, lu, length[l], hs, slack)
+                                bt, bp = hfield_surface(lo, lu, hs, slack, sides, bt, bp, mesh_t[l], mesh_face[l], data_id,
+                                                        assets)
+                                mesh_t[l] = bt
+                                mesh_face[l] = bp
                     for l in range(nlane):
                         if wp.static(moving and clipped):  # settle reads the pose only for mj_ray's rbound test
                             p, r = pose_at(data, w, j, tau[l])
