@@ -197,9 +197,9 @@ def test_height_field_raised_past_its_top_as_mj_ray(precision):
 
 
 def test_height_field_edited_past_its_top_and_back_as_mj_ray():
-    """A field whose samples lie in [0, 1] is cast by its BVH; one raised past its top at run time is
-    swept instead (so that only the cells mj_ray tests are tested), and lowered again, by its BVH
-    again: each state as mj_ray casts it."""
+    """A field whose samples lie in [0, 1] is cast by its BVH (first built by surface-area splits); one
+    raised past its top at run time is swept instead (so that only the cells mj_ray tests are tested),
+    and lowered again, by its BVH again (rebuilt as a grid tree): each state as mj_ray casts it."""
     xml = """<mujoco><asset><hfield name="h" nrow="12" ncol="10" size="1 1.2 0.5 0.1"/></asset>
       <worldbody><geom type="hfield" hfield="h" euler="5 -8 20"/></worldbody></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)

@@ -5,8 +5,9 @@ that carries them to the kernel (walked by :mod:`.bvh`).
 One set per mesh asset (shared by every geom that uses it) and one per height field, built on first
 use. MuJoCo keeps a mesh geom's vertices in the geom's own frame (recentred at compile time), so rays
 are moved into that frame and the set is never refitted as the geom moves. A height field's set is
-its top surface, two triangles per cell as mj_ray splits them, under a BVH that follows its grid
-(:func:`grid_bvh`); its base box and sides are analytic (:func:`.geoms.ray_hfield`). A field with a
+its top surface, two triangles per cell as mj_ray splits them, under a BVH (the meshes' surface-area
+build, or for a large or edited field one that follows its grid: :func:`grid_bvh`,
+SAH_FIELD_TRIANGLES); its base box and sides are analytic (:func:`.geoms.ray_hfield`). A field with a
 sample outside [0, 1] (set at run time: MuJoCo's compiler keeps them in [0, 1]) is swept instead, cell
 by cell (:func:`.bvh.hfield_cells`), which tests only the cells mj_ray tests. A height field whose
 samples or size the user changes at run time is rebuilt on the next update.
@@ -25,8 +26,8 @@ from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, HFIELD_BLOCK, LEAF_TRIANGL
 BINS = 16  # candidate split planes per axis of a node, in the binned surface-area build
 SPLIT_LEVELS = 32  # below this depth a node is split at its middle triangle: depth stays under BVH_DEPTH
 # A height field of up to this many triangles gets the surface-area build when first built (its casts
-# measured 10% faster than over its grid BVH, docs/numerics.md); a larger one, and one rebuilt after a
-# run-time edit, its grid BVH, built 10-60x faster.
+# took 0.92-0.94x the time of its grid BVH's, docs/benchmarks.md); a larger one, and one rebuilt after
+# a run-time edit, its grid BVH, built 10-60x faster.
 SAH_FIELD_TRIANGLES = 1 << 16
 
 
@@ -102,10 +103,10 @@ def grid_bvh(vert: np.ndarray, face: np.ndarray, nrow: int, ncol: int) -> dict:
     its cells in Morton order, LEAF_TRIANGLES / 2 cells to a leaf, a complete binary tree over the
     leaves in heap order (node k's children 2k + 1 and 2k + 2), whose padding leaves are empty."""
     per = LEAF_TRIANGLES // 2
-    r, c = np.divmod(np.arange((nrow - 1) * (ncol - 1), dtype=np.uint64), np.uint64(ncol - 1))
-    code = np.zeros_like(r)
+    row, col = np.divmod(np.arange((nrow - 1) * (ncol - 1), dtype=np.uint64), np.uint64(ncol - 1))
+    code = np.zeros_like(row)
     for shift in (0, 10):  # spread_bits takes 10 bits: sides of up to 2^20 cells, 10 bits at a time
-        part = spread_bits(c >> np.uint64(shift)) | spread_bits(r >> np.uint64(shift)) << np.uint64(1)
+        part = spread_bits(col >> np.uint64(shift)) | spread_bits(row >> np.uint64(shift)) << np.uint64(1)
         code |= part << np.uint64(3 * shift)
     cells = np.argsort(code, kind="stable")
     nleaf = -(-len(cells) // per)

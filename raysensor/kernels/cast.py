@@ -4,19 +4,20 @@ One thread handles a tile of rays of one world (64 on the CPU, 32 on CUDA: kerne
 consecutive ones, or a block of an image's pixels — held in lanes, so that each primitive test runs
 over the whole tile at once (the loop over lanes is what the CPU vectorises; its arithmetic is kept
 in scalar components where vec3 code would not vectorise).
-Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal
-go through one function per type, :mod:`.geoms`). The bounded geoms' bounding spheres
-are sorted per world along a Morton curve (once, at the first pose) and grouped into leaves of
-``LEAF``; a complete binary tree of bounding spheres sits over the leaves (heap order: node k has
-children 2k and 2k+1), refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first,
-then walks the tree depth first, nearer child first, descending only into nodes whose bounding
-sphere meets the tile's bounding cone and is not beyond every lane's nearest hit so far; it tests
-each member geom of a reached leaf the same way, and only then runs the lane test. A mesh's lane
-test is the second level: the tile's rays, moved into the mesh's frame, walk its own BVH together
-(:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept field's:
-see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it never drops a geom that
-a ray of the tile can touch — so results are identical with and without it, and whatever pose the
-leaf order was made at (tested). The hit's normal is computed once per ray, at the end.
+Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal go
+through one function per type, :mod:`.geoms`). The bounded geoms' bounding spheres are sorted per
+world along a Morton curve (once, at the first pose) and grouped into leaves of ``LEAF``; a complete
+binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and 2k+1),
+refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first, then walks the tree
+depth first, nearer child first, descending only into nodes whose bounding sphere meets the tile's
+bounding cone and is not beyond every lane's nearest hit so far; it tests each member geom of a
+reached leaf the same way, and only then runs the lane test. A mesh's lane test is the second level:
+the tile's rays, moved into the mesh's frame, walk its own BVH together
+(:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept
+field's: see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer
+test them. Culling is conservative — it never drops a geom that a ray of the tile can touch — so
+results are identical with and without it, and whatever pose the leaf order was made at (tested).
+The hit's normal is computed once per ray, at the end.
 
 Kernels are specialised per (precision, method, which geom types the scene has, culling, and the
 opt-in per-ray body exclusion, two-state motion and test counting): code for what a scene or cast
@@ -470,7 +471,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     box_lo = -size  # mj_ray's pre-test of a mesh (see below)
                     box_hi = size
                     flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
-                    if wp.static(GEOM_HFIELD in types):  # (compiled in only where needed: the mesh walk measured slower)
+                    if wp.static(GEOM_HFIELD in types):  # (only here: in every mesh kernel it cost ALOHA 1.07x)
                         field = gt == GEOM_HFIELD
                         hs = assets.hfield_size[data_id]
                         if field:  # the field's base and top boxes, padded as its BVH's boxes are
