@@ -222,6 +222,31 @@ def test_height_field_edited_past_its_top_and_back_as_mj_ray():
         assert (ref.geomid == 0).mean() > 0.3
 
 
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_height_field_from_inside_its_solid_as_mj_ray(precision):
+    """Origins under a field's surface (in its top box) and in its base box, rays every way: they
+    leave through the triangles from below, the sides and the base, which the tile walk tests only
+    for the lanes that may meet them nearer than their triangle (kernels.geoms.hfield_walls_near)."""
+    xml = """<mujoco><asset><hfield name="h" nrow="10" ncol="13" size="1.5 1 0.6 0.2"/></asset>
+      <worldbody><geom type="hfield" hfield="h" pos="0.3 -0.2 0.1" euler="4 -6 30"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    samples = np.random.default_rng(0).uniform(0.3, 1, (10, 13))
+    model.hfield_data[:] = samples.ravel()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(1)
+    n = 3000
+    local = rng.uniform([-1.45, -0.95, -0.19], [1.45, 0.95, 0.0], (n, 3))
+    local[: n // 2, 2] = rng.uniform(0, 0.3 * 0.6, n // 2)  # in the top box, under every sample
+    vec_local = rng.normal(size=(n, 3))
+    R = data.geom_xmat[0].reshape(3, 3)
+    pnt, vec = data.geom_xpos[0] + local @ R.T, vec_local @ R.T
+    ref = mj_ray_reference(model, data, pnt, vec)
+    cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec, precision=precision), ref, precision)
+    assert cmp.ok, cmp.summary()
+    assert (ref.geomid == 0).all()  # from inside, every ray leaves through the field
+
+
 def _meshes_model(n: int, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """n small non-convex meshes (a notched box each) at random poses, vertices not exact in float32."""
     rng = np.random.default_rng(seed)
