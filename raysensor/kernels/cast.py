@@ -33,9 +33,9 @@ import warp as wp
 from .assets import assets_struct
 from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
-from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_surface, hfield_top_box, hfield_walls_near, \
-    ray_sphere_gap
-from .primitives import BOX_PAD, roundoff, slab_entry, slab_inverse, within_rbound
+from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_pad, hfield_surface, hfield_top_box, \
+    hfield_walls_near, ray_sphere_gap
+from .primitives import roundoff, slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
     PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
@@ -475,7 +475,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         field = gt == GEOM_HFIELD
                         hs = assets.hfield_size[data_id]
                         if field:  # the field's base and top boxes, padded as its BVH's boxes are
-                            pad = vec3(scalar(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])))
+                            pad = vec3(hfield_pad(hs))
                             box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
                             box_hi = vec3(hs[0], hs[1], hs[2]) + pad
                             flat = False

@@ -25,8 +25,8 @@ from typing import Any
 import warp as wp
 
 from .bvh import hfield_cells, hfield_triangle, ray_triangles, triangle_normal
-from .primitives import BOX_PAD, box_face, box_face_normal, nearest_root, quadric_roots, ray_box_local, roundoff, slab_entry, \
-    slab_inverse, sphere_distance, sphere_gap_distance, to_local, to_world
+from .primitives import BOX_PAD, box_face, box_face_normal, nearest_root, quadric_roots, ray_box_local, roundoff, \
+    slab_entry, slab_inverse, sphere_distance, sphere_gap_distance, to_local, to_world
 from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_PLANE, \
     GEOM_SPHERE, GEOM_TYPES, MJ_MINVAL
 
@@ -283,6 +283,13 @@ def hfield_surface(lo: Any, lu: Any, hs: Any, slack: Any, sides: Any, t: Any, pa
 
 
 @wp.func
+def hfield_pad(hs: Any) -> Any:
+    """1e-4 (BOX_PAD) of a height field's largest size (hs: hfield_size): the margin by which the tile
+    walk widens the field's box and its tests of the base and sides."""
+    return type(hs[0])(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3]))
+
+
+@wp.func
 def side_excess(o: Any, u: Any, t: Any, hb: Any, top: Any, pad: Any, slack: Any, reach: Any, b: int) -> Any:
     """How far the ray (o, u) at t lies outside a side of a height field's top box (half-width ``hb``
     along axis b, z in [0, top]) or outside [0, reach], widened by pad and the rounding at t: <= 0 where
@@ -298,7 +305,7 @@ def hfield_walls_near(lo: Any, lu: Any, hs: Any, slack: Any, reach: Any) -> bool
     ``reach``? Conservative, by a margin far beyond the faces' seams: it meets the base box, or it
     crosses a side's plane within the side. Where it cannot, the triangles alone answer."""
     zero = type(reach)(0.0)
-    pad = type(reach)(BOX_PAD) * wp.max(wp.max(hs[0], hs[1]), wp.max(hs[2], hs[3])) + type(reach)(4.0) * slack * wp.length(lo)
+    pad = hfield_pad(hs) + type(reach)(4.0) * slack * wp.length(lo)
     inv = slab_inverse(lu)
     base = slab_entry(lo, inv, wp.vector(-hs[0] - pad, -hs[1] - pad, -hs[3] - pad), wp.vector(hs[0] + pad, hs[1] + pad, pad))
     x0 = side_excess(lo, lu, (-hs[0] - lo[0]) * inv[0], hs[1], hs[2], pad, slack, reach, 1)
