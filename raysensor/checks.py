@@ -3,6 +3,8 @@ that names the argument and what was expected."""
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import warp as wp
@@ -26,7 +28,7 @@ def check_pose(what: str, name: str, xpos: np.ndarray, xmat: np.ndarray) -> None
     """Refuse a frame pose that ``mj_forward`` never filled or that diverged: ``xpos`` (W, 3) must be
     finite and ``xmat`` (W, 9) finite and non-zero. ``what`` is e.g. "camera", ``name`` its name."""
     xpos, xmat = np.asarray(xpos).reshape(-1, 3), np.asarray(xmat).reshape(-1, 9)
-    if np.isfinite(xpos.sum() + xmat.sum()) and np.any(xmat != 0, axis=1).all():  # the usual case, in few passes
+    if math.isfinite(xpos.sum() + xmat.sum()) and xmat.any(axis=1).all():  # the usual case, in few passes
         return
     bad = ~(np.isfinite(xpos).all(axis=1) & np.isfinite(xmat).all(axis=1) & np.any(xmat != 0, axis=1))
     if bad.any():

@@ -13,6 +13,7 @@ from .kernels.types import (GEOM_BOX as _BOX, GEOM_CAPSULE as _CAPSULE, GEOM_CYL
                         GEOM_ELLIPSOID as _ELLIPSOID, GEOM_HFIELD as _HFIELD, GEOM_MESH as _MESH, GEOM_PLANE,
                         GEOM_SPHERE as _SPHERE, GEOM_TYPES)
 from .scene import Scene, geom_mask
+from .scene.tables import unchanged
 
 _SDF = int(mujoco.mjtGeom.mjGEOM_SDF)
 
@@ -157,6 +158,8 @@ def auto_geoms(model: mujoco.MjModel, worlds: list[mujoco.MjData], points: np.nd
     reach = _reach(model, geoms)
     near = np.einsum("wgi,wgi->wg", offset, offset) <= reach * reach
     none = np.empty(0, np.int64)
+    if not np.count_nonzero(near):
+        return [none] * len(worlds)
     return [geoms_containing(model, worlds[w], points[w], geoms[near[w]]) if near[w].any() else none
             for w in range(len(worlds))]
 
@@ -171,8 +174,8 @@ def _reach(model: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray:
     Kept for the last REACH_MAX (model, geoms) while the model's sizes stay as they were."""
     key = (id(model), geoms.tobytes())
     cached = _REACH.get(key)
-    if (cached is not None and cached[0] is model and np.array_equal(cached[1], model.geom_size)
-            and np.array_equal(cached[2], model.geom_rbound)):
+    if (cached is not None and cached[0] is model and unchanged(cached[1], model.geom_size)
+            and unchanged(cached[2], model.geom_rbound)):
         return cached[3]
     reach = np.where(model.geom_rbound[geoms] > 0, model.geom_rbound[geoms], np.inf)
     kind, size = model.geom_type[geoms], model.geom_size[geoms]

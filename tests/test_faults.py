@@ -419,3 +419,31 @@ def test_model_edits_sizes_visibility_groups_rbound(n):
     assert same().geomid[2] != 4
     model.geom_group[4] = 1
     assert same().geomid[2] == 4
+
+
+def test_model_edits_materials():
+    """A geom's visibility read from its material (mat_rgba's alpha, geom_matid), edited at run time."""
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><asset><material name="clear" rgba="1 1 1 1"/></asset><worldbody>'
+        '<geom type="plane" size="5 5 .1"/><geom name="a" type="sphere" pos="0 0 1" size=".3" material="clear"/>'
+        '<geom name="b" type="box" pos="1 0 1" size=".3 .3 .3" rgba="1 1 1 0"/></worldbody></mujoco>')
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = rs.Scene(model)
+    pnt, vec = np.array([[0.0, 0.0, 3.0], [1.0, 0.0, 3.0]]), np.array([[0, 0, -1.0]] * 2)
+
+    def hits():
+        scene.update(data)
+        ours = scene.cast(pnt, vec)
+        np.testing.assert_array_equal(ours.geomid, mj_ray_reference(model, data, pnt, vec).geomid)
+        return ours.geomid.tolist()
+
+    assert hits() == [1, 0]  # the box's own alpha is 0: the floor
+    model.mat_rgba[0, 3] = 0  # the sphere's material made clear
+    assert hits() == [0, 0]
+    model.geom_matid[2] = 0  # the box takes the (clear) material: still unseen
+    model.mat_rgba[0, 3] = 1  # ... then the material is made opaque: both seen
+    assert hits() == [1, 2]
+    model.geom_matid[1] = -1  # the sphere's own rgba (alpha 1) instead of its material's
+    model.mat_rgba[0, 3] = 0
+    assert hits() == [1, 0]

@@ -327,7 +327,8 @@ class TriangleSets:
         for k in self._hfields:
             geom_type, asset = self._keys[k]
             built, adr = self._sets[k], m.hfield_adr[asset]
-            if not (np.array_equal(built["size"], m.hfield_size[asset])
+            # the samples kept as the model holds them (float32): comparing a float64 copy took 3x as long
+            if not (built["size"].tobytes() == m.hfield_size[asset].tobytes()
                     and np.array_equal(built["samples"], m.hfield_data[adr:adr + len(built["samples"])])):
                 self._sets[k] = self._build((geom_type, asset), rebuilt=True)
                 self._struct = None
@@ -349,10 +350,11 @@ class TriangleSets:
                 raise ValueError(f"height field {asset} has {nrow} x {ncol} samples; raysensor casts up to 2^31 triangles")
             size = m.hfield_size[asset].astype(np.float64)
             adr = m.hfield_adr[asset]
-            samples = m.hfield_data[adr:adr + nrow * ncol].astype(np.float64)
+            kept = m.hfield_data[adr:adr + nrow * ncol].copy()
+            samples = kept.astype(np.float64)
             swept = not ((samples >= 0.0) & (samples <= 1.0)).all()
             entry = {"radius": float(np.linalg.norm([size[0], size[1], max(size[2], size[3])])), "size": size,
-                     "shape": (nrow, ncol), "samples": samples, "swept": int(swept)}
+                     "shape": (nrow, ncol), "samples": kept, "swept": int(swept)}
             if swept:  # its cells are swept, their triangles made from the samples
                 vert, face = np.zeros((0, 3)), np.zeros((0, 3), np.int32)
                 bounds = hfield_cell_bounds(samples.reshape(nrow, ncol) * size[2])

@@ -61,13 +61,13 @@ class _Slot:
             held = self.held
             if isinstance(held, np.ndarray) and held.shape == value.shape:
                 if value is not self._source or value.flags.writeable or value.base is not None:
-                    np.copyto(held, value, casting="unsafe")
+                    held[...] = value  # (a third of np.copyto's time; both cast as needed)
                     self._source = value
                 return held
             staged = value.size * np.dtype(self.dtype).itemsize <= STAGE_BYTES and self.device.is_cpu
             host = np.empty(value.shape, self.dtype) if staged else np.ascontiguousarray(value, self.dtype)
             if staged:
-                np.copyto(host, value, casting="unsafe")
+                host[...] = value
                 self._source = value
             arr = wp.array(host, dtype=self.type.dtype, device=self.device, copy=not self.device.is_cpu)
             self.assign(arr)
@@ -109,14 +109,19 @@ class _Recorded:
 
     def run(self, inputs: list, outputs: list, nthreads: int) -> None:
         staged_out = []
-        for i, v in enumerate([*inputs, *outputs]):
-            slot, output = self.slots[i], i >= len(inputs)
-            pairs = [(slot[name], field) for name, field in v.items()] if type(v) is dict else [(slot, v)]
+        gpu, nin = not self.device.is_cpu, len(inputs)
+        for i, v in enumerate((*inputs, *outputs)):
+            slot = self.slots[i]
+            pairs = ((slot[name], field) for name, field in v.items()) if type(v) is dict else ((slot, v),)
+            if i < nin:
+                for s, value in pairs:
+                    s.bind(value)
+                continue
             for s, value in pairs:
-                if output and type(value) is np.ndarray and not self.device.is_cpu:
+                if gpu and type(value) is np.ndarray:
                     raise TypeError("launch_sliced: a GPU launch's outputs must be wp.arrays (copy them back yourself)")
                 host = s.bind(value)
-                if output and host is not None and host is not value:
+                if host is not None and host is not value:
                     staged_out.append((value, host))
         if len(self.slices) == 1:
             self.slices[0].launch()
@@ -126,7 +131,7 @@ class _Recorded:
             for job in pending:
                 job.result()
         for out, host in staged_out:
-            np.copyto(out, host)
+            out[...] = host
 
 
 def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, device: wp.Device,

@@ -3,6 +3,7 @@ and the results."""
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -60,7 +61,7 @@ def run(geometry: Geometry, state: Poses, origins, per_world: bool, per_ray: boo
     one per world (``per_world``) or one in all, one per ray (``per_ray``) or one per world.
     ``readings``: (Effects, world keys, frame) to apply in the kernel (then Readings are returned)."""
     check_threads(threads)
-    if not np.all(np.isfinite(origins)):  # few: one per world, unless every ray has its own
+    if not math.isfinite(origins.sum()) and not np.isfinite(origins).all():  # few: one per world, unless per ray
         raise ValueError("pnt must be finite")
     W = state.nworld
     fx = None if readings is None else readings[0]
@@ -72,7 +73,8 @@ def run(geometry: Geometry, state: Poses, origins, per_world: bool, per_ray: boo
         return hits if fx is None else Readings(*hits, np.empty(out_shape, np.uint8),
                                                 np.empty(out_shape if fx.intensity else (*out_shape[:-1], 0)))
     ref = origins[:, 0] if per_world else origins[:1, 0]  # (W, 3) or (1, 3): each world's reference point
-    rel = (origins - origins[:, :1]).reshape(-1, 3)  # each world's origins about its first
+    # each world's origins about its first
+    rel = (origins - origins[:, :1]).reshape(-1, 3) if per_ray else np.zeros((len(origins), 3))
     R = W * nray
     dt = geometry.np_dtype
     dist, geomid, normal = np.empty(R, dt), np.empty(R, np.int32), np.empty((R, 3), dt)
@@ -184,7 +186,7 @@ def sphere_gaps(precision: str, state: Poses, ref: np.ndarray) -> np.ndarray | N
     reach2 = np.einsum("wki,wki->wk", offset, offset)
     eps = 2.0**-24 if precision == "float32" else 2.0**-53
     near = np.abs(reach2 - radius2) < (4e3 * eps) * reach2  # never for a moving sphere (radius2 -inf)
-    if not near.any():
+    if not np.count_nonzero(near):  # (a quarter of near.any()'s time)
         return None
     needed = near.any(axis=1)  # per world
     gap = np.sqrt(reach2) - radius

@@ -3,6 +3,7 @@ with the culling tree fitted to them."""
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import mujoco
@@ -10,7 +11,7 @@ import numpy as np
 
 from ..kernels.bvh import morton_order, refit_tree
 from ..guards import warn
-from .tables import Geometry, GeomTable
+from .tables import Geometry, GeomTable, Shape, unchanged
 
 
 class Poses(NamedTuple):
@@ -60,16 +61,16 @@ class Posing:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
             a.setflags(write=False)  # a state's arrays never change: casts bind each once (kernels.launch._Slot)
-        return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped, self.spheres(table, xpos, xpos_end),
+        return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped, self.spheres(table, shape, xpos, xpos_end),
                      shape.model, state)
 
-    def spheres(self, table: GeomTable, xpos: np.ndarray, xpos_end: np.ndarray | None) -> tuple | None:
+    def spheres(self, table: GeomTable, shape: Shape, xpos: np.ndarray, xpos_end: np.ndarray | None) -> tuple | None:
         """What :func:`~raysensor.scene.casting.sphere_gaps` reads of a state: None where it needs nothing (no spheres, or the
         textbook method, kept as it is to show its cost)."""
         if not len(table.spheres) or self.geometry.method != "stable":
             return None
         centre = xpos[:, table.spheres]
-        radius = self.geometry.model.geom_size[table.ids[table.spheres], 0]
+        radius = shape.sphere_radius
         radius2 = radius * radius
         if xpos_end is not None:
             radius2 = np.where(np.all(xpos_end[:, table.spheres] == centre, axis=-1), radius2, -np.inf)
@@ -98,7 +99,7 @@ class Posing:
         cached = self._trees.get(table)
         fresh = cached is None or len(cached[0]) != nw
         if not fresh and cached[1][0] is rbound and all(
-                (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+                (a is None and b is None) or (a is not None and b is not None and unchanged(a, b))
                 for a, b in zip(cached[1][1:], key[1:])):
             return cached[2]
         # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
@@ -132,7 +133,7 @@ def read_poses(worlds: list[mujoco.MjData], ids: np.ndarray) -> tuple[np.ndarray
 
 def finite_poses(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray | None:
     """(W, n) which geoms have a finite pose, or None if all have (the common case, told by two sums)."""
-    if np.isfinite(xpos.sum()) and np.isfinite(xmat.sum()):
+    if math.isfinite(xpos.sum() + xmat.sum()):
         return None
     return np.isfinite(xpos).all(axis=2) & np.isfinite(xmat).all(axis=(2, 3))
 

@@ -184,15 +184,18 @@ class Scene(RebuildOnLoad):
                 raise ValueError(f"vec must have shape (N, 3) or (3,), got {vec.shape}")
             out_shape = vec.shape[:-1]
         N = vec.shape[-2] if vec.ndim >= 2 else 1
-        try:
-            pnt_b = np.broadcast_to(pnt, (W, N, 3) if state.batched else (N, 3) if vec.ndim == 2 else (3,))
-        except ValueError:
-            raise ValueError(f"pnt of shape {pnt.shape} does not broadcast against vec of shape {vec.shape}") from None
-        pnt_b = pnt_b.reshape(W, N, 3)
-        # Keep only the distinct origins: one per world, one per ray, or one in all.
-        per_ray = pnt_b.strides[1] != 0 and N > 1
-        per_world = pnt_b.strides[0] != 0 and W > 1
-        origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
+        if pnt.shape == (3,):  # one origin for every ray (the common case, without broadcasting)
+            origins, per_ray, per_world = pnt.reshape(1, 1, 3), False, False
+        else:
+            try:
+                pnt_b = np.broadcast_to(pnt, (W, N, 3) if state.batched else (N, 3) if vec.ndim == 2 else (3,))
+            except ValueError:
+                raise ValueError(f"pnt of shape {pnt.shape} does not broadcast against vec of shape {vec.shape}") from None
+            pnt_b = pnt_b.reshape(W, N, 3)
+            # Keep only the distinct origins: one per world, one per ray, or one in all.
+            per_ray = pnt_b.strides[1] != 0 and N > 1
+            per_world = pnt_b.strides[0] != 0 and W > 1
+            origins = pnt_b[: W if per_world else 1, : N if per_ray else 1]
         vec_wstride = N if (state.batched and vec.ndim == 3) else 0
         return run(self.geometry, state, origins, per_world, per_ray, vec.reshape(-1, 3), vec_wstride, _IDENTITY, 0, N,
                    out_shape, threads, check_ray_bodies(self.model, bodyexclude, N),

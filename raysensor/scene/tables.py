@@ -28,8 +28,15 @@ def geom_mask(model: mujoco.MjModel, geomgroup=None, flg_static: bool = True, bo
         mask &= geomgroup[group] != 0
     if not flg_static:
         mask &= model.body_weldid[model.geom_bodyid] != 0
-    mask &= model.geom_bodyid != bodyexclude
+    if bodyexclude >= 0:
+        mask &= model.geom_bodyid != bodyexclude
     return mask
+
+
+def unchanged(kept: np.ndarray, now: np.ndarray) -> bool:
+    """Whether array ``now`` holds what ``kept`` (a copy of it, same dtype) held: their bytes compared,
+    quicker than ``np.array_equal`` on small arrays, and a NaN equal to itself."""
+    return kept.shape == now.shape and kept.tobytes() == now.tobytes()
 
 
 class Shape(NamedTuple):
@@ -41,6 +48,7 @@ class Shape(NamedTuple):
     own: np.ndarray  # (n,) each geom's bounding radius for its shape and size now
     model: object  # the kernel's Model struct
     clipped: bool
+    sphere_radius: np.ndarray  # (k,) the radii of the table's spheres (GeomTable.spheres)
 
 
 class GeomTable:
@@ -117,6 +125,7 @@ class Geometry:
         self.tests = None  # the benchmark's per-tile test counts (see bench.common.geom_tests_per_ray)
         self._tables: dict[bytes, GeomTable] = {}
         self._shapes: dict[GeomTable, Shape] = {}
+        self._visible: tuple = ((), None)  # (what geom_mask read, its mask), so that an unchanged model is not read again
 
     def owns(self, table: GeomTable) -> bool:
         """Whether ``table`` is one of this geometry's (a state made by this Scene)."""
@@ -125,8 +134,15 @@ class Geometry:
     def table(self, geomexclude: Sequence[int] = ()) -> GeomTable:
         """The table for the model's visibility and groups as they are now, without the geoms
         ``geomexclude`` (ids)."""
-        mask = geom_mask(self.model, self.geomgroup, self.flg_static, self.bodyexclude)
-        mask[list(geomexclude)] = False
+        m = self.model
+        read = (m.geom_rgba.tobytes(), m.geom_matid.tobytes(), m.mat_rgba.tobytes(), m.geom_group.tobytes())
+        seen, mask = self._visible
+        if read != seen:
+            mask = geom_mask(m, self.geomgroup, self.flg_static, self.bodyexclude)
+            self._visible = (read, mask)
+        if len(geomexclude):
+            mask = mask.copy()
+            mask[list(geomexclude)] = False
         key = mask.tobytes()
         table = self._tables.get(key)
         if table is None:
@@ -137,9 +153,8 @@ class Geometry:
         """What the cast needs of the model's geom sizes and triangle sets, rebuilt when they change."""
         self.sets.refresh()
         model, assets, cached = self.model, self.sets.assets(), self._shapes.get(table)
-        if (cached is not None and cached.assets is assets
-                and np.array_equal(cached.geom_size, model.geom_size)
-                and np.array_equal(cached.geom_rbound, model.geom_rbound)):
+        if (cached is not None and cached.assets is assets and unchanged(cached.geom_size, model.geom_size)
+                and unchanged(cached.geom_rbound, model.geom_rbound)):
             return cached
         ids = table.ids
         size = model.geom_size[ids]
@@ -163,5 +178,5 @@ class Geometry:
         tables.geom_rbound = wp.array(cut.astype(dt), dtype=s, device=dev)
         tables.assets = assets
         shape = self._shapes[table] = Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own, tables,
-                                             bool((cut >= 0).any()))
+                                             bool((cut >= 0).any()), size[table.spheres, 0])
         return shape

@@ -29,6 +29,7 @@ Every geom type mj_ray casts against is cast against (see :class:`raysensor.Scen
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import mujoco
@@ -171,7 +172,7 @@ class Rangefinders(RebuildOnLoad):
 
     def _check_frames(self, pos: np.ndarray, mat: np.ndarray) -> None:
         """A clear error naming the first sensor whose frame has no valid pose."""
-        if np.isfinite(pos).all() and np.isfinite(mat).all() and np.any(mat != 0, axis=(2, 3)).all():
+        if math.isfinite(pos.sum() + mat.sum()) and mat.any(axis=(2, 3)).all():  # the usual case, in few passes
             return
         kinds = [("site", mujoco.mjtObj.mjOBJ_SITE, o) for o in self._sites] + \
                 [("camera", mujoco.mjtObj.mjOBJ_CAMERA, o) for o in self._cams]
