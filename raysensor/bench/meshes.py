@@ -186,13 +186,13 @@ def mesh_table(paths: list[str], width: int, height: int, repeat: int, groups: t
 
 def _moving_table(paths: list[str], repeat: int, groups: tuple[int, ...]) -> None:
     """Per-frame cost on a moving robot: Lidar.scan (its pose update included) from the framing camera
-    of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, the robot still or moved (every joint a
-    little, then mj_kinematics, untimed) before each scan."""
+    of a 360-ray ring and of a 32 x 1250 (40k-ray) pattern, in rounds: the robot moved (every joint a
+    little, then mj_kinematics, untimed) and scanned, then scanned again still."""
     from ..sensors.lidar import Lidar
     from ..sensors.patterns import spinning
 
     print(f"\nPer frame on a moving robot: Lidar.scan from the same camera, pose update included, the same geoms; "
-          f"microseconds, median of {repeat * 10} scans")
+          f"microseconds, median of {repeat * 10} rounds, each moving the robot, scanning, then scanning again still")
     rows = []
     for path in paths:
         model = framing_camera(path, groups=groups)
@@ -206,16 +206,15 @@ def _moving_table(paths: list[str], repeat: int, groups: tuple[int, ...]) -> Non
         mujoco.mju_mat2Quat(quat, np.array([[0.0, -1, 0], [0, 0, 1], [-1, 0, 0]]).ravel())
         for pattern in (spinning(1, (0.0, 0.0), 360), spinning(32, (-30.0, 10.0), 1250)):
             lidar = Lidar(model, camera="raysensor_bench", pattern=pattern, quat=quat, bodyexclude=-1)
-            for moving in (False, True):
-                times = []
-                for _ in range(repeat * 10 + 3):
-                    if moving:
-                        data.qpos[:] = qpos0 + rng.normal(scale=1e-3, size=model.nq)
-                        mujoco.mj_kinematics(model, data)
+            times = {False: [], True: []}
+            for _ in range(repeat * 10 + 3):  # in turn, so that both see the same load on a shared machine
+                data.qpos[:] = qpos0 + rng.normal(scale=1e-3, size=model.nq)
+                mujoco.mj_kinematics(model, data)
+                for moving in (True, False):  # moved since the last scan, then the same scan again
                     start = time.perf_counter()
                     lidar.scan(data)
-                    times.append(time.perf_counter() - start)
-                cells.append(f"{np.median(times[3:]) * 1e6:.0f}")
+                    times[moving].append(time.perf_counter() - start)
+            cells += [f"{np.median(times[moving][3:]) * 1e6:.0f}" for moving in (False, True)]
             data.qpos[:] = qpos0
             mujoco.mj_kinematics(model, data)
         cells.insert(3, f"{float(cells[2]) / float(cells[1]):.2f}x")

@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .launch import launch_sliced
 from .primitives import BOX_PAD, inverse, is_float64, larger, plane_distance, ray_basis, slab_entry, slab_grow, \
     slab_inverse, smaller, triangle_distance
 from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES, REFIT_DIRECT
@@ -500,23 +499,26 @@ def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
     (1, n) for all; -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
     (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos (W, 2L, 3) and node_radius
     (W, 2L), the nodes' in heap order: node k has children 2k and 2k + 1, leaf j is node L + j and
-    holds members [j LEAF, (j+1) LEAF)), fresh arrays. The launch reads and writes buffers kept per
-    shape, bound to it once, so that only the copies in and out are paid for each refit."""
+    holds members [j LEAF, (j+1) LEAF)), fresh arrays. Each shape has its buffers and a launch
+    recorded over them, so that a refit costs its copies in and out and the replayed launch."""
     nworld, n = order.shape
     nleaf = tree_leaves(n)
     shapes = _refit_buffers.__dict__.setdefault("shapes", {})
-    buffers = shapes.pop((nworld, n), None)
-    if buffers is None:
+    kept = shapes.pop((nworld, n), None)
+    if kept is None:
         cpu = wp.get_device("cpu")
-        buffers = [wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.float64, device=cpu),
-                   wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.float64, device=cpu),
-                   wp.zeros((nworld, 2 * nleaf), wp.vec3d, device=cpu), wp.full((nworld, 2 * nleaf), -1.0, wp.float64, device=cpu)]
-        buffers = [(a, a.numpy()) for a in buffers]  # each with its host view (the CPU's memory)
+        arrays = [wp.empty((nworld, n), wp.int32, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
+                  wp.empty((nworld, n), wp.float64, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
+                  wp.empty((nworld, n), wp.float64, device=cpu), wp.zeros((nworld, 2 * nleaf), wp.vec3d, device=cpu),
+                  wp.full((nworld, 2 * nleaf), -1.0, wp.float64, device=cpu)]
+        cmd = wp.launch(_refit_tree, dim=nworld, inputs=[*arrays, 0, 1], device=cpu, record_cmd=True)
+        kept = cmd, [a.numpy() for a in arrays]  # each array's host view (the CPU's memory)
         if len(shapes) >= REFIT_SHAPES:
             shapes.pop(next(iter(shapes)))
-    shapes[(nworld, n)] = buffers  # most recent last
-    (pos_in, pos_view), (radius_in, radius_view), *outs = buffers
+    shapes[(nworld, n)] = kept  # most recent last
+    cmd, (order_view, pos_view, radius_view, *outs) = kept
+    order_view[...] = order
     pos_view[...] = pos
     radius_view[...] = radius  # (1, n) broadcasts to every world
-    launch_sliced(_refit_tree, nworld, [order, pos_in, radius_in], [a for a, _ in outs], wp.get_device("cpu"), threads=1)
-    return tuple(view.copy() for _, view in outs)  # node 0, unused, stays as allocated: empty
+    cmd.launch()
+    return tuple(view.copy() for view in outs)  # node 0, unused, stays as allocated: empty

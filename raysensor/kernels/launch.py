@@ -1,6 +1,7 @@
 """Launching: :func:`launch_sliced`, which replays recorded launches and splits a CPU launch into
 slices run by a thread pool (one Warp CPU launch runs on one core), and the pool's fork hook. The
-cast, the effects and the culling tree's refit all launch through it."""
+cast and the effects launch through it (the culling tree's refit replays a launch of its own:
+:func:`.bvh.refit_tree`)."""
 
 import functools
 import os
