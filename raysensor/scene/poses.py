@@ -61,8 +61,8 @@ class Posing:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
             a.setflags(write=False)  # a state's arrays never change: casts bind each once (kernels.launch._Slot)
-        return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped, self.spheres(table, shape, xpos, xpos_end),
-                     shape.model, state)
+        return Poses(table, len(worlds), batched, xpos, xpos_end, shape.clipped,
+                     self.spheres(table, shape, xpos, xpos_end), shape.model, state)
 
     def spheres(self, table: GeomTable, shape: Shape, xpos: np.ndarray, xpos_end: np.ndarray | None) -> tuple | None:
         """What :func:`~raysensor.scene.casting.sphere_gaps` reads of a state: None where it needs nothing (no spheres, or the
