@@ -484,3 +484,61 @@ def test_culling_tree_nodes_hold_their_members(n):
                 # tight: some member touches the node's sphere (about the centroid, or the merged centre)
                 assert np.isclose(reach.max(), node_radius[w, node], rtol=1e-12, atol=0), (w, node, size > REFIT_DIRECT)
         pos = pos + rng.normal(size=pos.shape)
+
+
+def test_a_tiles_cone_culls_a_box_only_when_no_ray_can_meet_it():
+    """The tile's pre-test of a mesh or height field by its box (kernels.cast.cone_may_hit_box): a cone
+    one of whose edge rays (from the apex ball's surface, at the cone's half-angle) meets the box
+    nearer than ``far`` is never culled (checked in float64 on 64 rays a cone), and most cones that
+    pass beside the box are culled."""
+    import warp as wp
+
+    from raysensor.kernels.cast import cone_may_hit_box
+
+    @wp.kernel
+    def culls(oc: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), angle: wp.array(dtype=float),
+              rho: wp.array(dtype=float), far: wp.array(dtype=float), pos: wp.array(dtype=wp.vec3),
+              rot: wp.array(dtype=wp.mat33), half: wp.array(dtype=wp.vec3), out: wp.array(dtype=int)):
+        i = wp.tid()
+        out[i] = wp.where(cone_may_hit_box(axis[i], wp.cos(angle[i]), wp.sin(angle[i]), oc[i], rho[i], far[i], pos[i],
+                                           rot[i], -half[i], half[i]), 1, 0)
+
+    rng = np.random.default_rng(7)
+    n, m = 3000, 64
+    pos = rng.uniform(-2, 2, (n, 3))
+    rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(n)])  # rows: the box's axes
+    half = rng.uniform(0.01, 1.0, (n, 3)) * rng.uniform(0.2, 1.0, (n, 1)) ** 3  # thin rails to small cubes
+    oc = pos + rng.normal(size=(n, 3)) * rng.uniform(0.5, 8, (n, 1))
+    aim = pos + rng.normal(size=(n, 3)) * rng.uniform(0, 1.5, (n, 1)) - oc  # at, near or beside the box
+    axis = aim / np.linalg.norm(aim, axis=1, keepdims=True)
+    angle = rng.uniform(0, 0.2, n) * (rng.random(n) < 0.9)
+    rho = rng.uniform(0, 0.2, n) * (rng.random(n) < 0.5)
+    # m edge rays per cone: origins on the apex ball, directions at the half-angle
+    side = np.cross(axis, rng.normal(size=(n, 3)))
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    other = np.cross(axis, side)
+    phi = rng.uniform(0, 2 * np.pi, (n, m, 1))
+    ring = np.cos(phi) * side[:, None] + np.sin(phi) * other[:, None]
+    u = np.cos(angle)[:, None, None] * axis[:, None] + np.sin(angle)[:, None, None] * ring
+    ball = rng.normal(size=(n, m, 3))
+    o = oc[:, None] + rho[:, None, None] * ball / np.linalg.norm(ball, axis=2, keepdims=True)
+    lo, lu = np.einsum("nij,nmj->nmi", rot, o - pos[:, None]), np.einsum("nij,nmj->nmi", rot, u)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0, t1 = (-half[:, None] - lo) / lu, (half[:, None] - lo) / lu
+    enter = np.maximum(np.nanmax(np.minimum(t0, t1), axis=2), 0)
+    leave = np.nanmin(np.maximum(t0, t1), axis=2)
+    # far: none, a random one, or just past the nearest edge ray's entry (the bound along the axis)
+    nearest = np.where(enter <= leave, enter, np.inf).min(axis=1)
+    pick = rng.random(n)
+    far = np.where(pick < 0.4, np.inf, np.where(pick < 0.7, rng.uniform(0.5, 10, n), nearest * 1.001 + 1e-6))
+    met = ((enter <= leave) & (enter <= far[:, None])).any(axis=1)
+
+    out = wp.zeros(n, dtype=int, device="cpu")
+    arrays = [wp.array(a.astype(np.float32), dtype=t, device="cpu") for a, t in
+              ((oc, wp.vec3), (axis, wp.vec3), (angle, float), (rho, float), (far, float), (pos, wp.vec3),
+               (rot, wp.mat33), (half, wp.vec3))]
+    wp.launch(culls, dim=n, inputs=[*arrays, out], device="cpu")
+    kept = out.numpy() == 1
+    assert 200 < met.sum() < n - 200  # both kinds are there
+    assert kept[met].all(), np.flatnonzero(met & ~kept)[:10]
+    assert (~kept[~met]).mean() > 0.5  # the cull is worth its test

@@ -35,7 +35,7 @@ from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
 from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_pad, hfield_surface, hfield_top_box, \
     hfield_walls_near, ray_sphere_gap
-from .primitives import roundoff, slab_entry, slab_inverse, within_rbound
+from .primitives import inverse, roundoff, slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
     PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
@@ -76,6 +76,36 @@ def cone_may_hit(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any,
     if p * cos_b + q * sin_b >= zero:  # nearest point of the cone is on its side
         return q * cos_b - p * sin_b <= reach
     return p * p + q * q <= reach * reach  # nearest point is the apex
+
+
+@wp.func
+def cone_may_hit_box(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any, pos: Any, rot: Any, lower: Any,
+                     upper: Any) -> bool:
+    """Can a ray from within rho of oc, within angle b of axis, meet the box [lower, upper] of the frame
+    (pos, rot: its rows the frame's axes in the world) nearer than far?
+
+    A point of such a ray at distance s along it lies within rho + s sin(b) of the axis line, at
+    (s cos(b) - rho) or more along it; in the box, s is at most S = |oc - pos| + rho + the box's
+    reach. So the axis line meets the box grown by rho + S sin(b), between -rho and far + rho along
+    it. Grown as cone_may_hit grows its spheres, so a box that can be hit is never culled."""
+    zero = type(rho)(0.0)
+    if cos_b <= zero:  # a cone wider than a half-space: no culling
+        return True
+    d = oc - pos
+    o = rot * d  # the apex and the axis in the box's frame
+    u = rot * axis
+    reach = wp.length(wp.max(wp.abs(lower), wp.abs(upper)))
+    s = wp.length(d) + rho + reach
+    grow = (rho + s * sin_b) * type(rho)(CULL_GROW) + type(rho)(CULL_SLACK) * s
+    x0 = (lower[0] - grow - o[0]) * inverse(u[0])
+    x1 = (upper[0] + grow - o[0]) * inverse(u[0])
+    y0 = (lower[1] - grow - o[1]) * inverse(u[1])
+    y1 = (upper[1] + grow - o[1]) * inverse(u[1])
+    z0 = (lower[2] - grow - o[2]) * inverse(u[2])
+    z1 = (upper[2] + grow - o[2]) * inverse(u[2])
+    enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), -(rho + grow)))
+    leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), (far + rho) * type(rho)(CULL_GROW) + grow))
+    return enter <= leave
 
 
 def _dispatch(funcs: dict, types: tuple):
@@ -479,6 +509,11 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                             box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
                             box_hi = vec3(hs[0], hs[1], hs[2]) + pad
                             flat = False
+                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving box moves per lane)
+                        if flat or not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r, box_lo, box_hi):
+                            if wp.static(count_tests):
+                                ntest -= nlane  # no lane tests it
+                            continue
                     lx = lanes()
                     ly = lanes()
                     lz = lanes()
