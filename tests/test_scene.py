@@ -542,3 +542,44 @@ def test_a_tiles_cone_culls_a_box_only_when_no_ray_can_meet_it():
     assert 200 < met.sum() < n - 200  # both kinds are there
     assert kept[met].all(), np.flatnonzero(met & ~kept)[:10]
     assert (~kept[~met]).mean() > 0.5  # the cull is worth its test
+
+
+def test_a_primitives_box_holds_it_tightly():
+    """The box a tile's cone is tested against for a capsule, cylinder, box or ellipsoid
+    (kernels.cast.primitive_box) holds every point of the geom's surface, and touches it on each axis;
+    a sphere and a plane have none."""
+    import warp as wp
+
+    from raysensor.kernels.cast import primitive_box
+    from raysensor.kernels.types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_PLANE, GEOM_SPHERE
+
+    @wp.kernel
+    def boxes(gt: wp.array(dtype=int), size: wp.array(dtype=wp.vec3d), has: wp.array(dtype=int),
+              half: wp.array(dtype=wp.vec3d)):
+        i = wp.tid()
+        ok, h = primitive_box(gt[i], size[i])
+        has[i] = wp.where(ok, 1, 0)
+        half[i] = h
+
+    rng = np.random.default_rng(3)
+    types = [GEOM_CAPSULE, GEOM_CYLINDER, GEOM_BOX, GEOM_ELLIPSOID, GEOM_SPHERE, GEOM_PLANE]
+    size = rng.uniform(0.05, 2.0, (len(types), 3))
+    has, half = wp.zeros(len(types), dtype=int, device="cpu"), wp.zeros(len(types), dtype=wp.vec3d, device="cpu")
+    wp.launch(boxes, dim=len(types), inputs=[wp.array(types, dtype=int, device="cpu"),
+                                             wp.array(size, dtype=wp.vec3d, device="cpu"), has, half], device="cpu")
+    assert has.numpy().tolist() == [1, 1, 1, 1, 0, 0]
+    u = rng.normal(size=(20000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    u[:6] = np.vstack([np.eye(3), -np.eye(3)])  # the axes' extremes
+    z = rng.uniform(-1, 1, (len(u), 1))
+    for k, (gt, (r, h, _)) in enumerate(zip(types[:4], size[:4])):
+        flat = u * [1, 1, 0] / np.maximum(np.linalg.norm(u[:, :2], axis=1, keepdims=True), 1e-12)
+        surface = {
+            GEOM_CAPSULE: np.vstack([r * flat + [0, 0, 1] * z * h, r * u + [0, 0, h] * np.sign(u[:, 2:])]),
+            GEOM_CYLINDER: np.vstack([r * flat + [0, 0, 1] * z * h, r * flat * np.abs(z) + [0, 0, h] * np.sign(z)]),
+            GEOM_BOX: u * size[k] / np.abs(u).max(axis=1, keepdims=True),
+            GEOM_ELLIPSOID: u * size[k],
+        }[gt]
+        extent = np.abs(surface).max(axis=0)
+        assert (extent <= half.numpy()[k] * (1 + 1e-9)).all(), (gt, extent, half.numpy()[k])
+        np.testing.assert_allclose(extent, half.numpy()[k], rtol=2e-2)

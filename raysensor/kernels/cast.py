@@ -36,8 +36,8 @@ from .effects import Status, draw_key, effects_func, params_struct
 from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_pad, hfield_surface, hfield_top_box, \
     hfield_walls_near, ray_sphere_gap
 from .primitives import inverse, roundoff, slab_entry, slab_inverse, within_rbound
-from .types import GEOM_BOX, GEOM_CYLINDER, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, GEOM_TYPES, LEAF, MJ_MINVAL, \
-    PRECISIONS, TILE_COLS, TILE_ROWS_CPU
+from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, \
+    GEOM_TYPES, LEAF, MJ_MINVAL, PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
 
 # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
@@ -106,6 +106,20 @@ def cone_may_hit_box(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: 
     enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), -(rho + grow)))
     leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), (far + rho) * type(rho)(CULL_GROW) + grow))
     return enter <= leave
+
+
+BOXED = (GEOM_CAPSULE, GEOM_CYLINDER, GEOM_BOX, GEOM_ELLIPSOID)  # the primitives a box bounds more tightly than a sphere
+
+
+@wp.func
+def primitive_box(gt: int, size: Any):
+    """(whether geom type gt is one of BOXED, the half-sizes of the box about its origin in its frame
+    that holds it)."""
+    if gt == GEOM_CAPSULE:
+        return True, type(size)(size[0], size[0], size[1] + size[0])
+    if gt == GEOM_CYLINDER:
+        return True, type(size)(size[0], size[0], size[1])
+    return gt == GEOM_BOX or gt == GEOM_ELLIPSOID, size
 
 
 def _dispatch(funcs: dict, types: tuple):
@@ -276,6 +290,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     walks = GEOM_MESH in types or GEOM_HFIELD in types
     geom_normal = _dispatch(NORMALS, types)
     has_bounded = any(GEOM_TYPES[t].bounded for t in types)
+    boxed = any(t in BOXED for t in types)
     has_parts = any(t in (GEOM_CYLINDER, GEOM_BOX, GEOM_MESH, GEOM_HFIELD) for t in types)  # normals need the part
     lanes = wp.types.vector(nlane, scalar)
     lanes_int = wp.types.vector(nlane, wp.int32)
@@ -570,6 +585,13 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         best_geom[l] = bg
                         best_part[l] = bp
                     continue
+                if wp.static(cull and boxed and not moving):  # a capsule, cylinder, box or ellipsoid: its box first
+                    if node > 0:
+                        has_box, half = primitive_box(gt, size)
+                        if has_box and not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r, -half, half):
+                            if wp.static(count_tests):
+                                ntest -= nlane
+                            continue
                 # the answers go to new lanes: stored back over the lanes they select from, they were
                 # compiled to masked stores, which cost sphere frames a few percent here
                 new_best = lanes()
