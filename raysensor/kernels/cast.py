@@ -103,12 +103,13 @@ def cone_may_hit_box(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: 
     y1 = (upper[1] + grow - o[1]) * inverse(u[1])
     z0 = (lower[2] - grow - o[2]) * inverse(u[2])
     z1 = (upper[2] + grow - o[2]) * inverse(u[2])
+    last = (far + rho) * type(rho)(CULL_GROW) + grow  # the farthest along the axis that can matter
     enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), -(rho + grow)))
-    leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), (far + rho) * type(rho)(CULL_GROW) + grow))
+    leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), last))
     return enter <= leave
 
 
-BOXED = (GEOM_CAPSULE, GEOM_CYLINDER, GEOM_BOX, GEOM_ELLIPSOID)  # the primitives a box bounds more tightly than a sphere
+BOXED = (GEOM_CAPSULE, GEOM_CYLINDER, GEOM_BOX, GEOM_ELLIPSOID)  # primitives a box bounds tighter than a sphere
 
 
 @wp.func
@@ -524,7 +525,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                             box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
                             box_hi = vec3(hs[0], hs[1], hs[2]) + pad
                             flat = False
-                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving box moves per lane)
+                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving one's moves per lane)
                         if flat or not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r, box_lo, box_hi):
                             if wp.static(count_tests):
                                 ntest -= nlane  # no lane tests it
