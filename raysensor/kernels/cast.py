@@ -11,7 +11,8 @@ binary tree of bounding spheres sits over the leaves (heap order: node k has chi
 refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first, then walks the tree
 depth first, nearer child first, descending only into nodes whose bounding sphere meets the tile's
 bounding cone and is not beyond every lane's nearest hit so far; it tests each member geom of a
-reached leaf the same way, and only then runs the lane test. A mesh's lane test is the second level:
+reached leaf the same way, then (a mesh, a height field, a capsule, cylinder, box or ellipsoid) the
+cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only then runs the lane test. A mesh's lane test is the second level:
 the tile's rays, moved into the mesh's frame, walk its own BVH together
 (:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept
 field's: see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer
@@ -332,6 +333,24 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         return False
 
     @wp.func
+    def geom_box(gt: int, size: vec3, data_id: int, assets: Any):
+        """(has, flat, lower, upper): the box in the geom's frame that a tile's cone is tested against
+        before its lanes are (has: where one bounds the geom tighter than its sphere). A mesh's is
+        mj_ray's pre-test box, half-sizes geom_size (flat: one of them is not positive, and the mesh is
+        never hit); a height field's (cast by its BVH) its base and top boxes, padded as its BVH's
+        boxes are; a capsule's, cylinder's, box's or ellipsoid's the box that holds it."""
+        if wp.static(GEOM_MESH in types):
+            if gt == GEOM_MESH:
+                return True, size[0] <= zero or size[1] <= zero or size[2] <= zero, -size, size
+        if wp.static(GEOM_HFIELD in types):  # (only here: in every mesh kernel it cost ALOHA 1.07x)
+            if gt == GEOM_HFIELD:
+                hs = assets.hfield_size[data_id]
+                pad = vec3(hfield_pad(hs))
+                return assets.hfield_swept[data_id] == 0, False, vec3(-hs[0], -hs[1], -hs[3]) - pad, vec3(hs[0], hs[1], hs[2]) + pad
+        has, half = primitive_box(gt, size)
+        return has, False, -half, half
+
+    @wp.func
     def pose_at(data: S.Data, w: int, j: int, tau: scalar):
         """Geom j's pose at time tau between the two states: (centre, rows = local axes)."""
         p = data.geom_xpos[w, j]
@@ -508,28 +527,24 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 body = int(-2)
                 if wp.static(exclude_per_ray):
                     body = model.geom_bodyid[j]
-                if wp.static(count_tests):
-                    ntest += nlane
                 r = data.geom_rot[w, j]
                 cut = model.geom_rbound[j]
+                if wp.static(walks or boxed):
+                    has_box, flat, box_lo, box_hi = geom_box(gt, size, data_id, assets)
+                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving one's moves per lane)
+                        if has_box and node > 0 and (flat or not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r,
+                                                                                  box_lo, box_hi)):
+                            continue
+                else:  # (Warp compiles the walk below even where it is never taken: it reads these)
+                    flat, box_lo, box_hi = False, size, size
+                if wp.static(count_tests):
+                    ntest += nlane
                 if wp.static(walks) and walks_tile(gt, data_id, assets):
-                    # the tile's rays in the mesh's (or height field's) frame walk its BVH together
-                    box_lo = -size  # mj_ray's pre-test of a mesh (see below)
-                    box_hi = size
-                    flat = size[0] <= zero or size[1] <= zero or size[2] <= zero
-                    if wp.static(GEOM_HFIELD in types):  # (only here: in every mesh kernel it cost ALOHA 1.07x)
+                    # the tile's rays in the mesh's (or height field's) frame walk its BVH together; the lanes
+                    # test the box first (a mesh's: mj_ray's pre-test, see geom_box)
+                    if wp.static(GEOM_HFIELD in types):
                         field = gt == GEOM_HFIELD
                         hs = assets.hfield_size[data_id]
-                        if field:  # the field's base and top boxes, padded as its BVH's boxes are
-                            pad = vec3(hfield_pad(hs))
-                            box_lo = vec3(-hs[0], -hs[1], -hs[3]) - pad
-                            box_hi = vec3(hs[0], hs[1], hs[2]) + pad
-                            flat = False
-                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving one's moves per lane)
-                        if flat or not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r, box_lo, box_hi):
-                            if wp.static(count_tests):
-                                ntest -= nlane  # no lane tests it
-                            continue
                     lx = lanes()
                     ly = lanes()
                     lz = lanes()
@@ -586,13 +601,6 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                         best_geom[l] = bg
                         best_part[l] = bp
                     continue
-                if wp.static(cull and boxed and not moving):  # a capsule, cylinder, box or ellipsoid: its box first
-                    if node > 0:
-                        has_box, half = primitive_box(gt, size)
-                        if has_box and not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r, -half, half):
-                            if wp.static(count_tests):
-                                ntest -= nlane
-                            continue
                 # the answers go to new lanes: stored back over the lanes they select from, they were
                 # compiled to masked stores, which cost sphere frames a few percent here
                 new_best = lanes()
