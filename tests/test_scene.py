@@ -141,9 +141,10 @@ def test_threads_do_not_change_results():
     pnt, vec, _ = random_rays(model, data, np.random.default_rng(1), 50000)
     scene = rs.Scene(model)
     scene.update(data)
-    a, b = scene.cast(pnt, vec, threads=1), scene.cast(pnt, vec, threads=2)
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(x, y)
+    a = scene.cast(pnt, vec, threads=1)
+    for threads in (2, 3):  # (782 tiles in chunks of 25 and 17: the last ones shorter)
+        for x, y in zip(a, scene.cast(pnt, vec, threads=threads)):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_scene_reuses_kernel_and_reads_new_poses(one):

@@ -22,10 +22,10 @@ PEER_RUN = 32  # rays per Warp thread in the peer: a run of consecutive pixels, 
 
 @wp.kernel
 def _warp_mesh_rays(mesh: wp.uint64, pnt: wp.vec3, vec: wp.array(dtype=wp.vec3), dist: wp.array(dtype=wp.float32),
-                    face: wp.array(dtype=wp.int32), normal: wp.array(dtype=wp.vec3), start: int, stride: int):
+                    face: wp.array(dtype=wp.int32), normal: wp.array(dtype=wp.vec3), start: int):
     """The Warp peer: each thread casts a run of PEER_RUN rays, each the nearest hit of one BVH
     (distance, face, face normal; -1, -1, zeros on a miss)."""
-    first = (wp.tid() * stride + start) * PEER_RUN
+    first = (wp.tid() + start) * PEER_RUN
     for i in range(first, wp.min(first + PEER_RUN, vec.shape[0])):
         q = wp.mesh_query_ray(mesh, pnt, vec[i], 1.0e10)
         if q.result:

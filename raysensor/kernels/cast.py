@@ -251,7 +251,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                exclude_per_ray: bool = False, moving: bool = False, clipped: bool = False,
                sphere_gap: bool = False, effects: tuple | None = None, segmented: bool = False,
                rows: int = TILE_ROWS_CPU) -> wp.Kernel:
-    """The ray-cast kernel ``cast(model, data, rays, readout, out, start, stride)`` (structs of
+    """The ray-cast kernel ``cast(model, data, rays, readout, out, start)`` (structs of
     :func:`cast_structs`) for one scene shape (see module docstring): ``types`` are the geom types
     present (sorted); ``method`` names the ray functions' replacements in :data:`.geoms.METHODS`
     (``"stable"``: none). ``cull=False`` tests every geom (the reference for the culling);
@@ -377,9 +377,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     # contraction on CUDA either, so CPU and GPU round alike
     @wp.kernel(module="unique", enable_backward=False, module_options={"max_unroll": 1, "fuse_fp": False})
     def cast(model: S.Model, data: S.Data, rays: S.Rays, readout: S.Readout, out: S.Out,
-             start: int,  # this launch's tiles: start, start + stride, ... (see launch_sliced)
-             stride: int):
-        tile_id = wp.tid() * stride + start
+             start: int):  # this launch's first tile (see launch_sliced)
+        tile_id = wp.tid() + start
         if wp.static(segmented):
             w = int(0)
             while rays.seg_tile[w + 1] <= tile_id:

@@ -196,10 +196,9 @@ def effects_kernel(precision: str, *flags: bool) -> wp.Kernel:
         out_range: wp.array(dtype=scalar),
         status: wp.array(dtype=wp.uint8),
         out_intensity: wp.array(dtype=scalar),
-        start: int,  # this launch's tiles: start, start + stride, ... (see launch.launch_sliced)
-        stride: int,
+        start: int,  # this launch's first tile (see launch.launch_sliced)
     ):
-        k0 = (wp.tid() * stride + start) * wp.static(EFFECTS_TILE)
+        k0 = (wp.tid() + start) * wp.static(EFFECTS_TILE)
         for l in range(wp.static(EFFECTS_TILE)):
             k = k0 + l
             if k < total:

@@ -1,9 +1,10 @@
 """Launching: :func:`launch_sliced`, which replays recorded launches and splits a CPU launch into
-slices run by a thread pool (one Warp CPU launch runs on one core), and the pool's fork hook. The
+chunks run by a thread pool (one Warp CPU launch runs on one core), and the pool's fork hook. The
 cast and the effects launch through it (the culling tree's refit replays a launch of its own:
 :func:`.bvh.refit_tree`)."""
 
 import functools
+import itertools
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -13,6 +14,7 @@ import warp as wp
 
 MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (docs/benchmarks.md)
 MIN_RAYS_PER_THREAD = 8192  # the cast's threshold in rays (256 of the tiles of 32 it was measured with)
+CHUNKS_PER_THREAD = 16  # a split launch's runs of consecutive tiles, taken by whichever thread is free
 CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
 
 
@@ -82,18 +84,21 @@ class _Slot:
 
 
 class _Recorded:
-    """The recorded launches of one kernel over ``total`` tiles in ``nslice`` slices, with what their
-    arguments hold. A struct argument given as a dict of its fields is one struct instance per
-    recording, whose fields bind as arguments do (the launches read the instance when they run)."""
+    """The recorded launches of one kernel over ``total`` tiles on ``workers`` threads (in
+    CHUNKS_PER_THREAD chunks each where more than one), with what their arguments hold. A struct
+    argument given as a dict of its fields is one struct instance per recording, whose fields bind as
+    arguments do (the launches read the instance when they run)."""
 
-    def __init__(self, kernel: wp.Kernel, total: int, nslice: int, values: list, device: wp.Device) -> None:
+    def __init__(self, kernel: wp.Kernel, total: int, workers: int, values: list, device: wp.Device) -> None:
         types = [a.type for a in kernel.adj.args]
         first = []  # numpy arguments get placeholders, dict ones their struct instance; run() binds them
         for v, t in zip(values, types):
             first.append(t() if isinstance(v, dict) else
                          wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v)
-        self.slices = [wp.launch(kernel, dim=(total - k + nslice - 1) // nslice, inputs=[*first, k, nslice],
-                                 device=device, record_cmd=True) for k in range(nslice)]
+        size = -(-total // (workers * CHUNKS_PER_THREAD)) if workers > 1 else total
+        self.chunks = [wp.launch(kernel, dim=min(size, total - start), inputs=[*first, start], device=device,
+                                 record_cmd=True) for start in range(0, total, size)]
+        self.workers = workers
         self.slots: list = []
         for i, (v, t) in enumerate(zip(values, types)):
             if isinstance(v, dict):
@@ -105,7 +110,7 @@ class _Recorded:
         self.device = device
 
     def _set(self, i: int, value) -> None:
-        for cmd in self.slices:
+        for cmd in self.chunks:
             cmd.set_param_at_index(i, value)
 
     def run(self, inputs: list, outputs: list, nthreads: int) -> None:
@@ -124,26 +129,35 @@ class _Recorded:
                 host = s.bind(value)
                 if host is not None and host is not value:
                     staged_out.append((value, host))
-        if len(self.slices) == 1:
-            self.slices[0].launch()
+        if self.workers == 1:
+            self.chunks[0].launch()
         else:
-            pending = [_pool(nthreads).submit(cmd.launch) for cmd in self.slices[1:]]
-            self.slices[0].launch()  # the calling thread takes a slice too
+            taken = itertools.count()  # (its next() is atomic)
+            pending = [_pool(nthreads).submit(self._take, taken) for _ in range(self.workers - 1)]
+            self._take(taken)  # the calling thread takes chunks too
             for job in pending:
                 job.result()
         for out, host in staged_out:
             out[...] = host
 
+    def _take(self, taken: itertools.count) -> None:
+        """Launch the next chunk not yet taken until none is left."""
+        for k in taken:
+            if k >= len(self.chunks):
+                return
+            self.chunks[k].launch()
+
 
 def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, device: wp.Device,
                   threads: int | None = None, owner: object = None, min_tiles: int = MIN_TILES_PER_THREAD) -> None:
     """Launch ``kernel`` over ``total`` tiles with ``inputs`` and then ``outputs`` for all its
-    arguments but the last two; on the CPU, split into slices run by a thread pool.
+    arguments but the last; on the CPU, split over a thread pool.
 
-    The kernel's last two arguments are ``start`` and ``stride``: its thread i takes tile
-    ``i * stride + start``. Slice k takes tiles k, k + n, k + 2n, ... of n slices, so the cheap and
-    the dear parts of an image (sky and ground) are shared out evenly; slices write disjoint outputs.
-    One Warp CPU launch runs on one core, and a launch releases the GIL, so slices run in parallel.
+    The kernel's last argument is ``start``: its thread i takes tile ``i + start``. A split launch
+    is cut into CHUNKS_PER_THREAD runs of consecutive tiles per thread, which the threads take in
+    turn as each finishes one, so that a core slowed by other work takes fewer (and the dear parts
+    of an image, the robot amid the sky, are shared out); chunks write disjoint outputs. One Warp
+    CPU launch runs on one core, and a launch releases the GIL, so chunks run in parallel.
 
     Arguments may be wp.arrays, numbers, structs, on the CPU numpy arrays (the kernel reads them, or
     writes them where they are outputs), and for a struct argument a dict of its fields, each one of
@@ -153,19 +167,19 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
     passed — a number of another value); small numpy arrays go through staging buffers bound once
     (see STAGE_BYTES). ``owner`` (a Scene,
     a sensor's effects) keeps launches of its own, so that callers taking turns do not repack each
-    other's arguments. ``min_tiles``: the fewest tiles a slice takes (fewer are not worth a thread).
+    other's arguments. ``min_tiles``: the fewest tiles a thread takes (fewer are not worth one).
     """
     if total == 0:
         return
     nthreads = threads or CPU_COUNT
-    nslice = 1 if not device.is_cpu else max(1, min(nthreads, total // min_tiles))
+    workers = 1 if not device.is_cpu else max(1, min(nthreads, total // min_tiles))
     cache = getattr(_recorded, "launches", None)
     if cache is None:
         cache = _recorded.launches = {}
-    key = (kernel, device.alias, total, nslice, id(owner))
+    key = (kernel, device.alias, total, workers, id(owner))
     recorded = cache.pop(key, None)
     if recorded is None:
-        recorded = _Recorded(kernel, total, nslice, [*inputs, *outputs], device)
+        recorded = _Recorded(kernel, total, workers, [*inputs, *outputs], device)
         if len(cache) >= RECORDED_MAX:
             cache.pop(next(iter(cache)))
     cache[key] = recorded  # most recent last
