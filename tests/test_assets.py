@@ -447,3 +447,31 @@ def test_a_2000_by_2000_height_field_as_mj_ray():
     cmp = compare(model, data, pnt, vec, rs.ray(model, data, pnt, vec), ref)
     assert cmp.ok, cmp.summary()
     assert (ref.geomid == 0).mean() > 0.5
+
+
+def _laid_out_depth_first(child: np.ndarray) -> bool:
+    """Below each inner node come its two children, then the first child's subtree, then the second's;
+    leaves are numbered in the order of their nodes."""
+    def below(k: int, start: int) -> int:  # the nodes below k, which must fill [start, start + that)
+        c = int(child[k])
+        if c < 0:
+            return 0
+        assert c == start, (k, c, start)
+        first = below(c, start + 2)
+        return 2 + first + below(c + 1, start + 2 + first)
+
+    return below(0, 1) == len(child) - 1 and list(-1 - child[child < 0]) == list(range(int((child < 0).sum())))
+
+
+def test_bvhs_are_laid_out_depth_first():
+    """Each set's tree, built together with others, is laid out so that a walk down a subtree reads its
+    nodes and triangles close together, and is the tree the set alone gets."""
+    model, _ = _ico_model()
+    rng = np.random.default_rng(5)
+    sets = [assets.mesh_triangles(model, 0), _skewed_mesh(),
+            (rng.normal(size=(3000, 3)), rng.integers(0, 3000, (2000, 3)).astype(np.int32)), (np.zeros((3, 3)), np.zeros((0, 3), np.int32))]
+    for together, (vert, face) in zip(assets.triangle_bvhs(sets), sets):
+        assert _laid_out_depth_first(together["child"])
+        alone = assets.triangle_bvh(vert, face)
+        for name in ("lower", "upper", "child", "tri", "tri_face"):
+            np.testing.assert_array_equal(together[name], alone[name])

@@ -252,15 +252,46 @@ def triangle_bvhs(sets: list[tuple[np.ndarray, np.ndarray]]) -> list[dict]:
                          node_owner[:nnode], np.concatenate(leaf_owner), *map(np.concatenate, (slot_leaf, slot_rank, slot_face)))
 
 
+def depth_first(child: np.ndarray, nroot: int) -> np.ndarray:
+    """Each node's place in a depth-first layout of the forest whose roots are nodes 0 .. nroot - 1 and
+    whose inner node k has children ``child[k]`` and ``child[k] + 1`` (a leaf: ``child < 0``): the trees
+    one after the other, each a node's two children side by side and then the first child's subtree
+    before the second's, so that a walk down a subtree reads memory close together."""
+    levels = [np.arange(nroot)]
+    while True:
+        first = child[levels[-1]]
+        first = first[first >= 0]
+        if not len(first):
+            break
+        levels.append(np.concatenate([first, first + 1]))
+    size = np.ones(len(child), np.int64)  # the nodes of each subtree
+    for level in reversed(levels[:-1]):
+        k = level[child[level] >= 0]
+        size[k] += size[child[k]] + size[child[k] + 1]
+    place = np.empty(len(child), np.int64)
+    place[:nroot] = np.cumsum(size[:nroot]) - size[:nroot]
+    after = place + 1  # where a node's subtree below it starts
+    for level in levels[:-1]:
+        k = level[child[level] >= 0]
+        c = child[k]
+        place[c], place[c + 1] = after[k], after[k] + 1
+        after[c], after[c + 1] = after[k] + 2, after[k] + 1 + size[c]
+    return place
+
+
 def _split_by_set(sets, tri, face_adr, lower, upper, child, node_owner, leaf_owner, slot_leaf, slot_rank,
                   slot_face) -> list[dict]:
-    """The trees of :func:`triangle_bvhs`, built interleaved, renumbered per set (the order of each
-    set's nodes and leaves kept, so siblings stay next to each other)."""
-    node_order = np.argsort(node_owner, kind="stable")
+    """The trees of :func:`triangle_bvhs`, built interleaved, renumbered per set in the layout of
+    :func:`depth_first` (docs/benchmarks.md: faster to walk than the level order they are built in),
+    leaves in the order of their nodes."""
+    place = depth_first(child, len(sets))
+    node_order = np.argsort(place)
     node_start = np.searchsorted(node_owner[node_order], np.arange(len(sets)))
     local_node = np.empty(len(child), np.int64)
     local_node[node_order] = np.arange(len(child)) - node_start[node_owner[node_order]]
-    leaf_order = np.argsort(leaf_owner, kind="stable")
+    leaf_node = np.empty(len(leaf_owner), np.int64)
+    leaf_node[-1 - child[child < 0]] = np.flatnonzero(child < 0)
+    leaf_order = np.argsort(place[leaf_node])
     leaf_start = np.searchsorted(leaf_owner[leaf_order], np.arange(len(sets)))
     local_leaf = np.empty(len(leaf_owner), np.int64)
     local_leaf[leaf_order] = np.arange(len(leaf_owner)) - leaf_start[leaf_owner[leaf_order]]
