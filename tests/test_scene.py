@@ -142,7 +142,7 @@ def test_threads_do_not_change_results():
     scene = rs.Scene(model)
     scene.update(data)
     a = scene.cast(pnt, vec, threads=1)
-    for threads in (2, 3):  # (782 tiles in chunks of 25 and 17: the last ones shorter)
+    for threads in (2, 3):  # (782 tiles in chunks of 64: the last one shorter)
         for x, y in zip(a, scene.cast(pnt, vec, threads=threads)):
             np.testing.assert_array_equal(x, y)
 

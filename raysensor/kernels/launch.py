@@ -15,6 +15,7 @@ import warp as wp
 MIN_TILES_PER_THREAD = 256  # below this many tiles per thread a split launch gains nothing (docs/benchmarks.md)
 MIN_RAYS_PER_THREAD = 8192  # the cast's threshold in rays (256 of the tiles of 32 it was measured with)
 CHUNKS_PER_THREAD = 16  # a split launch's runs of consecutive tiles, taken by whichever thread is free
+MIN_CHUNK_TILES = 64  # ... of at least this many tiles (each launch costs a few µs)
 CPU_COUNT = os.cpu_count() or 1  # threads=None: one per core
 
 
@@ -95,7 +96,7 @@ class _Recorded:
         for v, t in zip(values, types):
             first.append(t() if isinstance(v, dict) else
                          wp.empty((0,) * t.ndim, t.dtype, device=device) if isinstance(v, np.ndarray) else v)
-        size = -(-total // (workers * CHUNKS_PER_THREAD)) if workers > 1 else total
+        size = max(-(-total // (workers * CHUNKS_PER_THREAD)), MIN_CHUNK_TILES) if workers > 1 else total
         self.chunks = [wp.launch(kernel, dim=min(size, total - start), inputs=[*first, start], device=device,
                                  record_cmd=True) for start in range(0, total, size)]
         self.workers = workers
@@ -154,10 +155,11 @@ def launch_sliced(kernel: wp.Kernel, total: int, inputs: list, outputs: list, de
     arguments but the last; on the CPU, split over a thread pool.
 
     The kernel's last argument is ``start``: its thread i takes tile ``i + start``. A split launch
-    is cut into CHUNKS_PER_THREAD runs of consecutive tiles per thread, which the threads take in
-    turn as each finishes one, so that a core slowed by other work takes fewer (and the dear parts
-    of an image, the robot amid the sky, are shared out); chunks write disjoint outputs. One Warp
-    CPU launch runs on one core, and a launch releases the GIL, so chunks run in parallel.
+    is cut into CHUNKS_PER_THREAD runs of consecutive tiles per thread (of MIN_CHUNK_TILES or
+    more), which the threads take in turn as each finishes one, so that a core slowed by other work
+    takes fewer (and the dear parts of an image, the robot amid the sky, are shared out); chunks
+    write disjoint outputs. One Warp CPU launch runs on one core, and a launch releases the GIL, so
+    chunks run in parallel.
 
     Arguments may be wp.arrays, numbers, structs, on the CPU numpy arrays (the kernel reads them, or
     writes them where they are outputs), and for a struct argument a dict of its fields, each one of
