@@ -85,8 +85,8 @@ class _Slot:
 
 
 class _Recorded:
-    """The recorded launches of one kernel over ``total`` tiles on ``workers`` threads (in
-    CHUNKS_PER_THREAD chunks each where more than one), with what their arguments hold. A struct
+    """The recorded launches of one kernel over ``total`` tiles on ``workers`` threads (cut into
+    chunks where more than one: see launch_sliced), with what their arguments hold. A struct
     argument given as a dict of its fields is one struct instance per recording, whose fields bind as
     arguments do (the launches read the instance when they run)."""
 
