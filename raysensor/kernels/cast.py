@@ -417,15 +417,20 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         block = wp.vec4i()
         if width > 0:
             block = tile_block(tile, world_nray, width)
+        origin = rays.pnt[w * rays.pnt_wstride]  # the first ray's, and every ray's where pnt_nstride is 0
+        per_ray_origin = rays.pnt_nstride != 0
+        for l in range(nlane):
+            best[l] = inf
+            best_geom[l] = -1
         for l in range(nlane):
             i = lane_ray(tile, block, l, world_nray, width)
-            o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
+            o = origin
+            if per_ray_origin:
+                o = rays.pnt[w * rays.pnt_wstride + i * rays.pnt_nstride]
             v = rays.vec[first_vec + i]
             ox[l] = o[0]
             oy[l] = o[1]
             oz[l] = o[2]
-            best[l] = inf
-            best_geom[l] = -1
             if wp.static(exclude_per_ray):
                 skip_body[l] = rays.bodyexclude[first_body + i]
             if wp.static(moving):
@@ -633,6 +638,12 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
 
         if wp.static(count_tests):
             out.tests[tile_id] = ntest
+        if wp.static(effects is None or not segmented):
+            top_geom = int(-1)
+            for l in range(nlane):
+                top_geom = wp.max(top_geom, best_geom[l])
+            if top_geom < 0:  # no lane hit: the host wrote what misses read
+                return
 
         if wp.static(effects is not None):
             world_key = int(0)
