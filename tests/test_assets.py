@@ -468,8 +468,8 @@ def test_bvhs_are_laid_out_depth_first():
     nodes and triangles close together, and is the tree the set alone gets."""
     model, _ = _ico_model()
     rng = np.random.default_rng(5)
-    sets = [assets.mesh_triangles(model, 0), _skewed_mesh(),
-            (rng.normal(size=(3000, 3)), rng.integers(0, 3000, (2000, 3)).astype(np.int32)), (np.zeros((3, 3)), np.zeros((0, 3), np.int32))]
+    soup = rng.normal(size=(3000, 3)), rng.integers(0, 3000, (2000, 3)).astype(np.int32)
+    sets = [assets.mesh_triangles(model, 0), _skewed_mesh(), soup, (np.zeros((3, 3)), np.zeros((0, 3), np.int32))]
     for together, (vert, face) in zip(assets.triangle_bvhs(sets), sets):
         assert _laid_out_depth_first(together["child"])
         alone = assets.triangle_bvh(vert, face)
