@@ -12,9 +12,9 @@ refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first,
 depth first, nearer child first, descending only into nodes whose bounding sphere meets the tile's
 bounding cone and is not beyond every lane's nearest hit so far; it tests each member geom of a
 reached leaf the same way, then (a mesh, a height field, a capsule, cylinder, box or ellipsoid) the
-cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only then runs the lane test. A mesh's lane test is the second level:
-the tile's rays, moved into the mesh's frame, walk its own BVH together
-(:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept
+cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only then runs the lane
+test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame, walk its
+own BVH together (:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept
 field's: see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer
 test them. Culling is conservative — it never drops a geom that a ray of the tile can touch — so
 results are identical with and without it, and whatever pose the leaf order was made at (tested).
@@ -346,7 +346,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             if gt == GEOM_HFIELD:
                 hs = assets.hfield_size[data_id]
                 pad = vec3(hfield_pad(hs))
-                return assets.hfield_swept[data_id] == 0, False, vec3(-hs[0], -hs[1], -hs[3]) - pad, vec3(hs[0], hs[1], hs[2]) + pad
+                return (assets.hfield_swept[data_id] == 0, False, vec3(-hs[0], -hs[1], -hs[3]) - pad,
+                        vec3(hs[0], hs[1], hs[2]) + pad)
         has, half = primitive_box(gt, size)
         return has, False, -half, half
 
@@ -535,7 +536,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 cut = model.geom_rbound[j]
                 if wp.static(walks or boxed):
                     has_box, flat, box_lo, box_hi = geom_box(gt, size, data_id, assets)
-                    if wp.static(cull and not moving):  # the tile's cone against the box first (a moving one's moves per lane)
+                    # the tile's cone against the box first (a moving geom's box moves per lane)
+                    if wp.static(cull and not moving):
                         if has_box and node > 0 and (flat or not cone_may_hit_box(axis, cos_b, sin_b, oc, rho, far, p, r,
                                                                                   box_lo, box_hi)):
                             continue
