@@ -475,3 +475,50 @@ def test_bvhs_are_laid_out_depth_first():
         alone = assets.triangle_bvh(vert, face)
         for name in ("lower", "upper", "child", "tri", "tri_face"):
             np.testing.assert_array_equal(together[name], alone[name])
+
+
+def _plates() -> tuple[np.ndarray, np.ndarray]:
+    """Three thin plates drawn along the file's axes, placed so that the principal axes of their
+    inertia lie askew to them (vertices (24, 3), faces (36, 3))."""
+    corners = np.array(list(np.ndindex(2, 2, 2)), float)  # the unit cube's, x slowest
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]  # outward
+    cube = np.array([f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))])
+    boxes = [((0.0, 0.0, 0.0), (1.0, 0.1, 0.02)), ((0.5, 0.4, 0.0), (0.1, 0.6, 0.02)), ((-0.3, 0.2, 0.3), (0.05, 0.05, 0.5))]
+    vert = np.concatenate([np.array(lo) + corners * np.array(size) for lo, size in boxes])
+    return vert, np.concatenate([cube + 8 * k for k in range(len(boxes))]).astype(np.int32)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_a_mesh_set_keeps_the_frame_its_faces_are_drawn_in(precision):
+    """MuJoCo turns a mesh to its principal axes of inertia (mesh_quat turns it back), where parts drawn
+    along their own axes lie askew and every box of a BVH over them grows. A float32 set is kept in the
+    mesh file's frame, where its BVH's boxes have less area; float64 keeps the geom's frame (mj_ray's
+    arithmetic); casts agree with mj_ray either way, normals included."""
+    vert, face = _plates()
+    model, data = _one_mesh(" ".join(map(str, vert.ravel())), " ".join(map(str, face.ravel())))
+    assert not np.allclose(np.abs(model.mesh_quat[0]), [1, 0, 0, 0], atol=1e-3)  # MuJoCo turned it
+    scene = rs.Scene(model, precision=precision)
+    scene.update(data)
+    kept = scene.geometry.sets._sets[0]
+    turn = np.empty(9)
+    mujoco.mju_quat2Mat(turn, model.mesh_quat[0])
+    expect = turn.reshape(3, 3) if precision == "float32" else np.eye(3)
+    np.testing.assert_allclose(kept["rot"], expect, atol=1e-12)
+    local = model.mesh_vert[:model.mesh_vertnum[0]].astype(np.float64)
+    np.testing.assert_allclose(kept["vert"], local @ expect.T, atol=1e-6)
+    leaf_area = {}
+    for frame, rot in (("geom", np.eye(3)), ("file", turn.reshape(3, 3))):
+        bvh = assets.triangle_bvh(local @ rot.T, model.mesh_face[:model.mesh_facenum[0]])
+        leaf_area[frame] = assets.box_area(bvh["lower"], bvh["upper"])[bvh["child"] < 0].sum()
+    assert leaf_area["file"] < 0.5 * leaf_area["geom"]
+    rng = np.random.default_rng(8)
+    R = data.geom_xmat[0].reshape(3, 3)
+    target = data.geom_xpos[0] + (local[rng.integers(0, len(local), 3000)] + rng.normal(size=(3000, 3)) * 0.05) @ R.T
+    pnt = target + rng.normal(size=(3000, 3)) * 2
+    ref = mj_ray_reference(model, data, pnt, target - pnt)
+    hits = scene.cast(pnt, target - pnt)
+    cmp = compare(model, data, pnt, target - pnt, hits, ref, precision)
+    assert cmp.ok, cmp.summary()
+    both = (hits.geomid >= 0) & (ref.geomid >= 0) & (cmp.status == 0)
+    assert both.mean() > 0.2
+    assert np.all(np.einsum("ij,ij->i", hits.normal[both], ref.normal[both]) > 1 - 1e-4)

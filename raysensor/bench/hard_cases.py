@@ -557,6 +557,25 @@ def mesh_edges(rng: np.random.Generator, n: int) -> Case:
     return Case("mesh shared edges and vertices (convex and star)", model, data, pnt, target - pnt)
 
 
+def mesh_slivers(rng: np.random.Generator, n: int) -> Case:
+    """A rotated rod of 800 side facets, each two slivers 1 m long and 0.08 mm wide (ALOHA's rods are
+    drawn so): rays from 2-3 m aimed at points on its side, at every angle to it, grazing included.
+    Stresses the distance to a sliver, which the watertight test's barycentric weights round by as
+    much as the face is long for its width."""
+    from .models import mesh_xml, rod_mesh
+
+    model, data = _posed_with(f"<asset>{mesh_xml('rod', rod_mesh())}</asset>",
+                              '<geom type="mesh" mesh="rod" pos="0.3 -0.2 1" euler="20 -35 50"/>')
+    vert, _ = _mesh_vertices(model, 0)
+    radius = np.hypot(vert[:, 0], vert[:, 1]).max()
+    a, z = rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.45, 0.45, n)
+    # on the side, a hair inside the facets' corners (their chords)
+    target = _world(data, 0, np.column_stack([0.9999 * radius * np.cos(a), 0.9999 * radius * np.sin(a), z]))
+    away = _world(data, 0, np.column_stack([np.cos(a), np.sin(a), np.zeros(n)]) + rng.normal(size=(n, 3)) * 0.6)
+    pnt = target + _unit(away - data.geom_xpos[0]) * rng.uniform(2, 3, (n, 1))
+    return Case("mesh slivers (a rod's 1 m x 0.08 mm facets)", model, data, pnt, target - pnt)
+
+
 def _hfield_grid(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(x (ncol,), y (nrow,), top z (nrow, ncol), size (4,)) of height-field geom ``g``, its frame, m."""
     h = model.geom_dataid[g]
@@ -685,7 +704,7 @@ def hard_cases(n: int = 2000, seed: int = 0) -> list[Case]:
     cases += [grazing_plane(rng, n // 2, tilted, offset) for tilted in (False, True) for offset in (False, True)]
     cases += [plane_edges(rng, n), vec_lengths(rng, n), coincident_spheres(rng, n)]
     cases += [thin_far_capsule(rng, n), flat_ellipsoid(rng, n), box_edges(rng, n), cylinder_rims(rng, n),
-              solid_origins(rng, n), mesh_edges(rng, n), hfield_cells(rng, n)]
+              solid_origins(rng, n), mesh_edges(rng, n), mesh_slivers(rng, n), hfield_cells(rng, n)]
     every = int(rng.integers(2**32))  # the same rays relative to the layout, near and far
     cases += [every_type(np.random.default_rng(every), n, offset) for offset in (False, True)]
     return cases

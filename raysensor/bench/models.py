@@ -69,6 +69,21 @@ def star_prism_mesh(points: int, outer: float, inner: float, half_height: float)
     return vert, np.array(faces)
 
 
+def rod_mesh(sides: int = 800, radius: float = 0.01, half_length: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """A closed rod along z, faceted as ALOHA's are drawn: ``sides`` side facets of two slivers each
+    (1 m x 0.08 mm by default), fan caps: (vertices (2 sides + 2, 3), faces (4 sides, 3)), wound
+    counter-clockwise seen from outside."""
+    a = 2 * np.pi * np.arange(sides) / sides
+    ring = np.column_stack([radius * np.cos(a), radius * np.sin(a)])
+    vert = np.concatenate([np.column_stack([ring, np.full(sides, -half_length)]),
+                           np.column_stack([ring, np.full(sides, half_length)]), [[0, 0, -half_length], [0, 0, half_length]]])
+    k, n = np.arange(sides), (np.arange(sides) + 1) % sides
+    faces = np.concatenate([np.column_stack([k, n, n + sides]), np.column_stack([k, n + sides, k + sides]),
+                            np.column_stack([np.full(sides, 2 * sides), n, k]),
+                            np.column_stack([np.full(sides, 2 * sides + 1), k + sides, n + sides])])
+    return vert, faces.astype(np.int32)
+
+
 def mesh_xml(name: str, mesh: tuple[np.ndarray, np.ndarray]) -> str:
     """``<mesh name=... vertex=... face=.../>`` of (vertices, faces)."""
     vert, faces = mesh

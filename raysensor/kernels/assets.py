@@ -24,6 +24,9 @@ from .primitives import BOX_PAD
 from .types import BVH_DEPTH, GEOM_HFIELD, GEOM_MESH, HFIELD_BLOCK, LEAF_TRIANGLES
 
 BINS = 16  # candidate split planes per axis of a node, in the binned surface-area build
+# A face whose longest edge squared is this many times its doubled area (64: as long as 32 times its
+# width) takes a hit's distance from its plane in float32 (bvh.refined); 5% of G1's faces, 21% of ALOHA's.
+SLIVER = 64.0
 SPLIT_LEVELS = 32  # below this depth a node is split at its middle triangle: depth stays under BVH_DEPTH
 # A height field of up to this many triangles gets the surface-area build when first built (its casts
 # took 0.92-0.94x the time of its grid BVH's, docs/benchmarks.md); a larger one, and one rebuilt after
@@ -34,11 +37,12 @@ SAH_FIELD_TRIANGLES = 1 << 16
 @functools.cache
 def assets_struct(scalar: type) -> type:
     """The kernel's ``Assets`` struct for one scalar type (``wp.float32`` or ``wp.float64``)."""
-    vec3, vec4 = wp.types.vector(3, scalar), wp.types.vector(4, scalar)
+    vec3, vec4, mat33 = wp.types.vector(3, scalar), wp.types.vector(4, scalar), wp.types.matrix((3, 3), scalar)
 
     @wp.struct
     class Assets:
-        """Triangle sets (one per mesh asset, one per height field), in their geom's local frame."""
+        """Triangle sets (one per mesh asset, one per height field), each in its own frame: a turn of its
+        geom's local frame (``set_rot``)."""
 
         bvh_node_adr: wp.array(dtype=wp.int32)  # per set: its root in bvh_lower / bvh_upper / bvh_child
         bvh_tri_adr: wp.array(dtype=wp.int32)  # per set: its first triangle slot in bvh_tri_face
@@ -47,9 +51,12 @@ def assets_struct(scalar: type) -> type:
         bvh_child: wp.array(dtype=wp.int32)  # an inner node's first child (in its set), a leaf's -1 - leaf
         bvh_tri: wp.array(dtype=vec3)  # three vertices per triangle slot, in tree order
         bvh_tri_face: wp.array(dtype=wp.int32)  # the slot's face in its set, -1 empty
+        set_rot: wp.array(dtype=mat33)  # per set: rows its frame's axes in its geom's frame (see set_frame)
         face_adr: wp.array(dtype=wp.int32)  # per set: its first face in ``face``
         vert: wp.array(dtype=vec3)  # every set's vertices
         face: wp.array(dtype=wp.vec3i)  # every set's faces: indices into ``vert``, MuJoCo's winding
+        face_sliver: wp.array(dtype=wp.uint8)  # per face: 1 a sliver (see slivers), whose hits take their plane's distance
+        set_slivers: wp.array(dtype=wp.int32)  # per set: how many of its faces are slivers
         hfield_size: wp.array(dtype=vec4)  # per set (height fields): hfield_size (x, y, top, base)
         hfield_swept: wp.array(dtype=wp.int32)  # per set: 1 a height field cast by the sweep, else 0 (its BVH)
         hfield_shape: wp.array(dtype=wp.vec3i)  # per set (height fields): nrow, ncol, first sample
@@ -69,6 +76,34 @@ def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.nda
     v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
     f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
     return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
+
+
+def set_frame(model: mujoco.MjModel, mesh: int, vert: np.ndarray, face: np.ndarray) -> np.ndarray:
+    """The frame a mesh's triangles and BVH are kept in, as a rotation whose rows are its axes in the
+    geom's frame: the mesh file's own axes, where its triangles' boxes have less area in them than in
+    the geom's frame, else the geom's (identity). MuJoCo turns a mesh to its principal axes of inertia
+    (``mesh_quat`` turns it back), where the faces of a part drawn along its own axes lie askew and
+    every box of its BVH grows (docs/benchmarks.md)."""
+    turn = np.empty(9)
+    mujoco.mju_quat2Mat(turn, model.mesh_quat[mesh])
+    turn = turn.reshape(3, 3)
+    tri = np.asarray(vert, np.float64)[face]  # (F, 3, 3)
+
+    def box_areas(rot):
+        t = tri @ rot.T
+        return box_area(t.min(axis=1), t.max(axis=1)).sum()
+
+    return turn if box_areas(turn) < box_areas(np.eye(3)) else np.eye(3)
+
+
+def slivers(vert: np.ndarray, face: np.ndarray) -> np.ndarray:
+    """Per face, 1 (uint8) where its longest edge squared is at least SLIVER times its doubled area (a
+    long thin face, or a degenerate one), else 0."""
+    tri = np.asarray(vert, np.float64)[face]
+    edges = tri[:, [1, 2, 0]] - tri[:, [2, 0, 1]]
+    longest = np.einsum("fki,fki->fk", edges, edges).max(axis=1, initial=0.0)
+    doubled_area = np.linalg.norm(np.cross(edges[:, 0], edges[:, 1]), axis=1)
+    return (longest >= SLIVER * doubled_area).astype(np.uint8)
 
 
 def hfield_cell_bounds(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -369,10 +404,15 @@ class TriangleSets:
         field's grid BVH (see SAH_FIELD_TRIANGLES) and a swept field's empty one."""
         geom_type, asset = key
         m = self.model
+        rot = np.eye(3)
         if geom_type == GEOM_MESH:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
                      "shape": (0, 0), "samples": np.zeros(0), "swept": 0, **_no_sweep()}
+            entry["sliver"] = slivers(vert, face)
+            if self._dtype == np.float32:  # float64 keeps mj_ray's frame and so its arithmetic
+                rot = set_frame(m, asset, vert, face)
+                vert = np.asarray(vert, np.float64) @ rot.T
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
             if nrow < 2 or ncol < 2:
@@ -396,7 +436,8 @@ class TriangleSets:
                 entry.update(_no_sweep())
                 if rebuilt or len(face) > SAH_FIELD_TRIANGLES:
                     entry["bvh"] = grid_bvh(vert, face, nrow, ncol)
-        entry["vert"], entry["face"] = np.asarray(vert, np.float64), face
+        entry.setdefault("sliver", np.zeros(len(face), np.uint8))  # a height field's cells are not refined
+        entry["vert"], entry["face"], entry["rot"] = np.asarray(vert, np.float64), face, rot
         return entry
 
     def assets(self):
@@ -407,6 +448,7 @@ class TriangleSets:
 
     def _pack(self):
         scalar_vec3, scalar_vec4 = wp.types.vector(3, self._scalar), wp.types.vector(4, self._scalar)
+        scalar_mat33 = wp.types.matrix((3, 3), self._scalar)
         dev, dt = self._device, self._dtype
 
         def first_of(name):  # each set's first entry in the concatenation of its ``name`` arrays
@@ -432,9 +474,15 @@ class TriangleSets:
         a.bvh_child = wp.array(np.concatenate([b["child"] for b in bvhs]), dtype=wp.int32, device=dev)
         a.bvh_tri = wp.array(np.concatenate([b["tri"] for b in bvhs]).reshape(-1, 3).astype(dt), dtype=scalar_vec3, device=dev)
         a.bvh_tri_face = wp.array(np.concatenate([b["tri_face"] for b in bvhs]), dtype=wp.int32, device=dev)
+        a.set_rot = wp.array(np.array([s["rot"] for s in self._sets] or [np.eye(3)]).astype(dt), dtype=scalar_mat33,
+                             device=dev)
         a.face_adr = first_of("face")
         a.vert = wp.array(np.concatenate(verts).astype(dt), dtype=scalar_vec3, device=dev)
         a.face = wp.array(np.concatenate(faces).astype(np.int32), dtype=wp.vec3i, device=dev)
+        a.face_sliver = wp.array(np.concatenate([s["sliver"] for s in self._sets] or [np.zeros(0, np.uint8)]),
+                                 dtype=wp.uint8, device=dev)
+        a.set_slivers = wp.array(np.array([s["sliver"].sum() for s in self._sets] or [0], np.int32), dtype=wp.int32,
+                                 device=dev)
         a.hfield_size = wp.array(np.array([s["size"] for s in self._sets] or [np.zeros(4)], dt), dtype=scalar_vec4,
                                  device=dev)
         a.hfield_swept = wp.array(np.array([s["swept"] for s in self._sets] or [0], np.int32), dtype=wp.int32, device=dev)

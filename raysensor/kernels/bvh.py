@@ -33,6 +33,16 @@ def triangle_normal(assets: Any, data: int, face: int) -> Any:
 
 
 @wp.func
+def refined(assets: Any, data: int, face: int, x: Any) -> bool:
+    """Whether a hit on face ``face`` of set ``data`` takes its distance from the face's plane
+    (:func:`.primitives.plane_distance`), which rounds less than the watertight test's: in float64
+    (the type of ``x``) every face, in float32 a sliver (``assets.face_sliver``), whose watertight
+    distance rounds by as much as the face is long for its width (up to 12 times the tolerance
+    model's bound, on ALOHA's 1 m x 0.03 mm rod facets)."""
+    return is_float64(x) or assets.face_sliver[assets.face_adr[data] + face] != 0
+
+
+@wp.func
 def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
     """Nearest triangle of set ``data`` nearer than ``limit`` or tied with it (two-sided,
     watertight: :func:`.primitives.triangle_distance`), one ray (lo, unit lu, in the set's frame)
@@ -76,7 +86,7 @@ def ray_triangles(lo: Any, lu: Any, limit: Any, data: int, assets: Any):
         if depth > 0:
             depth -= 1
             node = stack[depth]
-    if is_float64(limit) and face >= 0:  # the distance from the hit face's plane, which rounds less
+    if face >= 0 and refined(assets, data, face, limit):
         v0, v1, v2 = triangle(assets, data, face)
         t = plane_distance(lo, lu, t, v0, v1, v2)
     return t, face
@@ -225,9 +235,9 @@ def triangles_tile(nlane: int):
                 depth -= 1
                 node = stack[depth]
                 groups = stack_groups[depth]
-        if is_float64(zero):  # the distance from the hit face's plane, which rounds less
+        if is_float64(zero) or assets.set_slivers[data] > 0:
             for l in range(nlane):
-                if face[l] >= 0:
+                if face[l] >= 0 and refined(assets, data, face[l], zero):
                     v0, v1, v2 = triangle(assets, data, face[l])
                     o = wp.vector(ox[l], oy[l], oz[l])
                     t[l] = plane_distance(o, wp.vector(ux[l], uy[l], uz[l]), t[l], v0, v1, v2)

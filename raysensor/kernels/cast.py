@@ -13,10 +13,10 @@ depth first, nearer child first, descending only into nodes whose bounding spher
 bounding cone and is not beyond every lane's nearest hit so far; it tests each member geom of a
 reached leaf the same way, then (a mesh, a height field, a capsule, cylinder, box or ellipsoid) the
 cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only then runs the lane
-test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame, walk its
-own BVH together (:func:`.bvh.ray_triangles_tile`); so do a height field's over its top triangles (but a swept
-field's: see :mod:`.assets`), and then only the lanes that may meet its base box or sides nearer
-test them. Culling is conservative — it never drops a geom that a ray of the tile can touch — so
+test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame (then its
+triangle set's: :func:`.assets.set_frame`), walk its own BVH together (:func:`.bvh.ray_triangles_tile`);
+so do a height field's over its top triangles (but a swept field's: see :mod:`.assets`), and then
+only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it never drops a geom that a ray of the tile can touch — so
 results are identical with and without it, and whatever pose the leaf order was made at (tested).
 The hit's normal is computed once per ray, at the end.
 
@@ -559,6 +559,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     luz = lanes()
                     limit = lanes()
                     reached = int(0)
+                    q = assets.set_rot[data_id]
                     for l in range(nlane):
                         if wp.static(moving):
                             p, r = pose_at(data, w, j, tau[l])
@@ -577,6 +578,15 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                                            box_hi)
                         limit[l] = wp.where(entry < inf and not flat, best[l], -inf)
                         reached += wp.where(entry <= best[l] and not flat, 1, 0)
+                        # then into the frame of the set's triangles (assets.set_frame)
+                        x, y, z = lx[l], ly[l], lz[l]
+                        lx[l] = q[0, 0] * x + q[0, 1] * y + q[0, 2] * z
+                        ly[l] = q[1, 0] * x + q[1, 1] * y + q[1, 2] * z
+                        lz[l] = q[2, 0] * x + q[2, 1] * y + q[2, 2] * z
+                        x, y, z = lux[l], luy[l], luz[l]
+                        lux[l] = q[0, 0] * x + q[0, 1] * y + q[0, 2] * z
+                        luy[l] = q[1, 0] * x + q[1, 1] * y + q[1, 2] * z
+                        luz[l] = q[2, 0] * x + q[2, 1] * y + q[2, 2] * z
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
                     mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)

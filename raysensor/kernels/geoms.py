@@ -179,13 +179,14 @@ def ray_mesh(o: Any, u: Any, length: Any, limit: Any, pos: Any, rot: Any, size: 
     if (slab_entry(lo, slab_inverse(lu), -size, size) == type(length)(wp.inf) or size[0] <= zero or size[1] <= zero
             or size[2] <= zero):
         return type(length)(wp.inf), int(-1)
-    return ray_triangles(lo, lu, limit, data, assets)
+    q = assets.set_rot[data]  # the frame of the set's triangles (assets.set_frame)
+    return ray_triangles(q * lo, q * lu, limit, data, assets)
 
 
 @wp.func
 def normal_mesh(o: Any, u: Any, t: Any, pos: Any, rot: Any, size: Any, part: int, data: int, assets: Any) -> Any:
     """The hit triangle's normal by its winding, as mj_ray reports it."""
-    return to_world(rot, triangle_normal(assets, data, part))
+    return to_world(rot, wp.transpose(assets.set_rot[data]) * triangle_normal(assets, data, part))
 
 
 @wp.func

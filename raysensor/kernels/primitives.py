@@ -16,8 +16,6 @@ BOX_PAD = 1e-4
 # A slab test's exit is grown by this many units of rounding (more than the 1 + 2 gamma(3) of Ize's
 # robust traversal), so a ray through a box's corner is kept.
 SLAB_GROW = 64
-# cos^2 of the angle (76 degrees from the normal) past which a face grazes the ray
-GRAZING = 1.0 / 16.0
 UNIT_ROUNDOFF_32, UNIT_ROUNDOFF_64 = 2.0**-24, 2.0**-53
 TINY_32, TINY_64 = 1e-20, 1e-30
 
@@ -279,10 +277,17 @@ def triangle_distance(ox: Any, oy: Any, oz: Any, ux: Any, uy: Any, uz: Any, e1x:
 
 @wp.func
 def plane_distance(lo: Any, lu: Any, t: Any, v0: Any, v1: Any, v2: Any) -> Any:
-    """The distance to the plane of the triangle hit at t (by :func:`triangle_distance`), which rounds
-    less (taken in float64 only, whose tolerance is tight), unless the face grazes the ray."""
-    n = wp.cross(v0 - v2, v1 - v2)
+    """The distance to the plane of the triangle hit at t (by :func:`triangle_distance`; t where the
+    ray lies in the plane), which rounds less. The plane's normal is the cross product of the two
+    edges at the triangle's largest angle (opposite its longest edge): at a sliver's sharp tip the
+    two long edges cancel (a 1 m x 0.03 mm facet of a rod lost 1e-3 of its normal in float32), at its
+    widest angle (60 degrees or more) they do not, and the distance then holds at grazing angles too."""
+    a = v1 - v2
+    b = v2 - v0
+    c = v0 - v1
+    la, lb, lc = wp.dot(a, a), wp.dot(b, b), wp.dot(c, c)
+    apex = wp.where(la >= lb and la >= lc, v0, wp.where(lb >= lc, v1, v2))  # opposite the longest edge
+    n = wp.where(la >= lb and la >= lc, wp.cross(c, b), wp.where(lb >= lc, wp.cross(a, c), wp.cross(b, a)))
     cos = wp.dot(n, lu)
-    d = wp.dot(n, v2 - lo) / cos
-    # a face at a grazing angle rounds more in its plane than in the watertight test's t
-    return wp.where(cos * cos < type(t)(GRAZING) * wp.dot(n, n), t, wp.where(d >= type(t)(0.0), d, type(t)(0.0)))
+    d = wp.dot(n, apex - lo) / cos
+    return wp.where(cos != type(t)(0.0), wp.where(d >= type(t)(0.0), d, type(t)(0.0)), t)

@@ -19,7 +19,8 @@ FLAT_ELLIPSOID = "flat ellipsoid (1 x 1 x 1e-3) edge-on and face-on"
 AT_FEATURES = {"box edges, corners and rays along faces", "cylinder rims, caps and axis-parallel rays",
                "origins inside and on capsule, cylinder, box, ellipsoid, mesh",
                "mesh shared edges and vertices (convex and star)", "height-field cell edges, sides and base"}
-NEW_TYPES = {"1 mm x 20 m capsule 200 m away, grazing", FLAT_ELLIPSOID, *AT_FEATURES}
+NEW_TYPES = {"1 mm x 20 m capsule 200 m away, grazing", FLAT_ELLIPSOID, "mesh slivers (a rod's 1 m x 0.08 mm facets)",
+             *AT_FEATURES}
 EVERY_NEAR, EVERY_FAR = ("every type, scene and sensor near the origin",
                          "every type, scene and sensor 1e5 m from the origin")
 PROPERTY = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
