@@ -704,7 +704,9 @@ def hard_cases(n: int = 2000, seed: int = 0) -> list[Case]:
     cases += [grazing_plane(rng, n // 2, tilted, offset) for tilted in (False, True) for offset in (False, True)]
     cases += [plane_edges(rng, n), vec_lengths(rng, n), coincident_spheres(rng, n)]
     cases += [thin_far_capsule(rng, n), flat_ellipsoid(rng, n), box_edges(rng, n), cylinder_rims(rng, n),
-              solid_origins(rng, n), mesh_edges(rng, n), mesh_slivers(rng, n), hfield_cells(rng, n)]
+              solid_origins(rng, n), mesh_edges(rng, n),
+              mesh_slivers(np.random.default_rng((seed, 1)), n),  # its own rays: the others' stay as they were
+              hfield_cells(rng, n)]
     every = int(rng.integers(2**32))  # the same rays relative to the layout, near and far
     cases += [every_type(np.random.default_rng(every), n, offset) for offset in (False, True)]
     return cases
