@@ -16,8 +16,9 @@ cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only th
 test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame (then its
 triangle set's: :func:`.assets.set_frame`), walk its own BVH together (:func:`.bvh.ray_triangles_tile`);
 so do a height field's over its top triangles (but a swept field's: see :mod:`.assets`), and then
-only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it never drops a geom that a ray of the tile can touch — so
-results are identical with and without it, and whatever pose the leaf order was made at (tested).
+only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it
+never drops a geom that a ray of the tile can touch — so results are identical with and without it,
+and whatever pose the leaf order was made at (tested).
 The hit's normal is computed once per ray, at the end.
 
 Kernels are specialised per (precision, method, which geom types the scene has, culling, and the
@@ -48,11 +49,16 @@ CULL_GROW = 1.0 + 1e-4
 
 
 @wp.func
+def turned(frame: Any, x: Any, y: Any, z: Any):
+    """``frame * (x, y, z)`` in scalar components (vec3 code would not vectorise in a lane loop)."""
+    return (frame[0, 0] * x + frame[0, 1] * y + frame[0, 2] * z, frame[1, 0] * x + frame[1, 1] * y + frame[1, 2] * z,
+            frame[2, 0] * x + frame[2, 1] * y + frame[2, 2] * z)
+
+
+@wp.func
 def turned_unit(frame: Any, x: Any, y: Any, z: Any):
     """``frame * (x, y, z)`` made unit, and its length: (ux, uy, uz, length), in scalar components."""
-    rx = frame[0, 0] * x + frame[0, 1] * y + frame[0, 2] * z
-    ry = frame[1, 0] * x + frame[1, 1] * y + frame[1, 2] * z
-    rz = frame[2, 0] * x + frame[2, 1] * y + frame[2, 2] * z
+    rx, ry, rz = turned(frame, x, y, z)
     n = wp.sqrt(rx * rx + ry * ry + rz * rz)
     return rx / n, ry / n, rz / n, n
 
@@ -563,30 +569,22 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                     for l in range(nlane):
                         if wp.static(moving):
                             p, r = pose_at(data, w, j, tau[l])
-                        dx = ox[l] - p[0]
-                        dy = oy[l] - p[1]
-                        dz = oz[l] - p[2]
-                        lx[l] = r[0, 0] * dx + r[0, 1] * dy + r[0, 2] * dz
-                        ly[l] = r[1, 0] * dx + r[1, 1] * dy + r[1, 2] * dz
-                        lz[l] = r[2, 0] * dx + r[2, 1] * dy + r[2, 2] * dz
-                        lux[l] = r[0, 0] * ux[l] + r[0, 1] * uy[l] + r[0, 2] * uz[l]
-                        luy[l] = r[1, 0] * ux[l] + r[1, 1] * uy[l] + r[1, 2] * uz[l]
-                        luz[l] = r[2, 0] * ux[l] + r[2, 1] * uy[l] + r[2, 2] * uz[l]
+                        x, y, z = turned(r, ox[l] - p[0], oy[l] - p[1], oz[l] - p[2])
+                        a, b, c = turned(r, ux[l], uy[l], uz[l])
                         # mj_ray's pre-test: a ray that misses the box of half-sizes geom_size (a flat one
                         # holds no mesh) misses the mesh, though a vertex may stand out of it by a rounding
-                        entry = slab_entry(vec3(lx[l], ly[l], lz[l]), slab_inverse(vec3(lux[l], luy[l], luz[l])), box_lo,
-                                           box_hi)
+                        entry = slab_entry(vec3(x, y, z), slab_inverse(vec3(a, b, c)), box_lo, box_hi)
                         limit[l] = wp.where(entry < inf and not flat, best[l], -inf)
                         reached += wp.where(entry <= best[l] and not flat, 1, 0)
                         # then into the frame of the set's triangles (assets.set_frame)
-                        x, y, z = lx[l], ly[l], lz[l]
-                        lx[l] = q[0, 0] * x + q[0, 1] * y + q[0, 2] * z
-                        ly[l] = q[1, 0] * x + q[1, 1] * y + q[1, 2] * z
-                        lz[l] = q[2, 0] * x + q[2, 1] * y + q[2, 2] * z
-                        x, y, z = lux[l], luy[l], luz[l]
-                        lux[l] = q[0, 0] * x + q[0, 1] * y + q[0, 2] * z
-                        luy[l] = q[1, 0] * x + q[1, 1] * y + q[1, 2] * z
-                        luz[l] = q[2, 0] * x + q[2, 1] * y + q[2, 2] * z
+                        x, y, z = turned(q, x, y, z)
+                        a, b, c = turned(q, a, b, c)
+                        lx[l] = x
+                        ly[l] = y
+                        lz[l] = z
+                        lux[l] = a
+                        luy[l] = b
+                        luz[l] = c
                     if reached == 0:  # no ray of the tile meets the box nearer than its nearest hit
                         continue
                     mesh_t, mesh_face = ray_triangles_tile(lx, ly, lz, lux, luy, luz, limit, data_id, assets)
