@@ -78,16 +78,16 @@ def mesh_triangles(model: mujoco.MjModel, mesh: int) -> tuple[np.ndarray, np.nda
     return model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].astype(np.int32)
 
 
-def set_frame(model: mujoco.MjModel, mesh: int, vert: np.ndarray, face: np.ndarray) -> np.ndarray:
-    """The frame a mesh's triangles and BVH are kept in, as a rotation whose rows are its axes in the
-    geom's frame: the mesh file's own axes, where its triangles' boxes have less area in them than in
-    the geom's frame, else the geom's (identity). MuJoCo turns a mesh to its principal axes of inertia
-    (``mesh_quat`` turns it back), where the faces of a part drawn along its own axes lie askew and
-    every box of its BVH grows (docs/benchmarks.md)."""
+def set_frame(model: mujoco.MjModel, mesh: int, tri: np.ndarray) -> np.ndarray:
+    """The frame mesh ``mesh``'s triangles ``tri`` (F, 3, 3), in its geom's frame) and BVH are kept in,
+    as a rotation whose rows are its axes in the geom's frame: the mesh file's own axes, where its
+    triangles' boxes have less area in them than in the geom's frame, else the geom's (identity).
+    MuJoCo turns a mesh to its principal axes of inertia (``mesh_quat`` turns it back), where the
+    faces of a part drawn along its own axes lie askew and every box of its BVH grows
+    (docs/benchmarks.md)."""
     turn = np.empty(9)
     mujoco.mju_quat2Mat(turn, model.mesh_quat[mesh])
     turn = turn.reshape(3, 3)
-    tri = np.asarray(vert, np.float64)[face]  # (F, 3, 3)
 
     def box_areas(rot):
         t = tri @ rot.T
@@ -96,10 +96,9 @@ def set_frame(model: mujoco.MjModel, mesh: int, vert: np.ndarray, face: np.ndarr
     return turn if box_areas(turn) < box_areas(np.eye(3)) else np.eye(3)
 
 
-def slivers(vert: np.ndarray, face: np.ndarray) -> np.ndarray:
-    """Per face, 1 (uint8) where its longest edge squared is at least SLIVER times its doubled area (a
-    long thin face, or a degenerate one), else 0."""
-    tri = np.asarray(vert, np.float64)[face]
+def slivers(tri: np.ndarray) -> np.ndarray:
+    """Per triangle of ``tri`` (F, 3, 3), 1 (uint8) where its longest edge squared is at least SLIVER
+    times its doubled area (a long thin face, or a degenerate one), else 0."""
     edges = tri[:, [1, 2, 0]] - tri[:, [2, 0, 1]]
     longest = np.einsum("fki,fki->fk", edges, edges).max(axis=1, initial=0.0)
     doubled_area = np.linalg.norm(np.cross(edges[:, 0], edges[:, 1]), axis=1)
@@ -409,9 +408,10 @@ class TriangleSets:
             vert, face = mesh_triangles(m, asset)
             entry = {"radius": float(np.linalg.norm(vert, axis=1).max(initial=0.0)), "size": np.zeros(4),
                      "shape": (0, 0), "samples": np.zeros(0), "swept": 0, **_no_sweep()}
-            entry["sliver"] = slivers(vert, face)
+            tri = np.asarray(vert, np.float64)[face]
+            entry["sliver"] = slivers(tri)
             if self._dtype == np.float32:  # float64 keeps mj_ray's frame and so its arithmetic
-                rot = set_frame(m, asset, vert, face)
+                rot = set_frame(m, asset, tri)
                 vert = np.asarray(vert, np.float64) @ rot.T
         else:
             nrow, ncol = int(m.hfield_nrow[asset]), int(m.hfield_ncol[asset])
