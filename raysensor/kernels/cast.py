@@ -37,9 +37,9 @@ from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
 from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_pad, hfield_surface, hfield_top_box, \
     hfield_walls_near, ray_sphere_gap
-from .primitives import inverse, roundoff, slab_entry, slab_inverse, within_rbound
+from .primitives import added, inverse, larger, roundoff, smaller, slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, \
-    GEOM_TYPES, LEAF, MJ_MINVAL, PRECISIONS, TILE_COLS, TILE_ROWS_CPU
+    GEOM_TYPES, LANE_GROUP, LEAF, MJ_MINVAL, PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
 
 # Culling slack: reach is widened by this fraction of the distance and radii grown by this factor,
@@ -114,6 +114,32 @@ def cone_may_hit_box(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: 
     enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), -(rho + grow)))
     leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), last))
     return enter <= leave
+
+
+@functools.cache
+def lanes_fold(nlane: int, scalar: type, op: wp.Function) -> wp.Function:
+    """A @wp.func folding a vector of ``nlane`` ``scalar`` lanes by ``op`` (one of
+    :func:`.primitives.larger`, ``smaller``, ``added``: the lanes hold no NaN, or a sum carries it): in
+    LANE_GROUP running partials, whose loop vectorises, and then across them — a chain of nlane /
+    LANE_GROUP + LANE_GROUP steps where a fold in lane order takes nlane (and ordered float code
+    does not vectorise)."""
+    lanes = wp.types.vector(nlane, scalar)
+    group = wp.types.vector(LANE_GROUP, scalar)
+
+    @wp.func
+    def fold(x: lanes) -> scalar:
+        part = group()
+        for c in range(wp.static(LANE_GROUP)):
+            part[c] = x[c]
+        for g in range(1, wp.static(nlane // LANE_GROUP)):
+            for c in range(wp.static(LANE_GROUP)):
+                part[c] = wp.static(op)(part[c], x[g * wp.static(LANE_GROUP) + c])
+        folded = part[0]
+        for c in range(1, wp.static(LANE_GROUP)):
+            folded = wp.static(op)(folded, part[c])
+        return folded
+
+    return fold
 
 
 BOXED = (GEOM_CAPSULE, GEOM_CYLINDER, GEOM_BOX, GEOM_ELLIPSOID)  # primitives a box bounds tighter than a sphere
@@ -307,6 +333,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
     zero, one, inf = scalar(0.0), scalar(1.0), scalar(wp.inf)
     inv_tile = scalar(1.0 / nlane)
     minval = scalar(MJ_MINVAL)
+    lanes_max, lanes_min, lanes_sum = (lanes_fold(nlane, scalar, op) for op in (larger, smaller, added))
 
     @wp.func
     def tile_block(tile: int, nray: int, image_width: int) -> wp.vec4i:
@@ -417,15 +444,15 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
         best_part = lanes_int()  # which face, cap or triangle (types with parts only)
         skip_body = lanes_int()
         tau = lanes()
-        axis = vec3()
-        length_sum = zero  # inf or NaN if any |vec| is
-        length_min = inf
         frame = rays.xmat[w * rays.xmat_wstride]
         block = wp.vec4i()
         if width > 0:
             block = tile_block(tile, world_nray, width)
         origin = rays.pnt[w * rays.pnt_wstride]  # the first ray's, and every ray's where pnt_nstride is 0
         per_ray_origin = rays.pnt_nstride != 0
+        axis = vec3()
+        length_sum = zero
+        length_min = inf
         for l in range(nlane):
             best[l] = inf
             best_geom[l] = -1
@@ -462,10 +489,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 uy[l] = y
                 uz[l] = z
                 length[l] = n
-            for l in range(nlane):
-                length_sum += length[l]
-                length_min = wp.min(length_min, length[l])
-                axis += vec3(ux[l], uy[l], uz[l])
+            axis = vec3(lanes_sum(ux), lanes_sum(uy), lanes_sum(uz))
+            length_sum = lanes_sum(length)
+            length_min = lanes_min(length)
+        # length_sum is inf or NaN if any |vec| is (a NaN passes through a sum, not always through a min)
         if not (length_sum < inf) or length_min < minval:  # mj_ray needs |vec| >= mjMINVAL
             out.bad_ray[0] = 1
         nbounded = data.tree_geom.shape[1]
@@ -473,11 +500,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
 
         if wp.static(cull and has_bounded):
             # the tile's bounding cone: apex ball (oc, rho), axis, half-angle b
-            oc = vec3()
-            for l in range(nlane):
-                oc += vec3(ox[l], oy[l], oz[l])
-            oc = oc * inv_tile
-            rho = zero
+            oc = vec3(lanes_sum(ox), lanes_sum(oy), lanes_sum(oz)) * inv_tile
             axis_len = wp.length(axis)
             axis = wp.where(axis_len > zero, axis / axis_len, vec3(one, zero, zero))
             cos_b = wp.where(axis_len > zero, one, -one)
@@ -486,9 +509,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             for l in range(nlane):
                 apart[l] = wp.length(vec3(ox[l], oy[l], oz[l]) - oc)
                 cosine[l] = ux[l] * axis[0] + uy[l] * axis[1] + uz[l] * axis[2]
-            for l in range(nlane):
-                rho = wp.max(rho, apart[l])
-                cos_b = wp.min(cos_b, cosine[l])
+            rho = lanes_max(apart)
+            cos_b = wp.min(cos_b, lanes_min(cosine))
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
             nleaf = data.node_radius.shape[1] // 2
             far = inf
@@ -635,9 +657,7 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 best_part = new_part
             if wp.static(cull and has_bounded):
                 if last > first:
-                    far = best[0]
-                    for l in range(nlane):
-                        far = wp.max(far, best[l])
+                    far = lanes_max(best)
             if node == -1:
                 node = wp.where(nbounded > 0, 1, 0)
             elif wp.static(cull and has_bounded) and depth > 0:

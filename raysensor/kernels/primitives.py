@@ -207,6 +207,12 @@ def larger(a: Any, b: Any) -> Any:
 
 
 @wp.func
+def added(a: Any, b: Any) -> Any:
+    """a + b (for :func:`.cast.lanes_fold`)."""
+    return a + b
+
+
+@wp.func
 def slab_inverse(u: Any) -> Any:
     """1 / u per axis (see :func:`inverse`)."""
     return type(u)(inverse(u[0]), inverse(u[1]), inverse(u[2]))
