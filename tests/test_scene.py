@@ -452,38 +452,69 @@ def test_a_refitted_tree_changes_nothing():
     assert not np.array_equal(kept._poses.data["tree_geom"], fresh._poses.data["tree_geom"])  # the orders did part
 
 
+def test_a_geom_turned_in_place_is_culled_by_its_turned_box():
+    """The culling tree's boxes follow each geom's orientation, not only its position: a 2 m rod
+    turned a quarter about its centre, which stays where it was, is hit where it lies now, as mj_ray
+    hits it (a tree kept for the unmoved centres would cull it there)."""
+    spheres = "".join(f'<geom type="sphere" size="0.1" pos="{4 + k} 0 0"/>' for k in range(7))
+    model = mujoco.MjModel.from_xml_string(f"""<mujoco><worldbody>{spheres}
+      <body><joint name="spin" type="hinge" axis="0 0 1"/><geom type="box" size="1 0.01 0.01"/></body>
+      </worldbody></mujoco>""")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = rs.Scene(model)
+    scene.update(data)
+    assert scene.geometry.table().cull
+    data.qpos[0] = np.pi / 2
+    mujoco.mj_forward(model, data)
+    scene.update(data)
+    pnt, vec = np.array([0.0, 0.0, 5.0]), np.stack([np.zeros(9), np.linspace(0.6, 0.9, 9), -np.full(9, 5.0)], axis=1)
+    dist, geomid, _ = scene.cast(pnt, vec)
+    want = np.array([mujoco.mj_ray(model, data, pnt, v, None, 1, -1, np.zeros(1, np.int32)) for v in vec])
+    assert (want > 0).all()
+    np.testing.assert_allclose(dist, want, rtol=1e-5)
+    assert (geomid == model.ngeom - 1).all()
+
+
 @pytest.mark.parametrize("n", [3, 37, 300])
 def test_culling_tree_nodes_hold_their_members(n):
-    """Every node of the culling tree holds the bounding spheres of its members, and one of them
-    touches its sphere, whether centred on their centroid (small nodes) or on the sphere around its
-    children's (large ones); a sphere left out (radius -inf) is in no node, and a node with no member
-    is empty (radius -1). Two worlds, fitted again after a move in the same buffers."""
+    """Every node of the culling tree is the box around its members' world boxes: each member's box
+    in its frame turned into the world and cut to its bounding sphere's cube (the cube alone where it
+    has no box), and no larger; a geom left out (radius -inf) is in no node, and a node with no
+    member is empty (half-sizes -1). Two worlds, fitted again after a move in the same buffers."""
     from raysensor.kernels.bvh import morton_order, refit_tree, tree_leaves
-    from raysensor.kernels.types import LEAF, REFIT_DIRECT
+    from raysensor.kernels.types import LEAF
 
     rng = np.random.default_rng(n)
     pos = rng.normal(size=(2, n, 3)) * rng.uniform(0.1, 100, (2, 1, 1))
     radius = rng.uniform(0, 2, (2, n))
     radius[:, ::7] = -np.inf
+    box = np.abs(rng.normal(size=(n, 3))) * 0.7  # often larger than the sphere on some axis: cut to it
+    box[::5] = np.inf
     order = morton_order(pos)
     for step in range(2):
-        tree_pos, tree_radius, node_pos, node_radius = refit_tree(order, pos, radius)
+        rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(2 * n)]).reshape(2, n, 3, 3)
+        tree_pos, tree_radius, node_pos, node_half = refit_tree(order, pos, radius, rot, box)
         nleaf = tree_leaves(n)
-        assert node_pos.shape == (2, 2 * nleaf, 3) and node_radius[:, 0].tolist() == [-1, -1]
+        assert node_pos.shape == node_half.shape == (2, 2 * nleaf, 3) and (node_half[:, 0] == -1).all()
+        finite = np.isfinite(box).all(axis=1)
+        turned = np.einsum("wnij,nj->wni", np.abs(rot), np.where(finite[:, None], box, 0.0))
+        half = np.where(finite[:, None], np.minimum(turned, radius[..., None]), radius[..., None])
         for w in range(2):
             np.testing.assert_array_equal(tree_pos[w], pos[w, order[w]])
+            lo, hi = (pos[w] - half[w])[order[w]], (pos[w] + half[w])[order[w]]
             for node in range(1, 2 * nleaf):
                 level = 1 << (node.bit_length() - 1)  # the first node of its level
                 size = LEAF * nleaf // level
                 members = np.arange((node - level) * size, min((node - level + 1) * size, n))
                 members = members[np.isfinite(tree_radius[w, members])]
                 if not len(members):
-                    assert node_radius[w, node] == -1
+                    assert (node_half[w, node] == -1).all()
                     continue
-                reach = np.linalg.norm(tree_pos[w, members] - node_pos[w, node], axis=1) + tree_radius[w, members]
-                assert (reach <= node_radius[w, node]).all(), (w, node)
-                # tight: some member touches the node's sphere (about the centroid, or the merged centre)
-                assert np.isclose(reach.max(), node_radius[w, node], rtol=1e-12, atol=0), (w, node, size > REFIT_DIRECT)
+                low, high = node_pos[w, node] - node_half[w, node], node_pos[w, node] + node_half[w, node]
+                rounding = np.abs(pos[w]).max() * 1e-14  # (the kernel sums |rot| h in another order)
+                np.testing.assert_allclose(low, lo[members].min(axis=0), rtol=0, atol=rounding)
+                np.testing.assert_allclose(high, hi[members].max(axis=0), rtol=0, atol=rounding)
         pos = pos + rng.normal(size=pos.shape)
 
 

@@ -13,7 +13,7 @@ import warp as wp
 
 from .primitives import BOX_PAD, inverse, is_float64, larger, plane_distance, ray_basis, slab_entry, slab_grow, \
     slab_inverse, smaller, triangle_distance
-from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES, REFIT_DIRECT
+from .types import BVH_DEPTH, HFIELD_BLOCK, LANE_GROUP, LEAF, LEAF_TRIANGLES
 
 stack_t = wp.types.vector(BVH_DEPTH, wp.int32)  # as deep as any triangle set's BVH (assets.triangle_bvh)
 
@@ -440,77 +440,76 @@ def tree_leaves(n: int) -> int:
 
 @wp.kernel(enable_backward=False)
 def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d), radius: wp.array2d(dtype=wp.float64),
-                tree_pos: wp.array2d(dtype=wp.vec3d), tree_radius: wp.array2d(dtype=wp.float64),
-                node_pos: wp.array2d(dtype=wp.vec3d), node_radius: wp.array2d(dtype=wp.float64), start: int, stride: int):
-    """One world's culling tree for the bounding spheres (pos, radius) in its fixed leaf order: each node
-    bounds its members' spheres directly (tighter than merging its children's), about their centroid
-    for a node of up to REFIT_DIRECT members, else about the centre of the smallest sphere around its
-    two children's (one pass over the members instead of two). An empty node (or a sphere of radius
-    -inf, left out) has radius -1."""
+                rot: wp.array2d(dtype=wp.mat33d), box: wp.array2d(dtype=wp.vec3d), tree_pos: wp.array2d(dtype=wp.vec3d),
+                tree_radius: wp.array2d(dtype=wp.float64), node_pos: wp.array2d(dtype=wp.vec3d),
+                node_half: wp.array2d(dtype=wp.vec3d), start: int, stride: int):
+    """One world's culling tree in its fixed leaf order: each geom's bounding sphere (pos, radius) in
+    that order, and each node's box (centre, half-sizes), the union of its children's, a leaf's the
+    union of its geoms' world boxes: each the box of half-sizes ``box`` in the geom's frame (``rot``:
+    its axes as columns) turned into the world, cut to its sphere's cube. A sphere of radius -inf is
+    left out; a node that holds none has half-sizes -1."""
     w = wp.tid() * stride + start
     n = order.shape[1]
-    for k in range(n):
-        tree_pos[w, k] = pos[w, order[w, k]]
-        tree_radius[w, k] = radius[w, order[w, k]]
-    nleaf = node_radius.shape[1] // 2
-    level = int(nleaf)
-    size = int(wp.static(LEAF))
-    while level >= 1:
-        for node in range(level, 2 * level):
-            first = (node - level) * size
-            last = wp.min(first + size, n)
-            centre = wp.vec3d()
-            count = int(0)
-            if size > wp.static(REFIT_DIRECT):  # centred as the smallest sphere around the children's
-                centre, merged = merged_sphere(node_pos[w, 2 * node], node_radius[w, 2 * node], node_pos[w, 2 * node + 1],
-                                               node_radius[w, 2 * node + 1])
-                count = wp.where(merged >= wp.float64(0.0), 1, 0)  # some child holds a geom
-            else:
-                for k in range(first, last):
-                    if tree_radius[w, k] > wp.float64(-1.0e308):
-                        centre += tree_pos[w, k]
-                        count += 1
-                if count > 0:
-                    centre = centre / wp.float64(count)
-            reach = wp.float64(-1.0)
-            if count > 0:
-                reach = wp.float64(0.0)
-                for k in range(first, last):
-                    if tree_radius[w, k] > wp.float64(-1.0e308):
-                        reach = wp.max(reach, wp.length(tree_pos[w, k] - centre) + tree_radius[w, k])
-            node_pos[w, node] = centre
-            node_radius[w, node] = reach
-        level = level // 2
-        size = size * 2
+    nleaf = node_half.shape[1] // 2
+    inf = wp.float64(wp.inf)
+    for leaf in range(nleaf):
+        lo = wp.vec3d(inf, inf, inf)
+        hi = -lo
+        for k in range(leaf * wp.static(LEAF), wp.min((leaf + 1) * wp.static(LEAF), n)):
+            g = order[w, k]
+            c = pos[w, g]
+            r = radius[w, g]
+            tree_pos[w, k] = c
+            tree_radius[w, k] = r
+            if r > -inf:
+                half = wp.vec3d(r, r, r)
+                h = box[w, g]
+                if h[0] < inf:  # a box: turned into the world (|rot| h), and no larger than the sphere
+                    m = rot[w, g]
+                    for i in range(3):
+                        half[i] = wp.min(r, wp.abs(m[i, 0]) * h[0] + wp.abs(m[i, 1]) * h[1] + wp.abs(m[i, 2]) * h[2])
+                lo = wp.min(lo, c - half)
+                hi = wp.max(hi, c + half)
+        node_box(node_pos, node_half, w, nleaf + leaf, lo, hi)
+    for node in range(nleaf - 1, 0, -1):
+        a, b = node_half[w, 2 * node], node_half[w, 2 * node + 1]
+        lo = wp.min(node_pos[w, 2 * node] - a, node_pos[w, 2 * node + 1] - b)
+        hi = wp.max(node_pos[w, 2 * node] + a, node_pos[w, 2 * node + 1] + b)
+        if a[0] < wp.float64(0.0):  # an empty child adds nothing
+            lo, hi = node_pos[w, 2 * node + 1] - b, node_pos[w, 2 * node + 1] + b
+        if b[0] < wp.float64(0.0):
+            lo, hi = node_pos[w, 2 * node] - a, node_pos[w, 2 * node] + a
+        node_box(node_pos, node_half, w, node, lo, hi)
 
 
 @wp.func
-def merged_sphere(c1: wp.vec3d, r1: wp.float64, c2: wp.vec3d, r2: wp.float64):
-    """The smallest sphere around spheres (c1, r1) and (c2, r2); an empty one has radius < 0."""
-    if r2 < wp.float64(0.0):
-        return c1, r1
-    if r1 < wp.float64(0.0):
-        return c2, r2
-    d = wp.length(c2 - c1)
-    if d + r2 <= r1:
-        return c1, r1
-    if d + r1 <= r2:
-        return c2, r2
-    r = (d + r1 + r2) * wp.float64(0.5)
-    return c1 + (c2 - c1) * ((r - r1) / d), r
+def node_box(node_pos: wp.array2d(dtype=wp.vec3d), node_half: wp.array2d(dtype=wp.vec3d), w: int, node: int,
+             lo: wp.vec3d, hi: wp.vec3d):
+    """Store the box [lo, hi] as node ``node``'s centre and half-sizes, rounded outward (half-sizes -1
+    where it is empty: lo above hi)."""
+    if lo[0] > hi[0]:
+        node_pos[w, node] = wp.vec3d()
+        node_half[w, node] = wp.vec3d(wp.float64(-1.0), wp.float64(-1.0), wp.float64(-1.0))
+    else:
+        c = (lo + hi) * wp.float64(0.5)
+        node_pos[w, node] = c
+        node_half[w, node] = wp.max(hi - c, c - lo)
 
 
 _refit_buffers = threading.local()  # per thread, as the recorded launches are (kernels.launch)
 REFIT_SHAPES = 16  # tree shapes whose buffers a thread keeps; the oldest is dropped
 
 
-def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
-    """The culling tree over each world's bounding spheres (centres ``pos`` (W, n, 3), radii (W, n) or
-    (1, n) for all; -inf leaves a sphere out) in the leaf order ``order`` (W, n) of :func:`morton_order`: (tree_pos
-    (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos (W, 2L, 3) and node_radius
-    (W, 2L), the nodes' in heap order: node k has children 2k and 2k + 1, leaf j is node L + j and
-    holds members [j LEAF, (j+1) LEAF)), fresh arrays. Each shape has its buffers and a launch
-    recorded over them, so that a refit costs its copies in and out and the replayed launch."""
+def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray, rot: np.ndarray, box: np.ndarray) -> tuple:
+    """The culling tree over each world's bounded geoms in the leaf order ``order`` (W, n) of
+    :func:`morton_order`: their bounding spheres, centres ``pos`` (W, n, 3) and radii (W, n) or (1, n)
+    for all (-inf leaves a geom out), and the boxes that hold them, half-sizes ``box`` (n, 3) or
+    (W, n, 3) in their frames (inf: none but the sphere's cube), turned by ``rot`` (W, n, 3, 3), their
+    geom_xmat. Returns (tree_pos (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos
+    and node_half (W, 2L, 3), the nodes' boxes in heap order: node k has children 2k and 2k + 1, leaf j
+    is node L + j and holds members [j LEAF, (j+1) LEAF); half-sizes -1: empty), fresh arrays. Each
+    shape has its buffers and a launch recorded over them, so that a refit costs its copies in and out
+    and the replayed launch."""
     nworld, n = order.shape
     nleaf = tree_leaves(n)
     shapes = _refit_buffers.__dict__.setdefault("shapes", {})
@@ -518,17 +517,20 @@ def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray) -> tuple:
     if kept is None:
         cpu = wp.get_device("cpu")
         arrays = [wp.empty((nworld, n), wp.int32, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
-                  wp.empty((nworld, n), wp.float64, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
+                  wp.empty((nworld, n), wp.float64, device=cpu), wp.empty((nworld, n), wp.mat33d, device=cpu),
+                  wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
                   wp.empty((nworld, n), wp.float64, device=cpu), wp.zeros((nworld, 2 * nleaf), wp.vec3d, device=cpu),
-                  wp.full((nworld, 2 * nleaf), -1.0, wp.float64, device=cpu)]
+                  wp.full((nworld, 2 * nleaf), -1.0, wp.vec3d, device=cpu)]
         cmd = wp.launch(_refit_tree, dim=nworld, inputs=[*arrays, 0, 1], device=cpu, record_cmd=True)
         kept = cmd, [a.numpy() for a in arrays]  # each array's host view (the CPU's memory)
         if len(shapes) >= REFIT_SHAPES:
             shapes.pop(next(iter(shapes)))
     shapes[(nworld, n)] = kept  # most recent last
-    cmd, (order_view, pos_view, radius_view, *outs) = kept
+    cmd, (order_view, pos_view, radius_view, rot_view, box_view, *outs) = kept
     order_view[...] = order
     pos_view[...] = pos
     radius_view[...] = radius  # (1, n) broadcasts to every world
+    rot_view[...] = rot
+    box_view[...] = box
     cmd.launch()
     return tuple(view.copy() for view in outs)  # node 0, unused, stays as allocated: empty

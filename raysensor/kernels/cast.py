@@ -5,15 +5,15 @@ consecutive ones, or a block of an image's pixels — held in lanes, so that eac
 over the whole tile at once (the loop over lanes is what the CPU vectorises; its arithmetic is kept
 in scalar components where vec3 code would not vectorise).
 Geoms of every type are read from one table (planes, unbounded, first; their tests and the normal go
-through one function per type, :mod:`.geoms`). The bounded geoms' bounding spheres are sorted per
-world along a Morton curve (once, at the first pose) and grouped into leaves of ``LEAF``; a complete
-binary tree of bounding spheres sits over the leaves (heap order: node k has children 2k and 2k+1),
-refitted to each pose by :func:`.bvh.refit_tree`. A tile tests the planes first, then walks the tree
-depth first, nearer child first, descending only into nodes whose bounding sphere meets the tile's
-bounding cone and is not beyond every lane's nearest hit so far; it tests each member geom of a
-reached leaf the same way, then (a mesh, a height field, a capsule, cylinder, box or ellipsoid) the
-cone against the geom's box in its frame (:func:`cone_may_hit_box`), and only then runs the lane
-test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame (then its
+through one function per type, :mod:`.geoms`). The bounded geoms are sorted per world along a
+Morton curve (once, at the first pose) and grouped into leaves of ``LEAF``; a complete binary tree of
+world boxes sits over the leaves (heap order: node k has children 2k and 2k+1; a leaf's box holds its
+geoms' boxes turned into the world), refitted to each pose by :func:`.bvh.refit_tree`. A tile tests
+the planes first, then walks the tree depth first, nearer child first, descending only into nodes
+whose box its bounding cone may meet nearer than every lane's nearest hit so far
+(:func:`cone_may_hit_aabb`); it tests each member geom of a reached leaf by its bounding sphere
+(:func:`cone_may_hit`), then (a mesh, a height field, a capsule, cylinder, box or ellipsoid) by its
+box in its frame (:func:`cone_may_hit_box`), and only then runs the lane test. A mesh's lane test is the second level: the tile's rays, moved into the mesh's frame (then its
 triangle set's: :func:`.assets.set_frame`), walk its own BVH together (:func:`.bvh.ray_triangles_tile`);
 so do a height field's over its top triangles (but a swept field's: see :mod:`.assets`), and then
 only the lanes that may meet its base box or sides nearer test them. Culling is conservative — it
@@ -89,30 +89,38 @@ def cone_may_hit(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any,
 def cone_may_hit_box(axis: Any, cos_b: Any, sin_b: Any, oc: Any, rho: Any, far: Any, pos: Any, rot: Any, lower: Any,
                      upper: Any) -> bool:
     """Can a ray from within rho of oc, within angle b of axis, meet the box [lower, upper] of the frame
-    (pos, rot: its rows the frame's axes in the world) nearer than far?
+    (pos, rot: its rows the frame's axes in the world) nearer than far? (:func:`cone_may_hit_aabb`
+    in that frame.)"""
+    half = (upper - lower) * type(rho)(0.5)
+    return cone_may_hit_aabb(rot * (oc - pos) - (lower + half), slab_inverse(rot * axis), cos_b, sin_b, rho, far, half)
+
+
+@wp.func
+def cone_may_hit_aabb(o: Any, inv: Any, cos_b: Any, sin_b: Any, rho: Any, far: Any, half: Any) -> bool:
+    """Can a ray from within rho of o, within angle b of the unit axis u (``inv``: its
+    :func:`.primitives.slab_inverse`), meet the box of half-sizes ``half`` about the origin (of its
+    frame's axes) nearer than far?
 
     A point of such a ray at distance s along it lies within rho + s sin(b) of the axis line, at
-    (s cos(b) - rho) or more along it; in the box, s is at most S = |oc - pos| + rho + the box's
-    reach. So the axis line meets the box grown by rho + S sin(b), between -rho and far + rho along
-    it. Grown as cone_may_hit grows its spheres, so a box that can be hit is never culled."""
+    (s cos(b) - rho) or more along it; in the box, s is at most S = rho + |o| + the box's reach r,
+    taken as rho + sqrt(2 (|o|^2 + r^2)) (one square root). So the axis line meets the box grown by
+    rho + S sin(b), between -rho and far + rho along it. Grown as cone_may_hit grows its spheres, so
+    a box that can be hit is never culled; the box's inputs hold no NaN (see
+    :func:`.primitives.smaller`)."""
     zero = type(rho)(0.0)
     if cos_b <= zero:  # a cone wider than a half-space: no culling
         return True
-    d = oc - pos
-    o = rot * d  # the apex and the axis in the box's frame
-    u = rot * axis
-    reach = wp.length(wp.max(wp.abs(lower), wp.abs(upper)))
-    s = wp.length(d) + rho + reach
+    s = rho + wp.sqrt(type(rho)(2.0) * (wp.dot(o, o) + wp.dot(half, half)))
     grow = (rho + s * sin_b) * type(rho)(CULL_GROW) + type(rho)(CULL_SLACK) * s
-    x0 = (lower[0] - grow - o[0]) * inverse(u[0])
-    x1 = (upper[0] + grow - o[0]) * inverse(u[0])
-    y0 = (lower[1] - grow - o[1]) * inverse(u[1])
-    y1 = (upper[1] + grow - o[1]) * inverse(u[1])
-    z0 = (lower[2] - grow - o[2]) * inverse(u[2])
-    z1 = (upper[2] + grow - o[2]) * inverse(u[2])
+    x0 = (-half[0] - grow - o[0]) * inv[0]
+    x1 = (half[0] + grow - o[0]) * inv[0]
+    y0 = (-half[1] - grow - o[1]) * inv[1]
+    y1 = (half[1] + grow - o[1]) * inv[1]
+    z0 = (-half[2] - grow - o[2]) * inv[2]
+    z1 = (half[2] + grow - o[2]) * inv[2]
     last = (far + rho) * type(rho)(CULL_GROW) + grow  # the farthest along the axis that can matter
-    enter = wp.max(wp.max(wp.min(x0, x1), wp.min(y0, y1)), wp.max(wp.min(z0, z1), -(rho + grow)))
-    leave = wp.min(wp.min(wp.max(x0, x1), wp.max(y0, y1)), wp.min(wp.max(z0, z1), last))
+    enter = larger(larger(smaller(x0, x1), smaller(y0, y1)), larger(smaller(z0, z1), -(rho + grow)))
+    leave = smaller(smaller(larger(x0, x1), larger(y0, y1)), smaller(larger(z0, z1), last))
     return enter <= leave
 
 
@@ -227,8 +235,8 @@ def cast_structs(precision: str) -> CastStructs:
         tree_geom: wp.array2d(dtype=wp.int32)  # (world, k): the bounded geoms' table indices in tree order
         tree_pos: wp.array2d(dtype=vec3)  # (world, k): their bounding spheres
         tree_radius: wp.array2d(dtype=scalar)
-        node_pos: wp.array2d(dtype=vec3)  # (world, node): the tree's, heap order
-        node_radius: wp.array2d(dtype=scalar)  # < 0: an empty node
+        node_pos: wp.array2d(dtype=vec3)  # (world, node): the tree's boxes, heap order: centres
+        node_half: wp.array2d(dtype=vec3)  # ... and half-sizes, < 0: an empty node
 
     @wp.struct
     class Rays:
@@ -512,7 +520,8 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
             rho = lanes_max(apart)
             cos_b = wp.min(cos_b, lanes_min(cosine))
             sin_b = wp.sqrt(wp.max(one - cos_b * cos_b, zero))
-            nleaf = data.node_radius.shape[1] // 2
+            inv_axis = slab_inverse(axis)
+            nleaf = data.node_half.shape[1] // 2
             far = inf
         ntest = int(0)
         stack = stack_t()  # nodes still to visit: depth first, nearer child first
@@ -527,10 +536,10 @@ def ray_kernel(precision: str, types: tuple, method: str = "stable", cull: bool 
                 first = 0
                 last = nbounded
                 if wp.static(cull and has_bounded):
-                    visit = data.node_radius[w, node] >= zero
+                    half = data.node_half[w, node]
+                    visit = half[0] >= zero
                     if visit:
-                        visit = cone_may_hit(axis, cos_b, sin_b, oc, rho, far, data.node_pos[w, node],
-                                             data.node_radius[w, node])
+                        visit = cone_may_hit_aabb(oc - data.node_pos[w, node], inv_axis, cos_b, sin_b, rho, far, half)
                     if visit and node < nleaf:
                         near = 2 * node
                         if wp.dot(data.node_pos[w, near + 1] - data.node_pos[w, near], axis) < zero:

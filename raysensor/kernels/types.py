@@ -27,20 +27,25 @@ class GeomType(NamedTuple):
     """What the kernel factory needs to know of a MuJoCo geom type."""
 
     name: str
-    bounded: bool  # False: tested by every ray (planes); True: culled by a bounding sphere
+    bounded: bool  # False: tested by every ray (planes); True: culled by the culling tree
     # host: bounding-sphere radius about geom_xpos from geom_size (n, 3) and each geom's triangle-set
     # radius (n,) (meshes and height fields; 0 for the others)
     rbound: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    # host: half-sizes (n, 3) of the box about geom_xpos, in the geom's frame, that holds it (a mesh's:
+    # mj_ray's pre-test box), from geom_size; inf where the type has none
+    box: Callable[[np.ndarray], np.ndarray] = lambda s: np.full(s.shape, np.inf)
 
 
 GEOM_TYPES: dict[int, GeomType] = {
     GEOM_PLANE: GeomType("plane", False, lambda s, r: np.full(len(s), np.inf)),
     GEOM_SPHERE: GeomType("sphere", True, lambda s, r: s[:, 0]),
-    GEOM_CAPSULE: GeomType("capsule", True, lambda s, r: s[:, 0] + s[:, 1]),
-    GEOM_ELLIPSOID: GeomType("ellipsoid", True, lambda s, r: s.max(axis=1)),
-    GEOM_CYLINDER: GeomType("cylinder", True, lambda s, r: np.hypot(s[:, 0], s[:, 1])),
-    GEOM_BOX: GeomType("box", True, lambda s, r: np.linalg.norm(s, axis=1)),
-    GEOM_MESH: GeomType("mesh", True, lambda s, r: r),
+    GEOM_CAPSULE: GeomType("capsule", True, lambda s, r: s[:, 0] + s[:, 1],
+                           lambda s: np.stack([s[:, 0], s[:, 0], s[:, 1] + s[:, 0]], axis=1)),
+    GEOM_ELLIPSOID: GeomType("ellipsoid", True, lambda s, r: s.max(axis=1), lambda s: s),
+    GEOM_CYLINDER: GeomType("cylinder", True, lambda s, r: np.hypot(s[:, 0], s[:, 1]),
+                            lambda s: np.stack([s[:, 0], s[:, 0], s[:, 1]], axis=1)),
+    GEOM_BOX: GeomType("box", True, lambda s, r: np.linalg.norm(s, axis=1), lambda s: s),
+    GEOM_MESH: GeomType("mesh", True, lambda s, r: r, lambda s: np.maximum(s, 0.0)),
     GEOM_HFIELD: GeomType("hfield", True, lambda s, r: r),
 }
 
@@ -63,7 +68,6 @@ BLOCKS_BELOW_WIDTH = 320
 BLOCKS_ABOVE = 16
 EFFECTS_TILE = 16  # rays per thread of the effects kernel
 LEAF = 4  # geoms per leaf of the culling tree
-REFIT_DIRECT = 16  # culling-tree nodes of up to this many geoms bound them directly, larger ones merge their children
 CULL_ABOVE = 6  # culling costs scalar cone tests per tile: below this many geoms testing all in lanes is faster
 LEAF_TRIANGLES = 4  # triangles per leaf of a triangle set's BVH (assets.triangle_bvh)
 BVH_DEPTH = 64  # the deepest a triangle set's BVH may be: the walk's stack

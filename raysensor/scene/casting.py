@@ -168,7 +168,7 @@ def recentred(state: Poses, ref: np.ndarray, segmented: bool) -> dict:
         if name in data:
             data[name] = data[name] - r
     if segmented:  # the one world's other fields, for each segment
-        for name in ("geom_rot", "tree_geom", "tree_radius", "node_radius"):
+        for name in ("geom_rot", "tree_geom", "tree_radius", "node_half"):
             data[name] = np.broadcast_to(data[name], (len(ref), *data[name].shape[1:]))
     return data
 

@@ -54,9 +54,9 @@ class Posing:
             quat, quat_end = warp_quats(xmat), warp_quats(xmat_end)
         if finite is not None:
             self._warn_nonfinite(ids[~finite.all(axis=0)])
-        tree_geom, tree_pos, tree_radius, node_pos, node_radius = self.tree(table, xpos, xpos_end, shape.own, finite)
+        tree_geom, tree_pos, tree_radius, node_pos, node_half = self.tree(table, shape, xpos, xmat, xpos_end, finite)
         state = dict(geom_xpos=xpos, geom_rot=np.ascontiguousarray(np.swapaxes(xmat, -1, -2)), tree_geom=tree_geom,
-                     tree_pos=tree_pos, tree_radius=tree_radius, node_pos=node_pos, node_radius=node_radius)
+                     tree_pos=tree_pos, tree_radius=tree_radius, node_pos=node_pos, node_half=node_half)
         if ends is not None:
             state.update(geom_xpos_end=xpos_end, geom_xquat=quat, geom_xquat_end=quat_end)
         for a in state.values():
@@ -84,30 +84,33 @@ class Posing:
             warn(f"geom(s) {', '.join(names)} have a non-finite pose (geom_xpos / geom_xmat); rays pass through "
                  "them, as in mj_ray")
 
-    def tree(self, table: GeomTable, xpos, xpos_end, rbound, finite) -> tuple:
+    def tree(self, table: GeomTable, shape: Shape, xpos, xmat, xpos_end, finite) -> tuple:
         """The bounded geoms' culling tree, as the kernel's Data holds it: (tree_geom (W, nb) table
         indices in tree order, their bounding spheres' centres (W, nb, 3) and radii (W, nb), the
-        nodes' (W, 2L, 3) and (W, 2L)); a trivial one without culling. The leaf order is made once
-        per table and world count (along a Morton curve of the first poses) and the spheres refitted
-        to each state: kept while the geoms stand still."""
+        nodes' boxes' centres and half-sizes (W, 2L, 3)); a trivial one without culling. The leaf
+        order is made once per table and world count (along a Morton curve of the first poses) and
+        the tree refitted to each state: kept while the geoms stand still."""
         nw, k0 = len(xpos), table.nplane
         if not table.cull:
             return table.flat_tree(nw)
-        pos = xpos[:, k0:]
+        pos, rot = xpos[:, k0:], xmat[:, k0:]
         move = None if xpos_end is None else xpos_end[:, k0:] - pos
-        key = (rbound, pos, move, finite)  # rbound: Geometry.shape's array, the same object while sizes are
+        rbound = shape.own
+        key = (rbound, pos, rot, move, finite)  # rbound: Geometry.shape's array, the same object while sizes are
         cached = self._trees.get(table)
         fresh = cached is None or len(cached[0]) != nw
         if not fresh and cached[1][0] is rbound and all(
                 (a is None and b is None) or (a is not None and b is not None and unchanged(a, b))
                 for a, b in zip(cached[1][1:], key[1:])):
             return cached[2]
-        # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move;
-        # a geom with a non-finite pose is left out of the tree (radius -inf)
+        # a moving geom's path stays inside its bounding sphere at the midpoint, grown by half the move
+        # (and its box, which turns on the way, is left to the sphere); a geom with a non-finite pose is
+        # left out of the tree (radius -inf)
         radius = rbound[k0:][None]  # (1, nb): the same for every world
-        centre = pos
+        centre, box = pos, shape.box[k0:]
         if move is not None:
             radius, centre = radius + np.linalg.norm(move, axis=-1) / 2, pos + move / 2
+            box = np.inf
         if finite is not None:
             ok = finite[:, k0:]
             radius, centre = np.where(ok, radius, -np.inf), np.where(ok[..., None], centre, 0.0)
@@ -118,7 +121,7 @@ class Posing:
                 a.setflags(write=False)  # kept: launches bind them once (kernels.launch._Slot)
         else:
             order, tree_geom = cached[0], cached[2][0]
-        tree = (tree_geom, *refit_tree(order, centre, radius))
+        tree = (tree_geom, *refit_tree(order, centre, radius, rot, box))
         self._trees[table] = (order, key, tree)
         return tree
 

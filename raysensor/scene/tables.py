@@ -46,6 +46,7 @@ class Shape(NamedTuple):
     geom_size: np.ndarray  # the model's, when this was made
     geom_rbound: np.ndarray
     own: np.ndarray  # (n,) each geom's bounding radius for its shape and size now
+    box: np.ndarray  # (n, 3) the half-sizes of the box in its frame that holds it (GeomType.box)
     model: object  # the kernel's Model struct
     clipped: bool
     sphere_radius: np.ndarray  # (k,) the radii of the table's spheres (GeomTable.spheres)
@@ -90,7 +91,7 @@ class GeomTable:
         table order, no nodes."""
         k0, nb = self.nplane, self.nbounded
         return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))),
-                np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)), np.zeros((nworld, 2, 3)), np.full((nworld, 2), -1.0))
+                np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)), np.zeros((nworld, 2, 3)), np.full((nworld, 2, 3), -1.0))
 
     def kernel(self, geometry: "Geometry", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
@@ -159,11 +160,13 @@ class Geometry:
         ids = table.ids
         size = model.geom_size[ids]
         own = np.zeros(len(ids))  # the bounding radius of each geom's shape as it is now
+        box = np.full((len(ids), 3), np.inf)
         set_radius = self.sets.radii(table.dataid)
         types = model.geom_type[ids]
         for t in table.types:
             of = np.flatnonzero(types == t)
             own[of] = GEOM_TYPES[t].rbound(size[of], set_radius[of])
+            box[of] = GEOM_TYPES[t].box(size[of])
         # mj_ray skips a geom whose bounding sphere (geom_rbound, when > 0) the ray's line misses (see
         # kernels.primitives.within_rbound): a geom grown at run time without its rbound is clipped by it, so it
         # needs the test (cut); a geom inside its rbound passes it wherever it is hit
@@ -177,6 +180,6 @@ class Geometry:
         tables.geom_size = wp.array(size.astype(dt), dtype=wp.types.vector(3, s), device=dev)
         tables.geom_rbound = wp.array(cut.astype(dt), dtype=s, device=dev)
         tables.assets = assets
-        shape = self._shapes[table] = Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own, tables,
-                                             bool((cut >= 0).any()), size[table.spheres, 0])
+        shape = self._shapes[table] = Shape(assets, model.geom_size.copy(), model.geom_rbound.copy(), own, box,
+                                             tables, bool((cut >= 0).any()), size[table.spheres, 0])
         return shape
