@@ -258,3 +258,34 @@ def test_degenerate_geoms_never_crash():
     assert lines[-1] == "DONE"
     bad = [line for line in lines if line.startswith("MISMATCH")]
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("geom", ['type="sphere" size="0.3"', 'type="capsule" size="0.2 0.5"',
+                                  'type="ellipsoid" size="0.2 0.4 0.6"', 'type="cylinder" size="0.3 0.4"',
+                                  'type="box" size="0.1 0.5 0.3"', 'type="mesh" mesh="wedge"'])
+def test_each_types_box_holds_what_mj_ray_hits(geom):
+    """The box in a geom's frame that the culling tree turns into the world (kernels.types.GeomType.box,
+    from geom_size; a mesh's is mj_ray's pre-test box) holds every point where mj_ray hits the geom,
+    posed askew off the origin."""
+    from raysensor.kernels.types import GEOM_TYPES
+
+    model = mujoco.MjModel.from_xml_string(f"""<mujoco>
+      <asset><mesh name="wedge" vertex="0 0 0  1 0 0  0 0.4 0  0 0 0.7  1 0 0.7  0 0.4 0.7  0.3 0.1 1"/></asset>
+      <worldbody><body pos="0.4 -0.2 1" euler="30 50 -20"><geom {geom}/></body></worldbody></mujoco>""")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    box = GEOM_TYPES[int(model.geom_type[0])].box(model.geom_size[:1])[0]
+    if model.geom_type[0] == mujoco.mjtGeom.mjGEOM_SPHERE:
+        assert np.isinf(box).all()  # a sphere is bounded by its sphere alone
+        return
+    rng = np.random.default_rng(0)
+    hits = 0
+    for _ in range(2000):
+        pnt = data.geom_xpos[0] + 3.0 * rng.normal(size=3) / 1.7
+        vec = data.geom_xpos[0] + rng.uniform(-0.6, 0.6, 3) - pnt
+        t = mujoco.mj_ray(model, data, pnt, vec, None, 1, -1, np.zeros(1, np.int32))
+        if t >= 0:
+            hits += 1
+            local = data.geom_xmat[0].reshape(3, 3).T @ (pnt + t * vec - data.geom_xpos[0])
+            assert (np.abs(local) <= box + 1e-9).all(), (local, box)
+    assert hits > 500

@@ -37,7 +37,7 @@ from .bvh import triangles_tile
 from .effects import Status, draw_key, effects_func, params_struct
 from .geoms import METHODS, NORMALS, RAYS, hfield_base, hfield_pad, hfield_surface, hfield_top_box, \
     hfield_walls_near, ray_sphere_gap
-from .primitives import added, inverse, larger, roundoff, smaller, slab_entry, slab_inverse, within_rbound
+from .primitives import added, larger, roundoff, smaller, slab_entry, slab_inverse, within_rbound
 from .types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_HFIELD, GEOM_MESH, GEOM_SPHERE, \
     GEOM_TYPES, LANE_GROUP, LEAF, MJ_MINVAL, PRECISIONS, TILE_COLS, TILE_ROWS_CPU
 
