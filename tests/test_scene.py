@@ -481,7 +481,7 @@ def test_culling_tree_nodes_hold_their_members(n):
     """Every node of the culling tree is the box around its members' world boxes: each member's box
     in its frame turned into the world and cut to its bounding sphere's cube (the cube alone where it
     has no box), and no larger; a geom left out (radius -inf) is in no node, and a node with no
-    member is empty (half-sizes -1). Two worlds, fitted again after a move in the same buffers."""
+    member is empty (half-sizes -inf). Two worlds, fitted again after a move in the same buffers."""
     from raysensor.kernels.bvh import morton_order, refit_tree, tree_leaves
     from raysensor.kernels.types import LEAF
 
@@ -496,7 +496,7 @@ def test_culling_tree_nodes_hold_their_members(n):
         rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(2 * n)]).reshape(2, n, 3, 3)
         tree_pos, tree_radius, node_pos, node_half = refit_tree(order, pos, radius, rot, box)
         nleaf = tree_leaves(n)
-        assert node_pos.shape == node_half.shape == (2, 2 * nleaf, 3) and (node_half[:, 0] == -1).all()
+        assert node_pos.shape == node_half.shape == (2, 2 * nleaf, 3) and (node_half[:, 0] == -np.inf).all()
         finite = np.isfinite(box).all(axis=1)
         turned = np.einsum("wnij,nj->wni", np.abs(rot), np.where(finite[:, None], box, 0.0))
         half = np.where(finite[:, None], np.minimum(turned, radius[..., None]), radius[..., None])
@@ -509,7 +509,7 @@ def test_culling_tree_nodes_hold_their_members(n):
                 members = np.arange((node - level) * size, min((node - level + 1) * size, n))
                 members = members[np.isfinite(tree_radius[w, members])]
                 if not len(members):
-                    assert (node_half[w, node] == -1).all()
+                    assert (node_half[w, node] == -np.inf).all()
                     continue
                 low, high = node_pos[w, node] - node_half[w, node], node_pos[w, node] + node_half[w, node]
                 rounding = np.abs(pos[w]).max() * 1e-14  # (the kernel sums |rot| h in another order)

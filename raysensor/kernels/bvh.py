@@ -447,7 +447,7 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
     that order, and each node's box (centre, half-sizes), the union of its children's, a leaf's the
     union of its geoms' world boxes: each the box of half-sizes ``box`` in the geom's frame (``rot``:
     its axes as columns) turned into the world, cut to its sphere's cube. A sphere of radius -inf is
-    left out; a node that holds none has half-sizes -1."""
+    left out; a node that holds none has half-sizes -inf (so that a union passes over it)."""
     w = wp.tid() * stride + start
     n = order.shape[1]
     nleaf = node_half.shape[1] // 2
@@ -475,21 +475,17 @@ def _refit_tree(order: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3
         a, b = node_half[w, 2 * node], node_half[w, 2 * node + 1]
         lo = wp.min(node_pos[w, 2 * node] - a, node_pos[w, 2 * node + 1] - b)
         hi = wp.max(node_pos[w, 2 * node] + a, node_pos[w, 2 * node + 1] + b)
-        if a[0] < wp.float64(0.0):  # an empty child adds nothing
-            lo, hi = node_pos[w, 2 * node + 1] - b, node_pos[w, 2 * node + 1] + b
-        if b[0] < wp.float64(0.0):
-            lo, hi = node_pos[w, 2 * node] - a, node_pos[w, 2 * node] + a
         node_box(node_pos, node_half, w, node, lo, hi)
 
 
 @wp.func
 def node_box(node_pos: wp.array2d(dtype=wp.vec3d), node_half: wp.array2d(dtype=wp.vec3d), w: int, node: int,
              lo: wp.vec3d, hi: wp.vec3d):
-    """Store the box [lo, hi] as node ``node``'s centre and half-sizes, rounded outward (half-sizes -1
+    """Store the box [lo, hi] as node ``node``'s centre and half-sizes, rounded outward (half-sizes -inf
     where it is empty: lo above hi)."""
     if lo[0] > hi[0]:
         node_pos[w, node] = wp.vec3d()
-        node_half[w, node] = wp.vec3d(wp.float64(-1.0), wp.float64(-1.0), wp.float64(-1.0))
+        node_half[w, node] = -wp.vec3d(wp.float64(wp.inf), wp.float64(wp.inf), wp.float64(wp.inf))
     else:
         c = (lo + hi) * wp.float64(0.5)
         node_pos[w, node] = c
@@ -507,7 +503,7 @@ def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray, rot: np.n
     (W, n, 3) in their frames (inf: none but the sphere's cube), turned by ``rot`` (W, n, 3, 3), their
     geom_xmat. Returns (tree_pos (W, n, 3) and tree_radius (W, n), the spheres in that order; node_pos
     and node_half (W, 2L, 3), the nodes' boxes in heap order: node k has children 2k and 2k + 1, leaf j
-    is node L + j and holds members [j LEAF, (j+1) LEAF); half-sizes -1: empty), fresh arrays. Each
+    is node L + j and holds members [j LEAF, (j+1) LEAF); half-sizes -inf: empty), fresh arrays. Each
     shape has its buffers and a launch recorded over them, so that a refit costs its copies in and out
     and the replayed launch."""
     nworld, n = order.shape
@@ -520,7 +516,7 @@ def refit_tree(order: np.ndarray, pos: np.ndarray, radius: np.ndarray, rot: np.n
                   wp.empty((nworld, n), wp.float64, device=cpu), wp.empty((nworld, n), wp.mat33d, device=cpu),
                   wp.empty((nworld, n), wp.vec3d, device=cpu), wp.empty((nworld, n), wp.vec3d, device=cpu),
                   wp.empty((nworld, n), wp.float64, device=cpu), wp.zeros((nworld, 2 * nleaf), wp.vec3d, device=cpu),
-                  wp.full((nworld, 2 * nleaf), -1.0, wp.vec3d, device=cpu)]
+                  wp.full((nworld, 2 * nleaf), -np.inf, wp.vec3d, device=cpu)]
         cmd = wp.launch(_refit_tree, dim=nworld, inputs=[*arrays, 0, 1], device=cpu, record_cmd=True)
         kept = cmd, [a.numpy() for a in arrays]  # each array's host view (the CPU's memory)
         if len(shapes) >= REFIT_SHAPES:

@@ -292,8 +292,10 @@ def plane_distance(lo: Any, lu: Any, t: Any, v0: Any, v1: Any, v2: Any) -> Any:
     b = v2 - v0
     c = v0 - v1
     la, lb, lc = wp.dot(a, a), wp.dot(b, b), wp.dot(c, c)
-    apex = wp.where(la >= lb and la >= lc, v0, wp.where(lb >= lc, v1, v2))  # opposite the longest edge
-    n = wp.where(la >= lb and la >= lc, wp.cross(c, b), wp.where(lb >= lc, wp.cross(a, c), wp.cross(b, a)))
+    at0 = la >= lb and la >= lc  # the longest edge is a (opposite v0), else b (opposite v1) if at1, else c
+    at1 = lb >= lc
+    apex = wp.where(at0, v0, wp.where(at1, v1, v2))
+    n = wp.where(at0, wp.cross(c, b), wp.where(at1, wp.cross(a, c), wp.cross(b, a)))
     cos = wp.dot(n, lu)
     d = wp.dot(n, apex - lo) / cos
     return wp.where(cos != type(t)(0.0), wp.where(d >= type(t)(0.0), d, type(t)(0.0)), t)

@@ -91,7 +91,7 @@ class GeomTable:
         table order, no nodes."""
         k0, nb = self.nplane, self.nbounded
         return (np.ascontiguousarray(np.broadcast_to(np.arange(k0, k0 + nb, dtype=np.int32), (nworld, nb))),
-                np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)), np.zeros((nworld, 2, 3)), np.full((nworld, 2, 3), -1.0))
+                np.zeros((nworld, 0, 3)), np.zeros((nworld, 0)), np.zeros((nworld, 2, 3)), np.full((nworld, 2, 3), -np.inf))
 
     def kernel(self, geometry: "Geometry", exclude_per_ray: bool = False, moving: bool = False,
                clipped: bool = False, sphere_gap: bool = False, effects: tuple | None = None,
